@@ -1,0 +1,62 @@
+"""The command-line entry point.
+
+    python -m nutrunner_lib results [--json]       the key-results table
+    python -m nutrunner_lib refresh [NOTEBOOK ...]  re-execute notebooks in place (fresh kernel)
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
+
+
+def execute_notebook(path: Path, timeout: int = 600):
+    """Execute a notebook top to bottom in a fresh kernel (cwd = its folder); return it."""
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(path, as_version=4)
+    client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                            resources={"metadata": {"path": str(path.parent)}},
+                            record_timing=False, store_widget_state=True)
+    client.execute()
+    return nb
+
+
+def refresh(paths) -> int:
+    """Re-execute notebooks in place, so their committed outputs match the library."""
+    import nbformat
+
+    paths = [Path(p) for p in paths] or sorted(NOTEBOOK_DIR.glob("task*.ipynb"))
+    for path in paths:
+        print(f"executing {path} ...", flush=True)
+        nb = execute_notebook(path)
+        nbformat.write(nb, path)
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m nutrunner_lib",
+                                     description="Nut-runner design workbook")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_res = sub.add_parser("results", help="print the key-results table")
+    p_res.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p_ref = sub.add_parser("refresh", help="re-execute notebooks in place (fresh kernel)")
+    p_ref.add_argument("notebooks", nargs="*", help="notebooks (default: all task notebooks)")
+    args = parser.parse_args(argv)
+    if args.command == "results":
+        from .results import as_json, as_table, compute
+
+        data = compute()
+        print(as_json(data) if args.json else as_table(data))
+        return 0
+    if args.command == "refresh":
+        return refresh(args.notebooks)
+    parser.error(f"unknown command {args.command}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,200 @@
+"""Speed controllers. Task 3: P and PD control of the motor speed.
+
+The PD law of the assignment feeds back the measured speed and acceleration::
+
+    u = k_p (omega_ref - omega) - k_d * domega/dt
+
+Because ``domega/dt = (k_M i - b omega)/J``, the derivative term acts on the current exactly like
+an extra series resistance ``k_d k_M / J``: that is the hint's starting point for ``k_d``
+(:func:`kd_resistance_equivalent`). The closed loop is second order with no zero, so its step
+response overshoots if and only if its poles are complex (:func:`kd_critical`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from .blockdiagram import BlockDiagram, gain, summer
+from .checks import check_dataclass, require
+from .metrics import StepMetrics, step_metrics
+from .motor import MotorParams, block_diagram, matrices
+from .simulate import SimResult, simulate_lti, time_grid
+
+__all__ = ["PDGains", "pd_block_diagram", "pd_state_space", "pd_characteristic",
+           "kd_critical", "kp_critical_p_only", "kd_resistance_equivalent", "kp_voltage_limit",
+           "pd_steady_state", "simulate_pd", "PDReport", "evaluate_pd"]
+
+#: Sane ranges of the PD gains; outside them a value is almost surely a unit mistake.
+KP_RANGE = (0.0, 1e3)      # [V·s/rad]
+KD_RANGE = (0.0, 1.0)      # [V·s²/rad]
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """Gains of the speed PD controller.
+
+    Parameters
+    ----------
+    k_p : float
+        Proportional gain [V·s/rad] (volts per rad/s of speed error).
+    k_d : float
+        Derivative gain on the measured acceleration [V·s²/rad]; 0 gives a P controller.
+    """
+
+    k_p: float
+    k_d: float = 0.0
+
+    def __post_init__(self):
+        check_dataclass(self, {"k_p": "positive", "k_d": "nonnegative"})
+        for name, (lo, hi) in (("k_p", KP_RANGE), ("k_d", KD_RANGE)):
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                raise ValueError(f"PDGains: {name} = {value!r} is outside the sane range "
+                                 f"[{lo}, {hi}]; check its unit")
+
+
+def pd_block_diagram(p: MotorParams, gains: PDGains) -> BlockDiagram:
+    """The motor's block diagram with the PD speed controller wired around it.
+
+    Input ``omega_ref`` [rad/s]; outputs ``omega``, ``u``, ``i``, ``alpha``.
+    """
+    plant = block_diagram(p)
+    controller = (
+        summer("sum_e", ["omega_ref", "-omega"], "e", pos=(-3.4, 0.0)),
+        gain("k_p", "e", "u_p", gains.k_p, r"$k_p$", pos=(-2.3, 0.0)),
+        gain("k_d", "alpha", "u_d", gains.k_d, r"$k_d$", pos=(0.0, 1.3), flip=True),
+        summer("sum_pd", ["u_p", "-u_d"], "u", pos=(-1.0, 0.0)),
+    )
+    return plant.extend("DC motor with PD speed control", controller, ("omega_ref",),
+                        ("omega", "u", "i", "alpha"), input_pos={"omega_ref": (-4.6, 0.0)},
+                        lanes={("omega", "sum_e"): -3.4})
+
+
+def pd_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:
+    """Closed loop in state space, derived by substituting the control law into the motor's
+    matrices. Input ``omega_ref``; outputs ``i, alpha, omega, u``."""
+    A, B, C, _ = matrices(p)
+    K = gains.k_p * C[2] + gains.k_d * C[1]          # u = k_p r - K x
+    A_cl = A - B @ K[None, :]
+    B_cl = B * gains.k_p
+    alpha_row = C[1]
+    C_cl = np.vstack([[1.0, 0.0], alpha_row, [0.0, 1.0], -K])
+    D_cl = np.array([[0.0], [0.0], [0.0], [gains.k_p]])
+    return ct.ss(A_cl, B_cl, C_cl, D_cl, inputs=["omega_ref"],
+                 outputs=["i", "alpha", "omega", "u"], states=["i", "omega"], name="pd_loop")
+
+
+def pd_characteristic(p: MotorParams, gains: PDGains) -> np.ndarray:
+    """Closed-loop characteristic polynomial ``[a2, a1, a0]`` (closed form).
+
+    ``L J s^2 + (L b + R J + k_d k_M) s + R b + k_M (k_E + k_p)``.
+    """
+    return np.array([p.L * p.J, p.L * p.b + p.R * p.J + gains.k_d * p.k_M,
+                     p.R * p.b + p.k_M * (p.k_E + gains.k_p)])
+
+
+def kd_critical(p: MotorParams, k_p: float) -> float:
+    """Smallest ``k_d`` [V·s²/rad] giving real closed-loop poles (no overshoot) for ``k_p``."""
+    k_p = require("k_p", k_p, "nonnegative", "kd_critical")
+    a0 = p.R * p.b + p.k_M * (p.k_E + k_p)
+    kd = (2.0 * np.sqrt(p.L * p.J * a0) - p.L * p.b - p.R * p.J) / p.k_M
+    return max(0.0, float(kd))
+
+
+def kp_critical_p_only(p: MotorParams) -> float:
+    """Largest P gain [V·s/rad] before the P-controlled loop gets complex poles (overshoot)."""
+    a1 = p.L * p.b + p.R * p.J
+    return float((a1 ** 2 / (4.0 * p.L * p.J) - p.R * p.b) / p.k_M - p.k_E)
+
+
+def kd_resistance_equivalent(p: MotorParams) -> float:
+    """``k_d = R J / k_M`` [V·s²/rad]: derivative damping equal to the winding resistance's."""
+    return p.R * p.J / p.k_M
+
+
+def kp_voltage_limit(U_max: float, omega_ref: float) -> float:
+    """Largest ``k_p`` [V·s/rad] whose voltage at the step, ``k_p omega_ref``, stays <= U_max.
+
+    At t = 0+ the speed and (with inductance) the acceleration are still zero, so the voltage
+    is ``k_p omega_ref``; afterwards both feedback terms lower it while the speed rises.
+    """
+    return require("U_max", U_max) / require("omega_ref", omega_ref)
+
+
+def pd_steady_state(p: MotorParams, gains: PDGains, omega_ref: float) -> float:
+    """Closed-form steady speed [rad/s]: ``k_p k_M omega_ref / (R b + k_M (k_E + k_p))``."""
+    return gains.k_p * p.k_M * omega_ref / pd_characteristic(p, gains)[2]
+
+
+def simulate_pd(p: MotorParams, gains: PDGains, omega_ref: float, t=None,
+                diagram: bool = False) -> SimResult:
+    """Step response of the PD loop to ``omega_ref`` [rad/s].
+
+    Parameters
+    ----------
+    diagram : bool
+        If true, simulate the block-diagram model (``interconnect``); otherwise the closed-loop
+        state space (the same physics, faster to build — used by the tuning sliders).
+    """
+    omega_ref = require("omega_ref", omega_ref, "finite", "simulate_pd")
+    if t is None:
+        t = time_grid(12.0 * settling_estimate(p, gains), 3001)
+    sys = pd_block_diagram(p, gains).system() if diagram else pd_state_space(p, gains)
+    res = simulate_lti(sys, t, omega_ref)
+    res.signals["omega_ref"] = np.full_like(res.time, omega_ref)
+    return res
+
+
+def settling_estimate(p: MotorParams, gains: PDGains) -> float:
+    """A time scale [s] long enough to see the closed loop settle: 1/|slowest pole|."""
+    roots = np.roots(pd_characteristic(p, gains))
+    return float(1.0 / np.min(np.abs(roots.real)))
+
+
+@dataclass(frozen=True)
+class PDReport:
+    """What a PD design achieves, with the limits it is judged against."""
+
+    gains: PDGains
+    speed: StepMetrics
+    u_max: float             # largest |voltage| [V]
+    i_max: float             # largest |current| [A]
+    U_limit: float
+    I_limit: float
+
+    @property
+    def violations(self) -> list[str]:
+        """Plain-language list of the limits this design breaks (empty if none)."""
+        out = []
+        if self.u_max > self.U_limit * (1 + 1e-9):
+            out.append(f"voltage {self.u_max:.3g} V exceeds the {self.U_limit:.3g} V limit")
+        if self.i_max > self.I_limit * (1 + 1e-9):
+            out.append(f"current {self.i_max:.3g} A exceeds the {self.I_limit:.3g} A limit")
+        if self.speed.overshoot_pct > 1e-6:
+            out.append(f"overshoot {self.speed.overshoot_pct:.3g} %")
+        return out
+
+    def rows(self) -> list[tuple[str, str]]:
+        """The metrics as (name, formatted value) pairs, for tables and the tuning panel."""
+        sp = self.speed
+        return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"),
+                ("k_d", f"{self.gains.k_d:.4g} V·s²/rad"),
+                ("overshoot", f"{sp.overshoot_pct:.3g} %"),
+                ("rise time 10–90 %", f"{sp.rise_time * 1e3:.3g} ms"),
+                ("settling time (2 %)", f"{sp.settling_time * 1e3:.3g} ms"),
+                ("final speed", f"{sp.final:.4g} rad/s"),
+                ("steady-state error", f"{sp.ss_error:.3g} rad/s"),
+                ("peak voltage", f"{self.u_max:.3g} V (limit {self.U_limit:.3g} V)"),
+                ("peak current", f"{self.i_max:.3g} A (limit {self.I_limit:.3g} A)")]
+
+
+def evaluate_pd(p: MotorParams, gains: PDGains, omega_ref: float, U_limit: float,
+                I_limit: float, t=None) -> PDReport:
+    """Simulate the PD loop and measure it: overshoot, rise/settling time, peak u and i."""
+    res = simulate_pd(p, gains, omega_ref, t)
+    final = pd_steady_state(p, gains, omega_ref)
+    speed = step_metrics(res.time, res["omega"], reference=omega_ref, final=final)
+    return PDReport(gains, speed, float(np.max(np.abs(res["u"]))),
+                    float(np.max(np.abs(res["i"]))), float(U_limit), float(I_limit))

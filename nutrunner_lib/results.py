@@ -1,0 +1,99 @@
+"""The key-results table: every headline number, computed from ``data/`` by the library.
+
+``python -m nutrunner_lib results [--json]`` prints it; the keys follow
+``shared/results-contract.md``. A task that is not implemented yet has no keys here.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from . import controllers, gearbox, motor
+from .metrics import time_to_fraction
+from .params import Parameters, load
+from .simulate import simulate_lti, time_grid
+
+__all__ = ["task02_step", "compute", "as_json", "as_table", "UNITS"]
+
+#: Unit of every key (SI, as the contract lists).
+UNITS = {
+    "motor.U_N": "V", "motor.R": "Ω", "motor.L": "H", "motor.k_M": "N·m/A",
+    "motor.k_E": "V·s/rad", "motor.J": "kg·m²", "motor.b": "N·m·s/rad", "motor.I_max": "A",
+    "gear.n_stage": "-", "gear.n_total": "-", "battery.V": "V", "battery.Q": "Ah",
+    "task02.i_stall": "A", "task02.T_stall": "N·m", "task02.omega_no_load": "rad/s",
+    "task02.tau_m": "s", "task02.alpha_max": "rad/s²",
+    "task03.k_p": "V·s/rad", "task03.k_d": "V·s²/rad", "task03.overshoot_pct": "%",
+    "task03.u_max": "V", "task03.i_max": "A", "task03.rise_time": "s",
+    "task03.settling_time": "s", "task03.ss_error": "rad/s",
+    "task04.poles": "1/s", "task04.reduced_pole": "1/s",
+    "task05.n_total_for_torque": "-", "task05.n_total_for_speed": "-",
+    "task05.T_capacity": "N·m", "task05.n_free_nut": "rad/s",
+}
+TASK = {"motor": "-", "gear": "5", "battery": "-"}
+
+
+def task02_step(P: Parameters, t=None):
+    """The task 2 voltage step on the full motor model (exact LTI simulation)."""
+    if t is None:
+        t = time_grid(8.0 * motor.mechanical_time_constant(P.motor), 4001)
+    return simulate_lti(motor.state_space(P.motor), t, P.u_step)
+
+
+def compute(P: Parameters | None = None) -> dict:
+    """All key results: ``{"parameters": {...}, "results": {...}}``, SI floats."""
+    P = P or load()
+    m = P.motor
+    params = {
+        "motor.U_N": P.ratings.U_N, "motor.R": m.R, "motor.L": m.L, "motor.k_M": m.k_M,
+        "motor.k_E": m.k_E, "motor.J": m.J, "motor.b": m.b, "motor.I_max": P.I_max,
+        "gear.n_stage": P.gear.n_stage, "gear.n_total": P.gear.n_total,
+        "battery.V": P.battery.V, "battery.Q": P.battery.Q / 3600.0,
+    }
+    res = {}
+    # task 2: locked rotor and the step response
+    res["task02.i_stall"], res["task02.T_stall"] = motor.locked_rotor(m, P.u_step)
+    step = task02_step(P)
+    _, omega_ss = motor.steady_state(m, P.u_step)
+    res["task02.omega_no_load"] = omega_ss
+    res["task02.tau_m"] = time_to_fraction(step.time, step["omega"], 1 - np.exp(-1), omega_ss)
+    res["task02.alpha_max"] = float(np.max(step["alpha"]))
+    # task 3: the chosen PD design
+    rep = controllers.evaluate_pd(m, P.pd_gains, P.omega_ref, P.U_max, P.I_max)
+    res.update({"task03.k_p": P.pd_gains.k_p, "task03.k_d": P.pd_gains.k_d,
+                "task03.overshoot_pct": rep.speed.overshoot_pct, "task03.u_max": rep.u_max,
+                "task03.i_max": rep.i_max, "task03.rise_time": rep.speed.rise_time,
+                "task03.settling_time": rep.speed.settling_time,
+                "task03.ss_error": rep.speed.ss_error})
+    # task 4: poles
+    res["task04.poles"] = [float(z.real) for z in motor.poles(m)]
+    res["task04.reduced_pole"] = motor.reduced_pole(m)
+    # task 5: the gear ratio
+    sel = gearbox.select_stage_ratio(P.tool, P.ratings.M_H, omega_ss, P.gear.n_stage_max)
+    res["task05.n_total_for_torque"] = sel.n_total_for_torque
+    res["task05.n_total_for_speed"] = sel.n_total_for_speed
+    res["task05.T_capacity"] = float(gearbox.torque_capacity(P.gear.n_total, P.ratings.M_H))
+    res["task05.n_free_nut"] = float(gearbox.free_speed(P.gear.n_total, omega_ss))
+    return {"parameters": params, "results": res}
+
+
+def as_json(data: dict) -> str:
+    """The key results as JSON (plain numbers, lists for list-valued keys)."""
+    return json.dumps(data, indent=2, sort_keys=False)
+
+
+def _fmt(value) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(f"{v:.6g}" for v in value) + "]"
+    return f"{value:.6g}"
+
+
+def as_table(data: dict) -> str:
+    """The key results as a readable table: name, value, unit, task."""
+    lines = [f"{'name':<28} {'value':>28}  {'unit':<10} task", "-" * 74]
+    for section in ("parameters", "results"):
+        for key, value in data[section].items():
+            head = key.split(".")[0]
+            task = head[4:].lstrip("0") if head.startswith("task") else TASK.get(head, "-")
+            lines.append(f"{key:<28} {_fmt(value):>28}  {UNITS.get(key, ''):<10} {task}")
+    return "\n".join(lines)

@@ -1,0 +1,146 @@
+"""Simulation: one place for solver settings, and results with named signals.
+
+Two routes, kept apart on purpose so that they can check each other:
+
+* :func:`simulate_ode` integrates a right-hand side ``rhs(t, x, u, p)`` with ``solve_ivp``;
+* :func:`simulate_lti` runs a python-control linear system exactly (matrix exponential of the
+  sampled system, exact for piecewise-linear inputs).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .checks import ParameterError, check_kwargs
+
+__all__ = ["SolverSettings", "SOLVER", "SimResult", "simulate_ode", "simulate_lti",
+           "time_grid"]
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Settings of ``solve_ivp`` used throughout the workbook."""
+
+    method: str = "LSODA"     # switches between stiff and non-stiff methods by itself
+    rtol: float = 1e-9
+    atol: float = 1e-12
+
+
+#: The workbook's solver settings (the single place they are set).
+SOLVER = SolverSettings()
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulation result: time and named signals (states, outputs and inputs).
+
+    Index it by signal name: ``res["omega"]``.
+    """
+
+    time: np.ndarray
+    signals: dict
+    state_names: tuple
+    info: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal {name!r}; signals: {list(self.signals)}") from None
+
+    @property
+    def states(self) -> np.ndarray:
+        """States as an array of shape (n_states, n_times)."""
+        return np.array([self.signals[n] for n in self.state_names])
+
+    @property
+    def names(self) -> list:
+        return list(self.signals)
+
+
+def time_grid(t_end: float, n: int = 2001) -> np.ndarray:
+    """A uniform time grid from 0 to ``t_end`` [s] with ``n`` points."""
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise ParameterError(f"time_grid: t_end = {t_end!r}: expected a finite time > 0 [s]")
+    if int(n) < 2:
+        raise ParameterError(f"time_grid: n = {n!r}: expected at least 2 points")
+    return np.linspace(0.0, float(t_end), int(n))
+
+
+def simulate_ode(rhs, x0, t, u, p, state_names, outputs=None, settings: SolverSettings = SOLVER,
+                 **kwargs) -> SimResult:
+    """Integrate ``dx/dt = rhs(t, x, u(t), p)`` and sample it on ``t``.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(t, x, u, p) -> dx``.
+    x0 : array_like
+        Initial state.
+    t : array_like
+        Output times [s], increasing, starting at the initial time.
+    u : callable or float
+        Input ``u(t)``, or a constant.
+    p : object
+        Parameters passed to ``rhs``.
+    state_names : sequence of str
+        Names of the states.
+    outputs : callable, optional
+        ``outputs(t, x, u, p) -> dict`` of extra named signals, evaluated on the samples.
+    settings : SolverSettings
+        Solver method and tolerances.
+    **kwargs
+        ``max_step`` [s] is passed on; anything else raises TypeError.
+    """
+    check_kwargs("simulate_ode", kwargs, ("max_step",))
+    t = np.asarray(t, float)
+    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ParameterError("simulate_ode: t must be a 1-D increasing array of >= 2 times [s]")
+    x0 = np.asarray(x0, float)
+    if x0.shape != (len(state_names),):
+        raise ParameterError(f"simulate_ode: x0 has shape {x0.shape}, expected "
+                             f"({len(state_names)},) for states {list(state_names)}")
+    u_fun = u if callable(u) else (lambda _t, _u=float(u): _u)
+    sol = solve_ivp(lambda tt, x: rhs(tt, x, u_fun(tt), p), (t[0], t[-1]), x0,
+                    method=settings.method, t_eval=t, rtol=settings.rtol, atol=settings.atol,
+                    **kwargs)
+    if not sol.success:
+        raise RuntimeError(f"simulate_ode: the solver failed: {sol.message}")
+    signals = {n: sol.y[k] for k, n in enumerate(state_names)}
+    u_values = np.array([u_fun(tt) for tt in t], float)
+    signals["u"] = u_values
+    if outputs is not None:
+        signals.update(outputs(t, sol.y, u_values, p))
+    return SimResult(t, signals, tuple(state_names),
+                     {"method": settings.method, "nfev": sol.nfev, "njev": sol.njev})
+
+
+def simulate_lti(sys, t, u, x0=0.0) -> SimResult:
+    """Exact response of a linear python-control system; signals named by its labels.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or control.TransferFunction
+        The system (outputs and states are named after its labels).
+    t : array_like
+        Uniform time grid [s].
+    u : float or array_like
+        Input: a constant (a step from t = 0), or samples on ``t`` (one row per input).
+    x0 : float or array_like
+        Initial state.
+    """
+    t = np.asarray(t, float)
+    u_arr = np.broadcast_to(np.asarray(u, float), (sys.ninputs, t.size)) if np.ndim(u) < 2 \
+        else np.asarray(u, float)
+    if sys.ninputs == 1 and np.ndim(u) == 1:
+        u_arr = np.asarray(u, float)[None, :]
+    resp = ct.forced_response(sys, t, u_arr, X0=x0, return_x=True, squeeze=False)
+    ss = sys if isinstance(sys, ct.StateSpace) else ct.ss(sys)
+    signals = {n: resp.states[k] for k, n in enumerate(ss.state_labels)}
+    signals.update({n: resp.outputs[k] for k, n in enumerate(sys.output_labels)})
+    for k, n in enumerate(sys.input_labels):
+        signals[n] = u_arr[k]
+    return SimResult(t, signals, tuple(ss.state_labels), {"method": "exact (forced_response)"})

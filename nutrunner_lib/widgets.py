@@ -1,0 +1,146 @@
+"""Slider tuning of controller gains, shared by every task that tunes a controller.
+
+A :class:`GainTuner` holds explicit sliders (``continuous_update`` on, log scale where a gain
+spans decades), one figure whose lines are updated in place on every change, and a metrics
+panel that flags any violated limit. It is usable without a browser: set a slider's ``value``
+and read :attr:`GainTuner.report`.
+"""
+from __future__ import annotations
+
+import html
+from dataclasses import dataclass
+
+import ipywidgets as W
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import display
+
+from .controllers import PDGains, evaluate_pd, simulate_pd
+from .plotting import TIME_UNITS, Trace, plot_signals
+
+__all__ = ["SliderSpec", "GainTuner", "pd_tuner"]
+
+
+@dataclass(frozen=True)
+class SliderSpec:
+    """One gain slider: range, start value, unit and scale."""
+
+    name: str
+    description: str
+    unit: str
+    value: float
+    min: float
+    max: float
+    log: bool = True
+    steps: int = 200
+
+    def widget(self):
+        common = dict(value=self.value, description=self.description, continuous_update=True,
+                      readout_format=".3g", style={"description_width": "initial"},
+                      layout=W.Layout(width="520px"))
+        if self.log:
+            lo, hi = np.log10(self.min), np.log10(self.max)
+            return W.FloatLogSlider(base=10, min=lo, max=hi, step=(hi - lo) / self.steps,
+                                    **common)
+        return W.FloatSlider(min=self.min, max=self.max, step=(self.max - self.min) / self.steps,
+                             **common)
+
+
+class GainTuner:
+    """Sliders + one live figure + a metrics panel.
+
+    Parameters
+    ----------
+    sliders : sequence of SliderSpec
+        The gains to tune.
+    simulate : callable
+        ``simulate(**gains) -> SimResult``.
+    evaluate : callable
+        ``evaluate(**gains) -> report`` with ``violations`` and a ``rows()`` table of metrics.
+    traces : sequence of Trace
+        Signals to plot.
+    time_unit : str
+        Time axis unit.
+    """
+
+    def __init__(self, sliders, simulate, evaluate, traces, time_unit="ms", title=""):
+        self.specs = list(sliders)
+        self.simulate, self.evaluate = simulate, evaluate
+        self.traces, self.time_unit = list(traces), time_unit
+        self.sliders = {s.name: s.widget() for s in self.specs}
+        self.panel = W.HTML()
+        self.out = W.Output()
+        with plt.ioff():
+            res = self.simulate(**self.gains)
+            self.fig, self.axes, self.lines = plot_signals(res, self.traces, time_unit,
+                                                           title=title)
+        self.report = None
+        self.result = None
+        for s in self.sliders.values():
+            s.observe(self._on_change, names="value")
+        self.update()
+
+    @property
+    def gains(self) -> dict:
+        """Current slider values by gain name."""
+        return {name: float(s.value) for name, s in self.sliders.items()}
+
+    def set(self, **gains) -> None:
+        """Move sliders programmatically (each move updates once)."""
+        for name, value in gains.items():
+            if name not in self.sliders:
+                raise KeyError(f"no slider {name!r}; sliders: {list(self.sliders)}")
+            self.sliders[name].value = value
+
+    def _on_change(self, _change):
+        self.update()
+
+    def update(self) -> None:
+        """Simulate with the current gains, update lines in place, metrics and flags."""
+        self.result = self.simulate(**self.gains)
+        self.report = self.evaluate(**self.gains)
+        t = self.result.time * TIME_UNITS[self.time_unit]
+        for line, ax, tr in zip(self.lines, self.axes, self.traces):
+            line.set_data(t, np.asarray(self.result[tr.signal]) * tr.scale)
+            ax.relim()
+            ax.autoscale_view()
+        self.panel.value = self._panel_html()
+        with self.out:
+            self.out.clear_output(wait=True)
+            display(self.fig)
+
+    def _panel_html(self) -> str:
+        rows = "".join(f"<tr><td>{html.escape(k)}</td><td style='text-align:right'>"
+                       f"{html.escape(v)}</td></tr>" for k, v in self.report.rows())
+        bad = self.report.violations
+        flag = ("<p style='color:#b00020;font-weight:bold'>LIMIT VIOLATED: " +
+                html.escape("; ".join(bad)) + "</p>") if bad else \
+            "<p style='color:#1b5e20;font-weight:bold'>all limits respected</p>"
+        return f"<table>{rows}</table>{flag}"
+
+    @property
+    def widget(self):
+        """The whole tuner as one widget (sliders, metrics, figure)."""
+        return W.VBox([*self.sliders.values(), W.HBox([self.out, self.panel])])
+
+    def _ipython_display_(self):
+        display(self.widget)
+
+
+def pd_tuner(params, k_p=None, k_d=None) -> GainTuner:
+    """The task 3 tuner: k_p and k_d of the PD speed loop on the full motor model."""
+    g0 = params.pd_gains
+    m, ref = params.motor, params.omega_ref
+    t = np.linspace(0.0, 4e-3, 1201)
+
+    def simulate(k_p, k_d):
+        return simulate_pd(m, PDGains(k_p, k_d), ref, t)
+
+    def evaluate(k_p, k_d):
+        return evaluate_pd(m, PDGains(k_p, k_d), ref, params.U_max, params.I_max)
+
+    sliders = [SliderSpec("k_p", "k_p [V·s/rad]", "V·s/rad", k_p or g0.k_p, 1e-2, 20.0),
+               SliderSpec("k_d", "k_d [V·s²/rad]", "V·s²/rad", k_d or max(g0.k_d, 1e-7),
+                          1e-7, 1e-2)]
+    traces = [Trace("omega", "ω", "rad/s"), Trace("u", "u", "V"), Trace("i", "i", "A")]
+    return GainTuner(sliders, simulate, evaluate, traces, "ms", "PD speed loop, 12 rad/s step")
