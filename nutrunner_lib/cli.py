@@ -26,15 +26,33 @@ def execute_notebook(path: Path, timeout: int = 600):
 
 
 def refresh(paths) -> int:
-    """Re-execute notebooks in place, so their committed outputs match the library."""
+    """Re-execute notebooks in place, so their committed outputs match the library.
+
+    A notebook that fails is named with its failing cell and left unchanged; the others are
+    still refreshed. Returns 1 if any failed.
+    """
     import nbformat
+    from nbclient.exceptions import CellExecutionError
 
     paths = [Path(p) for p in paths] or sorted(NOTEBOOK_DIR.glob("task*.ipynb"))
+    failed = []
     for path in paths:
+        if not path.is_file():
+            print(f"{path}: no such notebook", file=sys.stderr)
+            failed.append(path)
+            continue
         print(f"executing {path} ...", flush=True)
-        nb = execute_notebook(path)
+        try:
+            nb = execute_notebook(path)
+        except CellExecutionError as exc:
+            first = str(exc).strip().splitlines()
+            print(f"FAILED {path}: {first[-1] if first else exc}", file=sys.stderr)
+            failed.append(path)
+            continue
         nbformat.write(nb, path)
-    return 0
+    if failed:
+        print(f"{len(failed)} notebook(s) failed: {', '.join(map(str, failed))}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def main(argv=None) -> int:

@@ -140,7 +140,7 @@ def simulate_pd(p: MotorParams, gains: PDGains, omega_ref: float, t=None,
     """
     omega_ref = require("omega_ref", omega_ref, "finite", "simulate_pd")
     if t is None:
-        t = time_grid(12.0 * settling_estimate(p, gains), 3001)
+        t = time_grid(15.0 * settling_estimate(p, gains), 3001)
     sys = pd_block_diagram(p, gains).system() if diagram else pd_state_space(p, gains)
     res = simulate_lti(sys, t, omega_ref)
     res.signals["omega_ref"] = np.full_like(res.time, omega_ref)

@@ -26,7 +26,8 @@ __all__ = ["MotorParams", "MotorRatings", "STATES", "OUTPUTS", "rhs", "state_spa
            "transfer_function", "block_diagram", "poles", "steady_state", "reduced_rhs",
            "reduced_state_space", "reduced_transfer_function", "reduced_block_diagram",
            "reduced_pole", "mechanical_time_constant", "locked_rotor", "matrices",
-           "reduced_matrices"]
+           "reduced_matrices", "simulate_forms", "SheetCheck", "datasheet_checks",
+           "b_current"]
 
 STATES = ("i", "omega")
 OUTPUTS = ("i", "alpha", "omega")
@@ -241,3 +242,78 @@ def reduced_block_diagram(p: MotorParams) -> BlockDiagram:
     )
     return BlockDiagram("DC motor, reduced (L = 0)", blocks, ("u",), OUTPUTS,
                         input_pos={"u": (-0.2, 0.0)})
+
+
+def simulate_forms(p: MotorParams, u: float, t) -> dict:
+    """The same voltage step through all four model forms (task 2).
+
+    Returns ``{form: SimResult}`` for 'ODE' (solve_ivp on :func:`rhs`), 'block diagram'
+    (``interconnect`` of :func:`block_diagram`), 'state space' (:func:`state_space`) and
+    'transfer function' (partial fractions of :func:`transfer_function`, speed and current only).
+    """
+    from .simulate import SimResult, simulate_lti, simulate_ode, step_by_partial_fractions
+
+    t = np.asarray(t, float)
+    ode = simulate_ode(rhs, [0.0, 0.0], t, u, p, STATES,
+                       outputs=lambda tt, x, uu, pp: {"alpha": (pp.k_M * x[0] - pp.b * x[1]) / pp.J})
+    tf_signals = {name: step_by_partial_fractions(transfer_function(p, name), t, u)
+                  for name in ("i", "omega", "alpha")}
+    tf_signals["u"] = np.full_like(t, u)
+    return {"ODE": ode,
+            "block diagram": simulate_lti(block_diagram(p).system(), t, u),
+            "state space": simulate_lti(state_space(p), t, u),
+            "transfer function": SimResult(t, tf_signals, ("i", "omega"),
+                                           {"method": "partial fractions"})}
+
+
+@dataclass(frozen=True)
+class SheetCheck:
+    """One model figure against the data sheet's."""
+
+    quantity: str
+    model: float
+    sheet: float
+    unit: str
+    how: str
+
+    @property
+    def deviation_pct(self) -> float:
+        return (self.model - self.sheet) / self.sheet * 100.0
+
+
+def datasheet_checks(p: MotorParams, r: MotorRatings, step) -> list[SheetCheck]:
+    """The model's figures next to the data sheet's, from a step at the nominal voltage.
+
+    ``step`` is a :class:`~nutrunner_lib.simulate.SimResult` of the full model for a step of
+    ``r.U_N`` (signals i, alpha, omega). Speeds are compared in rpm, torques in mN·m, as the
+    sheet prints them.
+    """
+    from .metrics import time_to_fraction
+
+    rpm = 2 * np.pi / 60
+    U = r.U_N
+    i_stall, T_stall = locked_rotor(p, U)
+    _, omega_nl = steady_state(p, U)
+    tau_sim = time_to_fraction(step.time, step["omega"], 1 - np.exp(-1), omega_nl)
+    return [
+        SheetCheck("stall torque", T_stall * 1e3, r.M_H * 1e3, "mN·m",
+                   "k_M·U_N/R (locked rotor, closed form)"),
+        SheetCheck("stall current (sheet: U_N/R)", float(np.max(step["i"])), U / p.R, "A",
+                   "peak of the simulated current"),
+        SheetCheck("no-load speed", omega_nl / rpm, r.n_0 / rpm, "rpm",
+                   "steady state of the simulated step"),
+        SheetCheck("no-load current", b_current(p, omega_nl), r.I_0, "A",
+                   "b·ω_0/k_M (viscous friction only)"),
+        SheetCheck("mechanical time constant", tau_sim * 1e3, r.tau_m * 1e3, "ms",
+                   "63.2 % time of the simulated speed"),
+        SheetCheck("max. angular acceleration", float(np.max(step["alpha"])), r.alpha_max,
+                   "rad/s²", "peak of the simulated acceleration"),
+        SheetCheck("speed-torque slope", p.R / (p.k_M * p.k_E) / rpm * 1e-3, r.slope / rpm * 1e-3,
+                   "rpm/mN·m", "R/(k_M·k_E)"),
+        SheetCheck("speed constant", 1 / p.k_E / rpm, r.k_n / rpm, "rpm/V", "1/k_E"),
+    ]
+
+
+def b_current(p: MotorParams, omega: float) -> float:
+    """Current [A] that balances the viscous friction at speed ``omega`` [rad/s]."""
+    return p.b * omega / p.k_M

@@ -14,7 +14,7 @@ from .metrics import time_to_fraction
 from .params import Parameters, load
 from .simulate import simulate_lti, time_grid
 
-__all__ = ["task02_step", "compute", "as_json", "as_table", "UNITS"]
+__all__ = ["task02_step", "compute", "as_json", "as_table", "key_table", "UNITS"]
 
 #: Unit of every key (SI, as the contract lists).
 UNITS = {
@@ -97,3 +97,13 @@ def as_table(data: dict) -> str:
             task = head[4:].lstrip("0") if head.startswith("task") else TASK.get(head, "-")
             lines.append(f"{key:<28} {_fmt(value):>28}  {UNITS.get(key, ''):<10} {task}")
     return "\n".join(lines)
+
+
+def key_table(prefix: str, P: Parameters | None = None):
+    """The key results whose names start with ``prefix`` (e.g. 'task03'), as a notebook table."""
+    from .tables import Table, fmt
+
+    data = compute(P)["results"]
+    return Table(["key", "value", "unit"],
+                 [[k, fmt(v, 5), UNITS.get(k, "")] for k, v in data.items()
+                  if k.startswith(prefix)], title=f"Key results: {prefix} (SI)")

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 from .checks import ParameterError, check_kwargs
 
 __all__ = ["SolverSettings", "SOLVER", "SimResult", "simulate_ode", "simulate_lti",
-           "time_grid"]
+           "step_by_partial_fractions", "max_deviation", "time_grid"]
 
 
 @dataclass(frozen=True)
@@ -137,10 +137,38 @@ def simulate_lti(sys, t, u, x0=0.0) -> SimResult:
         else np.asarray(u, float)
     if sys.ninputs == 1 and np.ndim(u) == 1:
         u_arr = np.asarray(u, float)[None, :]
-    resp = ct.forced_response(sys, t, u_arr, X0=x0, return_x=True, squeeze=False)
     ss = sys if isinstance(sys, ct.StateSpace) else ct.ss(sys)
+    resp = ct.forced_response(ss, t, u_arr, X0=x0, return_x=True, squeeze=False)
     signals = {n: resp.states[k] for k, n in enumerate(ss.state_labels)}
     signals.update({n: resp.outputs[k] for k, n in enumerate(sys.output_labels)})
     for k, n in enumerate(sys.input_labels):
         signals[n] = u_arr[k]
     return SimResult(t, signals, tuple(ss.state_labels), {"method": "exact (forced_response)"})
+
+
+def step_by_partial_fractions(tf, t, amplitude=1.0):
+    """Step response of a SISO transfer function by inverse Laplace of its partial fractions.
+
+    ``Y(s) = amplitude G(s)/s`` with ``G = sum r_k/(s - p_k)`` (distinct poles, strictly proper)
+    gives ``y(t) = amplitude sum r_k/p_k (exp(p_k t) - 1)``. No state-space realisation is
+    involved, which makes it an independent check of the other model forms.
+    """
+    from scipy import signal
+
+    num, den = np.asarray(tf.num[0][0], float), np.asarray(tf.den[0][0], float)
+    if len(num) >= len(den):
+        raise ParameterError("step_by_partial_fractions: the transfer function must be strictly "
+                             "proper")
+    r, poles, _ = signal.residue(num, den)
+    if np.any(np.abs(poles) < 1e-12) or len(np.unique(np.round(poles, 6))) < len(poles):
+        raise ParameterError("step_by_partial_fractions: needs distinct, nonzero poles")
+    t = np.asarray(t, float)
+    y = sum(rk / pk * (np.exp(pk * t) - 1.0) for rk, pk in zip(r, poles))
+    return amplitude * np.real(y)
+
+
+def max_deviation(results: dict, reference: str, signal: str) -> dict:
+    """Largest absolute deviation of ``signal`` in each result from the ``reference`` result."""
+    ref = np.asarray(results[reference][signal])
+    return {name: float(np.max(np.abs(np.asarray(res[signal]) - ref)))
+            for name, res in results.items() if name != reference}

@@ -1,0 +1,130 @@
+"""The data loader: SI conversion against hand arithmetic, and one error per kind of bad input."""
+import math
+
+import pytest
+
+from nutrunner_lib import ParameterError, load
+from nutrunner_lib.motor import MotorParams
+
+RPM = 2 * math.pi / 60      # rad/s per rpm, written out independently of pint
+
+
+def test_conversions_match_hand_arithmetic(P):
+    assert P.motor.k_E == pytest.approx(4.555e-3 / RPM, rel=1e-12)
+    assert P.motor.k_M == pytest.approx(43.5e-3, rel=1e-12)
+    assert P.motor.J == pytest.approx(60e-3 * 1e-4, rel=1e-12)      # g·cm² -> kg·m²
+    assert P.motor.L == pytest.approx(110e-6, rel=1e-12)
+    assert P.motor.b == pytest.approx(1.3e-3 * 1e-3 / RPM, rel=1e-12)  # mNm/rpm -> N·m·s/rad
+    assert P.ratings.n_0 == pytest.approx(5500 * RPM, rel=1e-12)
+    assert P.ratings.eta_max == pytest.approx(0.795)
+    assert P.battery.Q == pytest.approx(2.6 * 3600)
+    assert P.tool.n_free == pytest.approx(375 * RPM)
+
+
+def test_entries_keep_source_units_and_sources(P):
+    e = P.entry("motor.k_E")
+    assert (e.value, e.unit, e.si_unit) == (4.555, "mV/rpm", "V*s/rad")
+    assert "row 11" in e.source
+    assumption = P.entry("gear.n_stage_max")
+    assert assumption.is_assumption and assumption.reasoning
+    assert P.entry("gear.n_stage").kind == "design"
+    with pytest.raises(KeyError, match="did you mean"):
+        P.entry("motor.k_e")
+
+
+def test_facts_and_design_are_apart(P):
+    kinds = {e.key: e.kind for e in P.entries}
+    assert kinds["task03.k_p"] == "design" and kinds["motor.R"] == "facts"
+
+
+def _load(facts, design):
+    return load(facts, design)
+
+
+@pytest.mark.parametrize("which, old, new, pattern", [
+    ("facts", '[motor.L]\nvalue = 110\nunit = "µH"', '[motor.L]\nvalue = 110\nunit = "rpm"',
+     r"parameters.toml: motor.L: unit 'rpm' has dimension"),
+    ("facts", 'value = 718\nunit = "mNm"', 'value = 718\nunit = "rpm"',
+     r"motor.M_H: unit 'rpm' has dimension 1 / \[time\], expected a unit convertible to \[N\*m\]"),
+    ("facts", 'value = 1.45\nunit = "Ω"', 'value = -1.45\nunit = "Ω"',
+     r"motor.R: value = -1.45 Ω: expected a finite number > 0"),
+    ("facts", 'value = 60\nunit = "g·cm²"', 'value = 0\nunit = "g·cm²"',
+     r"motor.J: value = 0 g·cm²: expected a finite number > 0"),
+    ("facts", 'value = 1.45\n', 'value = "1.45"\n',
+     r"motor.R: value = '1.45': expected a finite number"),
+    ("facts", 'value = 1.45\n', 'value = nan\n', r"motor.R: value = nan: expected a finite"),
+    ("facts", 'value = 1.45\n', 'value = true\n', r"motor.R: value = True: expected a finite"),
+    ("facts", 'unit = "µH"', 'unit = "blorbs"',
+     r"motor.L: unit 'blorbs' is not a known unit"),
+    ("facts", 'value = 12\nunit = "rad/s"', 'value = 12\nunit = "Hz"',
+     r"task03.omega_ref: unit 'Hz' does not carry the angle"),
+    ("facts", "[motor.R]", "[motor.Rr]", r"unknown key 'motor.Rr'; did you mean \['motor.R'"),
+    ("facts", "[motor.tau_m]", "[motor.tau_mm]", r"unknown key 'motor.tau_mm'"),
+    ("facts", 'symbol = "R"\n', '', r"motor.R: missing field\(s\) \['symbol'\]"),
+    ("facts", 'symbol = "R"\n', 'symbol = "R"\ncolour = "red"\n',
+     r"motor.R: unknown field\(s\) \['colour'\]"),
+    ("facts", 'source = "assumption"\nreasoning', 'source = "assumption"\nnotes',
+     r"gear.n_stage_max: unknown field"),
+    ("design", "[gear.n_stage]", "[motor.R]", r"design.toml: motor.R: this key is a fact"),
+    ("design", 'value = 9\n', 'value = 1\n', r"gear.n_stage: value = 1 1: expected a finite "
+                                             r"number > 1"),
+    ("design", 'unit = "V·s/rad"', 'unit = "V·s"', r"task03.k_p: unit 'V·s' does not carry"),
+])
+def test_bad_input_names_file_key_value_and_expectation(data_copy, which, old, new, pattern):
+    facts, design, edit = data_copy
+    edit(which, old, new)
+    with pytest.raises(ParameterError, match=pattern):
+        _load(facts, design)
+
+
+def test_missing_entry_is_named(data_copy):
+    facts, design, edit = data_copy
+    text = facts.read_text(encoding="utf-8")
+    start = text.index("[motor.tau_w1]")
+    end = text.index("# --- Atlas")
+    facts.write_text(text[:start] + text[end:], encoding="utf-8")
+    with pytest.raises(ParameterError, match=r"parameters.toml: missing entries \['motor.tau_w1'\]"):
+        _load(facts, design)
+
+
+def test_assumption_needs_reasoning(data_copy):
+    facts, design, edit = data_copy
+    text = facts.read_text(encoding="utf-8")
+    start = text.index('reasoning = """A simple')
+    facts.write_text(text[:start], encoding="utf-8")
+    with pytest.raises(ParameterError, match="gear.n_stage_max: an assumption needs a 'reasoning'"):
+        _load(facts, design)
+
+
+def test_missing_file_and_bad_toml(data_copy, tmp_path):
+    facts, design, edit = data_copy
+    with pytest.raises(ParameterError, match="data file not found"):
+        _load(tmp_path / "nope.toml", design)
+    facts.write_text("[motor.R\nvalue = 1", encoding="utf-8")
+    with pytest.raises(ParameterError, match="not valid TOML"):
+        _load(facts, design)
+
+
+def test_edited_file_is_read_again(data_copy):
+    facts, design, edit = data_copy
+    assert _load(facts, design).gear.n_stage == 9
+    edit("design", "value = 9\n", "value = 8\n")
+    assert _load(facts, design).gear.n_stage == 8
+
+
+@pytest.mark.parametrize("field, value, pattern", [
+    ("R", -1.0, r"MotorParams: R = -1.0: expected a finite number > 0"),
+    ("J", 0.0, r"MotorParams: J = 0.0: expected a finite number > 0"),
+    ("L", float("inf"), r"MotorParams: L = inf"),
+    ("b", float("nan"), r"MotorParams: b = nan: expected a finite number >= 0"),
+    ("k_M", "0.04", r"MotorParams: k_M = '0.04': expected a finite number > 0, got a str"),
+])
+def test_model_dataclasses_reject_bad_values(P, field, value, pattern):
+    import dataclasses
+    with pytest.raises(ParameterError, match=pattern):
+        dataclasses.replace(P.motor, **{field: value})
+
+
+def test_model_dataclass_fields_are_floats():
+    m = MotorParams(R=1, L=1, k_M=1, k_E=1, J=1)
+    assert isinstance(m.R, float) and m.b == 0.0

@@ -1,0 +1,64 @@
+"""The key-results interface: keys of the contract, values from the library, the CLI."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from nutrunner_lib import controllers, motor, results
+
+CONTRACT_PARAMETERS = ["motor.U_N", "motor.R", "motor.L", "motor.k_M", "motor.k_E", "motor.J",
+                       "motor.b", "motor.I_max", "gear.n_stage", "gear.n_total", "battery.V",
+                       "battery.Q"]
+CONTRACT_RESULTS = ["task02.i_stall", "task02.T_stall", "task02.omega_no_load", "task02.tau_m",
+                    "task03.k_p", "task03.k_d", "task03.overshoot_pct", "task03.u_max",
+                    "task03.i_max", "task04.poles", "task04.reduced_pole"]
+
+
+@pytest.fixture(scope="module")
+def data():
+    return results.compute()
+
+
+def test_contract_keys_present_and_plain_numbers(data):
+    assert set(CONTRACT_PARAMETERS) <= set(data["parameters"])
+    assert set(CONTRACT_RESULTS) <= set(data["results"])
+    for section in data.values():
+        for key, value in section.items():
+            values = value if isinstance(value, list) else [value]
+            assert all(isinstance(v, float | int) and np.isfinite(v) for v in values), key
+
+
+def test_values_follow_the_models(data, P):
+    r = data["results"]
+    assert r["task02.T_stall"] == pytest.approx(P.motor.k_M * r["task02.i_stall"])
+    assert r["task02.omega_no_load"] == pytest.approx(motor.steady_state(P.motor, 24.0)[1])
+    # the simulated time constant: within the fast electrical pole's delay of the closed form
+    tau = motor.mechanical_time_constant(P.motor)
+    assert tau < r["task02.tau_m"] < tau + 2 * P.motor.L / P.motor.R
+    assert r["task02.tau_m"] == pytest.approx(P.ratings.tau_m, rel=0.02)
+    assert r["task02.alpha_max"] == pytest.approx(P.ratings.alpha_max, rel=0.07)
+    assert r["task02.alpha_max"] < P.ratings.M_H / P.motor.J     # the current needs time to rise
+    assert r["task04.reduced_pole"] == pytest.approx(-1 / tau)
+    assert sorted(r["task04.poles"]) == pytest.approx(sorted(motor.poles(P.motor).real))
+    assert data["parameters"]["battery.Q"] == pytest.approx(2.6)
+    assert data["parameters"]["gear.n_total"] == data["parameters"]["gear.n_stage"] ** 2
+    rep = controllers.evaluate_pd(P.motor, P.pd_gains, 12.0, 24.0, P.I_max)
+    assert r["task03.i_max"] == pytest.approx(rep.i_max)
+
+
+def test_cli_json_and_table():
+    out = subprocess.run([sys.executable, "-m", "nutrunner_lib", "results", "--json"],
+                         capture_output=True, text=True, check=True).stdout
+    parsed = json.loads(out)
+    assert parsed["results"]["task03.overshoot_pct"] == 0
+    table = subprocess.run([sys.executable, "-m", "nutrunner_lib", "results"],
+                           capture_output=True, text=True, check=True).stdout
+    assert "task02.omega_no_load" in table and "rad/s" in table
+
+
+def test_cli_rejects_unknown_command():
+    proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "frobnicate"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "invalid choice" in proc.stderr

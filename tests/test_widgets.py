@@ -1,0 +1,31 @@
+"""The tuning component without a browser: moving a slider updates metrics and flags."""
+import matplotlib.pyplot as plt
+import pytest
+
+from nutrunner_lib import controllers as c
+from nutrunner_lib.widgets import pd_tuner
+
+
+def test_slider_change_updates_metrics_like_a_direct_call(P):
+    tuner = pd_tuner(P)
+    assert tuner.report.violations == []
+    tuner.sliders["k_p"].value = 1.0
+    direct = c.evaluate_pd(P.motor, c.PDGains(tuner.gains["k_p"], tuner.gains["k_d"]),
+                           P.omega_ref, P.U_max, P.I_max)
+    assert tuner.report.u_max == pytest.approx(direct.u_max)
+    assert tuner.report.speed.rise_time == pytest.approx(direct.speed.rise_time)
+    # the figure's line shows the new simulation (updated in place, same figure)
+    line = tuner.lines[0]
+    assert line.get_ydata()[-1] == pytest.approx(tuner.result["omega"][-1])
+    plt.close(tuner.fig)
+
+
+def test_violation_is_flagged_in_the_panel(P):
+    tuner = pd_tuner(P)
+    tuner.set(k_p=5.0)
+    assert "LIMIT VIOLATED" in tuner.panel.value and "voltage" in tuner.panel.value
+    tuner.set(k_p=2.0)
+    assert "all limits respected" in tuner.panel.value
+    with pytest.raises(KeyError, match="no slider 'k_i'"):
+        tuner.set(k_i=1.0)
+    plt.close(tuner.fig)
