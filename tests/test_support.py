@@ -1,0 +1,111 @@
+"""Support modules: tables, plotting, battery, checks, simulation entry points, refresh."""
+import json
+import subprocess
+import sys
+
+import matplotlib.pyplot as plt
+import nbformat
+import numpy as np
+import pytest
+from nbformat.v4 import new_code_cell, new_notebook
+
+from nutrunner_lib import ParameterError, motor
+from nutrunner_lib.checks import check_kwargs, require
+from nutrunner_lib.energy import Battery
+from nutrunner_lib.plotting import Trace, overlay, plot_signals
+from nutrunner_lib.simulate import simulate_lti, simulate_ode, step_by_partial_fractions, time_grid
+from nutrunner_lib.tables import Table, parameter_table
+
+
+def test_parameter_table_is_generated_from_data(P):
+    table = parameter_table(P, keys=["motor.k_E", "gear.n_stage", "gear.n_stage_max"])
+    text = repr(table)
+    assert "4.555 mV/rpm" in text and "0.0435 V*s/rad" in text
+    assert "design choice" in text and "ASSUMPTION" in text
+    assert "<table>" in table._repr_html_()
+    assert len(table.rows) == 3
+
+
+def test_table_escapes_html():
+    assert "&lt;b&gt;" in Table(["a"], [["<b>"]])._repr_html_()
+
+
+def test_plot_signals_labels_units(P):
+    res = simulate_lti(motor.state_space(P.motor), time_grid(0.01, 101), 24.0)
+    fig, axes, lines = plot_signals(res, [Trace("omega", "speed", "rad/s"),
+                                          Trace("i", "current", "A", 1e3)], "ms")
+    assert axes[0].get_ylabel() == "speed [rad/s]" and axes[-1].get_xlabel() == "time [ms]"
+    np.testing.assert_allclose(lines[1].get_ydata(), res["i"] * 1e3)
+    np.testing.assert_allclose(lines[0].get_xdata(), res.time * 1e3)
+    fig2, _ = overlay({"a": res, "b": res}, [Trace("omega", "speed", "rad/s")])
+    with pytest.raises(ValueError, match="time_unit = 'h'"):
+        plot_signals(res, [Trace("omega", "speed", "rad/s")], "h")
+    plt.close("all")
+
+
+def test_battery_energy(P):
+    assert P.battery.energy == pytest.approx(30 * 2.6 * 3600)
+    with pytest.raises(ParameterError, match="Battery: V = -30.0"):
+        Battery(V=-30.0, Q=1.0)
+
+
+def test_require_and_kwargs():
+    assert require("x", 3) == 3.0
+    with pytest.raises(ParameterError, match=r"f: x = 0.0: expected a finite number > 0"):
+        require("x", 0.0, "positive", "f")
+    with pytest.raises(TypeError, match=r"g\(\) got unknown keyword argument\(s\) \['rtoll'\]"):
+        check_kwargs("g", {"rtoll": 1}, ("rtol",))
+
+
+def test_simulate_ode_input_checks(P):
+    t = time_grid(1e-3, 11)
+    with pytest.raises(ParameterError, match=r"x0 has shape \(3,\), expected \(2,\)"):
+        simulate_ode(motor.rhs, [0, 0, 0], t, 1.0, P.motor, motor.STATES)
+    with pytest.raises(ParameterError, match="increasing"):
+        simulate_ode(motor.rhs, [0, 0], t[::-1], 1.0, P.motor, motor.STATES)
+    with pytest.raises(TypeError, match="unknown keyword"):
+        simulate_ode(motor.rhs, [0, 0], t, 1.0, P.motor, motor.STATES, rtoll=1e-3)
+    with pytest.raises(ParameterError, match="t_end = -1"):
+        time_grid(-1)
+
+
+def test_partial_fractions_refuses_improper_or_repeated():
+    import control as ct
+    with pytest.raises(ParameterError, match="strictly proper"):
+        step_by_partial_fractions(ct.tf([1, 1], [1, 2]), [0, 1])
+    with pytest.raises(ParameterError, match="distinct"):
+        step_by_partial_fractions(ct.tf([1], [1, 2, 1]), [0, 1])
+    # a first-order lag: 1 - exp(-t)
+    t = np.linspace(0, 5, 51)
+    np.testing.assert_allclose(step_by_partial_fractions(ct.tf([1], [1, 1]), t), 1 - np.exp(-t),
+                               atol=1e-12)
+
+
+def test_datasheet_checks_name_every_compared_figure(P):
+    from nutrunner_lib import results
+    checks = motor.datasheet_checks(P.motor, P.ratings, results.task02_step(P))
+    names = {c.quantity.split(" (")[0] for c in checks}
+    assert {"stall torque", "no-load speed", "mechanical time constant",
+            "max. angular acceleration"} <= names
+    stall = next(c for c in checks if c.quantity == "stall torque")
+    assert abs(stall.deviation_pct) < 0.5
+
+
+def _tiny_notebook(path, source):
+    nb = new_notebook(cells=[new_code_cell(source)])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    nbformat.write(nb, path)
+
+
+def test_refresh_executes_in_place_and_names_failures(tmp_path):
+    good, bad = tmp_path / "good.ipynb", tmp_path / "bad.ipynb"
+    _tiny_notebook(good, "print(6 * 7)")
+    _tiny_notebook(bad, "1 / 0")
+    proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "refresh", str(good), str(bad)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 1
+    assert f"FAILED {bad}" in proc.stderr and "ZeroDivisionError" in proc.stderr
+    out = nbformat.read(good, as_version=4).cells[0].outputs[0].text
+    assert out == "42\n"
+    assert json.loads(bad.read_text())["cells"][0]["outputs"] == []   # left unchanged
