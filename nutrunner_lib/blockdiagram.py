@@ -157,10 +157,20 @@ class BlockDiagram:
 
     # --- the model -----------------------------------------------------------------------------
     def system(self):
-        """The linear model, built by ``control.interconnect`` from the signal names."""
-        return ct.interconnect([b.system() for b in self.blocks], inplist=list(self.inputs),
-                               outlist=list(self.outputs), inputs=list(self.inputs),
-                               outputs=list(self.outputs), name=self.name)
+        """The linear model, built by ``control.interconnect`` from the signal names.
+
+        An integrator's state is named after the signal it writes (``i``, ``omega``); the states
+        of a transfer-function block are ``<block>_x0, <block>_x1, ...``.
+        """
+        systems = [b.system() for b in self.blocks]
+        states = []
+        for b, sys in zip(self.blocks, systems):
+            n = (sys if isinstance(sys, ct.StateSpace) else ct.ss(sys)).nstates
+            states += [b.output] if b.kind == "integrator" else \
+                [f"{b.name}_x{k}" for k in range(n)]
+        return ct.interconnect(systems, inplist=list(self.inputs), outlist=list(self.outputs),
+                               inputs=list(self.inputs), outputs=list(self.outputs),
+                               states=states, name=self.name)
 
     def block(self, name: str) -> Block:
         """The block called ``name``."""
@@ -234,8 +244,12 @@ class BlockDiagram:
                 ax.add_patch(FancyBboxPatch((x - width / 2, y - height / 2), width, height,
                                             boxstyle="round,pad=0.02", fill=False, lw=1.2))
                 ax.text(x, y, b.label, ha="center", va="center", fontsize=10)
-            ax.text(x, y - (radius if b.kind == "sum" else height / 2) - 0.06, b.name,
-                    ha="center", va="top", fontsize=6, color="0.5")
+            if b.kind == "sum":     # name above: feedback arrows and signs come from below
+                ax.text(x - radius * 0.9, y + radius + 0.02, b.name, ha="right", va="bottom",
+                        fontsize=6, color="0.5")
+            else:
+                ax.text(x, y - height / 2 - 0.06, b.name, ha="center", va="top", fontsize=6,
+                        color="0.5")
 
         def arrow(points):
             pts = [tuple(points[0])]
@@ -250,8 +264,13 @@ class BlockDiagram:
 
         taps = {}
         for consumer in self.blocks:
-            cx, cy = consumer.pos
+            cx0, cy = consumer.pos
+            n_side = max(len(consumer.inputs) - 1, 1)
             for k, (signed, sig) in enumerate(zip(consumer.inputs, consumer.signals_in)):
+                # several inputs entering a sum from below/above are spread over its rim
+                dx = (k - 1 - (n_side - 1) / 2) * 1.1 * radius / max(n_side, 2) * 2 \
+                    if consumer.kind == "sum" and k > 0 and n_side > 1 else 0.0
+                cx = cx0 + dx
                 src = producers.get(sig)
                 if src is not None:
                     start, d = out_port(src)
@@ -262,17 +281,20 @@ class BlockDiagram:
                 if consumer.kind == "sum" and k > 0:
                     level = start[1] if lane is None else lane
                     below = level < cy
-                    end = (cx, cy - radius if below else cy + radius)
+                    rim = np.sqrt(max(radius ** 2 - dx ** 2, 0.0))
+                    end = (cx, cy - rim if below else cy + rim)
                     if (cx - start[0]) * d > 0 and lane is None:
                         pts = [start, (cx, start[1]), end]
                     else:
                         xo = start[0] + 0.3 * d
                         pts = [start, (xo, start[1]), (xo, level), (cx, level), end]
-                    ax.text(cx - 0.06, end[1] + (-0.04 if below else 0.04), minus, ha="right",
-                            va="top" if below else "bottom", fontsize=9)
+                    ax.text(cx + (0.07 if dx >= 0 else -0.07), end[1] + (-0.05 if below else 0.05),
+                            minus, ha="left" if dx >= 0 else "right",
+                            va="top" if below else "bottom", fontsize=10, color="tab:red"
+                            if signed.startswith("-") else "k")
                 else:
                     e = -1.0 if consumer.flip else 1.0
-                    end = (cx - e * half(consumer), cy)
+                    end = (cx0 - e * half(consumer), cy)
                     if d == e and (end[0] - start[0]) * e > 0 and lane is None:
                         xm = end[0] - e * 0.3 if abs(start[1] - cy) > 1e-9 else end[0]
                         pts = [start, (xm, start[1]), (xm, cy), end]
@@ -283,7 +305,8 @@ class BlockDiagram:
                         pts = [start, (xo, start[1]), (xo, level), (xi, level), (xi, cy), end]
                     if consumer.kind == "sum":
                         ax.text(end[0] - 0.03 * e, cy + 0.05, minus, ha="right" if e > 0
-                                else "left", va="bottom", fontsize=9)
+                                else "left", va="bottom", fontsize=10, color="tab:red"
+                                if signed.startswith("-") else "k")
                 arrow(pts)
                 taps.setdefault(sig, set()).add((round(pts[1][0], 6), round(pts[1][1], 6)))
         for sig in self.outputs:

@@ -4,10 +4,13 @@ The PD law of the assignment feeds back the measured speed and acceleration::
 
     u = k_p (omega_ref - omega) - k_d * domega/dt
 
-Because ``domega/dt = (k_M i - b omega)/J``, the derivative term acts on the current exactly like
-an extra series resistance ``k_d k_M / J``: that is the hint's starting point for ``k_d``
-(:func:`kd_resistance_equivalent`). The closed loop is second order with no zero, so its step
-response overshoots if and only if its poles are complex (:func:`kd_critical`).
+Because ``domega/dt = (k_M i - b omega)/J``, the derivative term feeds back the current through
+``k_d k_M / J`` [V/A]: in the damping (first-order) term of the closed loop's characteristic
+polynomial it acts like an extra series resistance of that size, which is the hint's starting
+point for ``k_d`` (:func:`kd_resistance_equivalent`). Unlike a real resistance it leaves the
+static gain unchanged (its ``k_d b omega / J`` part cancels the extra ``R b``). The closed loop is
+second order with no zero, so its step response overshoots if and only if its poles are complex
+(:func:`kd_critical`).
 """
 from __future__ import annotations
 
@@ -24,7 +27,7 @@ from .simulate import SimResult, simulate_lti, time_grid
 
 __all__ = ["PDGains", "pd_block_diagram", "pd_state_space", "pd_characteristic",
            "kd_critical", "kp_critical_p_only", "kd_resistance_equivalent", "kp_voltage_limit",
-           "pd_steady_state", "simulate_pd", "PDReport", "evaluate_pd"]
+           "pd_steady_state", "simulate_pd", "PDReport", "evaluate_pd", "pd_reduced_state_space"]
 
 #: Sane ranges of the PD gains; outside them a value is almost surely a unit mistake.
 KP_RANGE = (0.0, 1e3)      # [V·s/rad]
@@ -84,6 +87,24 @@ def pd_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:
     D_cl = np.array([[0.0], [0.0], [0.0], [gains.k_p]])
     return ct.ss(A_cl, B_cl, C_cl, D_cl, inputs=["omega_ref"],
                  outputs=["i", "alpha", "omega", "u"], states=["i", "omega"], name="pd_loop")
+
+
+def pd_reduced_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:
+    """The PD loop around the *reduced* motor (L = 0), for judging the reduction in closed loop.
+
+    With ``i = (u - k_E omega)/R`` the loop is first order:
+    ``(J + k_M k_d/R) omega' = k_M k_p/R omega_ref - (k_M (k_p + k_E)/R + b) omega``.
+    Outputs ``i, alpha, omega, u``.
+    """
+    Jeff = p.J + p.k_M * gains.k_d / p.R
+    a = -(p.k_M * (gains.k_p + p.k_E) / p.R + p.b) / Jeff
+    bb = p.k_M * gains.k_p / p.R / Jeff
+    # u = k_p (r - omega) - k_d alpha, alpha = a omega + bb r, i = (u - k_E omega)/R
+    u_x, u_r = -gains.k_p - gains.k_d * a, gains.k_p - gains.k_d * bb
+    C = np.array([[(u_x - p.k_E) / p.R], [a], [1.0], [u_x]])
+    D = np.array([[u_r / p.R], [bb], [0.0], [u_r]])
+    return ct.ss([[a]], [[bb]], C, D, inputs=["omega_ref"],
+                 outputs=["i", "alpha", "omega", "u"], states=["omega"], name="pd_loop_reduced")
 
 
 def pd_characteristic(p: MotorParams, gains: PDGains) -> np.ndarray:
@@ -191,9 +212,13 @@ class PDReport:
 
 
 def evaluate_pd(p: MotorParams, gains: PDGains, omega_ref: float, U_limit: float,
-                I_limit: float, t=None) -> PDReport:
-    """Simulate the PD loop and measure it: overshoot, rise/settling time, peak u and i."""
-    res = simulate_pd(p, gains, omega_ref, t)
+                I_limit: float, t=None, diagram: bool = False) -> PDReport:
+    """Simulate the PD loop and measure it: overshoot, rise/settling time, peak u and i.
+
+    Overshoot is measured against the loop's own final value (closed form), not against the
+    reference: a PD loop has a steady-state error, reported separately.
+    """
+    res = simulate_pd(p, gains, omega_ref, t, diagram=diagram)
     final = pd_steady_state(p, gains, omega_ref)
     speed = step_metrics(res.time, res["omega"], reference=omega_ref, final=final)
     return PDReport(gains, speed, float(np.max(np.abs(res["u"]))),

@@ -1,4 +1,4 @@
-"""The two-stage planetary gear: ratio selection against the tool's specification (task 5)."""
+"""The two-stage planetary gear: ratio selection (task 5) and stage inertia (Roos, task 6)."""
 from __future__ import annotations
 
 import math
@@ -9,7 +9,8 @@ import numpy as np
 from .checks import check_dataclass, require
 
 __all__ = ["ToolSpec", "GearDesign", "GearSelection", "torque_capacity", "free_speed",
-           "select_stage_ratio"]
+           "select_stage_ratio", "StageGeometry", "planetary_stage_inertia",
+           "gear_inertia_at_motor"]
 
 
 @dataclass(frozen=True)
@@ -109,3 +110,52 @@ def select_stage_ratio(spec: ToolSpec, stall_torque: float, motor_free_speed: fl
         raise ValueError(f"select_stage_ratio: the torque needs a stage ratio of {n_stage}, "
                          f"above the practical limit n_stage_max = {n_stage_max}")
     return GearSelection(n_torque, n_speed, n_stage, n_torque <= n_speed)
+
+
+@dataclass(frozen=True)
+class StageGeometry:
+    """Geometry of one planetary stage for Roos' inertia estimate (all SI).
+
+    Parameters
+    ----------
+    rho : float
+        Material density [kg/m³].
+    r_g : float
+        Outer radius of the stage [m].
+    C_gr : float
+        ``r_g / r_gr``, outer radius over ring-gear radius [-].
+    b : float
+        Face width of the gears [m].
+    b_c : float
+        Width of the carrier disc [m].
+    """
+
+    rho: float
+    r_g: float
+    C_gr: float
+    b: float
+    b_c: float
+
+    def __post_init__(self):
+        check_dataclass(self, {"rho": "positive", "r_g": "positive", "C_gr": "above_one",
+                               "b": "positive", "b_c": "positive"})
+
+
+def planetary_stage_inertia(g: StageGeometry, n_s: float) -> float:
+    """Inertia of one planetary stage referred to its input (sun) shaft [kg·m²] (Roos 2007).
+
+    ``J = rho pi r_g^4 / (32 C_gr^4) * (9 b n^2 + b_c n^2 - 36 b n + 52 b) / (n - 1)^4``
+    """
+    n = require("n_s", n_s, "above_one", "planetary_stage_inertia")
+    return (g.rho * np.pi * g.r_g ** 4 / (32.0 * g.C_gr ** 4)
+            * (9 * g.b * n ** 2 + g.b_c * n ** 2 - 36 * g.b * n + 52 * g.b) / (n - 1) ** 4)
+
+
+def gear_inertia_at_motor(g: StageGeometry, n_s: float) -> tuple[float, float]:
+    """Inertias of stage 1 and stage 2 referred to the motor shaft [kg·m²].
+
+    Stage 1's input is the motor shaft; stage 2's input turns ``n_s`` times slower, so its
+    inertia is divided by ``n_s^2``.
+    """
+    J = planetary_stage_inertia(g, n_s)
+    return J, J / n_s ** 2

@@ -27,7 +27,7 @@ __all__ = ["MotorParams", "MotorRatings", "STATES", "OUTPUTS", "rhs", "state_spa
            "reduced_state_space", "reduced_transfer_function", "reduced_block_diagram",
            "reduced_pole", "mechanical_time_constant", "locked_rotor", "matrices",
            "reduced_matrices", "simulate_forms", "SheetCheck", "datasheet_checks",
-           "b_current"]
+           "b_current", "winding_heating"]
 
 STATES = ("i", "omega")
 OUTPUTS = ("i", "alpha", "omega")
@@ -87,6 +87,7 @@ class MotorRatings:
     eta_max: float       # maximum efficiency [-]
     k_I: float           # current constant [A/(N·m)]
     tau_w1: float        # winding thermal time constant [s]
+    R_th1: float         # thermal resistance winding-housing [K/W]
 
     def __post_init__(self):
         check_dataclass(self, {f: "positive" for f in self.__dataclass_fields__} |
@@ -298,16 +299,16 @@ def datasheet_checks(p: MotorParams, r: MotorRatings, step) -> list[SheetCheck]:
     return [
         SheetCheck("stall torque", T_stall * 1e3, r.M_H * 1e3, "mN·m",
                    "k_M·U_N/R (locked rotor, closed form)"),
-        SheetCheck("stall current (sheet: U_N/R)", float(np.max(step["i"])), U / p.R, "A",
-                   "peak of the simulated current"),
+        SheetCheck("peak (inrush) current vs stall current", float(np.max(step["i"])), i_stall,
+                   "A", "simulated peak; stall current U_N/R derived from the sheet"),
         SheetCheck("no-load speed", omega_nl / rpm, r.n_0 / rpm, "rpm",
-                   "steady state of the simulated step"),
+                   "closed-form steady state (the simulation ends on it)"),
         SheetCheck("no-load current", b_current(p, omega_nl), r.I_0, "A",
                    "b·ω_0/k_M (viscous friction only)"),
         SheetCheck("mechanical time constant", tau_sim * 1e3, r.tau_m * 1e3, "ms",
                    "63.2 % time of the simulated speed"),
         SheetCheck("max. angular acceleration", float(np.max(step["alpha"])), r.alpha_max,
-                   "rad/s²", "peak of the simulated acceleration"),
+                   "rad/s²", "simulated peak (the sheet's is the locked-rotor M_H/J)"),
         SheetCheck("speed-torque slope", p.R / (p.k_M * p.k_E) / rpm * 1e-3, r.slope / rpm * 1e-3,
                    "rpm/mN·m", "R/(k_M·k_E)"),
         SheetCheck("speed constant", 1 / p.k_E / rpm, r.k_n / rpm, "rpm/V", "1/k_E"),
@@ -317,3 +318,16 @@ def datasheet_checks(p: MotorParams, r: MotorRatings, step) -> list[SheetCheck]:
 def b_current(p: MotorParams, omega: float) -> float:
     """Current [A] that balances the viscous friction at speed ``omega`` [rad/s]."""
     return p.b * omega / p.k_M
+
+
+def winding_heating(p: MotorParams, r: MotorRatings, time, current) -> float:
+    """Adiabatic temperature rise of the winding [K] for a current history.
+
+    The winding's heat capacity is ``tau_w1 / R_th1`` [J/K] (thermal time constant over thermal
+    resistance winding-housing); over a transient much shorter than ``tau_w1`` no heat leaves,
+    so the rise is the copper loss ``∫ R i² dt`` over that capacity.
+    """
+    time, current = np.asarray(time, float), np.asarray(current, float)
+    dt = np.diff(time)
+    loss = p.R * (current[:-1] ** 2 + current[1:] ** 2) / 2
+    return float(np.sum(loss * dt) / (r.tau_w1 / r.R_th1))

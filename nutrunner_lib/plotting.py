@@ -60,7 +60,8 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
     style : dict, optional
         Line keyword arguments (colour, linestyle, ...).
     t_max : float, optional
-        Right end of the time axis [s].
+        Right end of the time axis [s]; only the data up to it is drawn, so the y-axes scale
+        to what is shown.
 
     Returns
     -------
@@ -77,10 +78,11 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
     else:
         axes = list(axes)
         fig = axes[0].figure
-    t = result.time * TIME_UNITS[time_unit]
+    keep = slice(None) if t_max is None else result.time <= t_max * (1 + 1e-12)
+    t = result.time[keep] * TIME_UNITS[time_unit]
     lines = []
     for ax, tr in zip(axes, traces):
-        (line,) = ax.plot(t, np.asarray(result[tr.signal]) * tr.scale, label=label,
+        (line,) = ax.plot(t, np.asarray(result[tr.signal])[keep] * tr.scale, label=label,
                           **(style or {}))
         lines.append(line)
         ax.set_ylabel(f"{tr.label} [{tr.unit}]")

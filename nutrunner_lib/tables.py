@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import html
 
-__all__ = ["Table", "parameter_table", "fmt"]
+__all__ = ["Table", "parameter_table", "fmt", "pretty_unit"]
 
 
 def fmt(value, digits=4) -> str:
@@ -18,13 +18,23 @@ def fmt(value, digits=4) -> str:
     return f"{value:.{digits}g}"
 
 
-class Table:
-    """A small table with HTML and text forms."""
+def pretty_unit(unit: str) -> str:
+    """``kg*m**2`` -> ``kg·m²``; a dimensionless ``1`` -> ``-``."""
+    if unit.strip() in ("", "1"):
+        return "-"
+    for old, new in (("**2", "²"), ("**3", "³"), ("*", "·"), ("ohm", "Ω")):
+        unit = unit.replace(old, new)
+    return unit
 
-    def __init__(self, headers, rows, title=""):
+
+class Table:
+    """A small table with HTML and text forms, and optional numbered notes below it."""
+
+    def __init__(self, headers, rows, title="", notes=()):
         self.headers = [str(h) for h in headers]
         self.rows = [[fmt(c) for c in row] for row in rows]
         self.title = title
+        self.notes = list(notes)
 
     def _repr_html_(self):
         head = "".join(f"<th style='text-align:left'>{html.escape(h)}</th>" for h in self.headers)
@@ -32,7 +42,10 @@ class Table:
                                         for c in row) + "</tr>" for row in self.rows)
         cap = f"<caption style='text-align:left'><b>{html.escape(self.title)}</b></caption>" \
             if self.title else ""
-        return f"<table>{cap}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+        notes = "".join(f"<li>{html.escape(n)}</li>" for n in self.notes)
+        notes = f"<ol style='font-size:85%'>{notes}</ol>" if notes else ""
+        return (f"<table>{cap}<thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+                f"{notes}")
 
     def __repr__(self):
         widths = [max(len(r[k]) for r in [self.headers] + self.rows)
@@ -40,19 +53,31 @@ class Table:
         line = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()
         out = ([self.title] if self.title else []) + [line(self.headers),
                                                       line(["-" * w for w in widths])]
-        return "\n".join(out + [line(r) for r in self.rows])
+        notes = [f"[{k}] {n}" for k, n in enumerate(self.notes, 1)]
+        return "\n".join(out + [line(r) for r in self.rows] + notes)
 
 
 def parameter_table(P, prefixes=("motor.",), keys=None, title="Parameters (from data/)") -> Table:
-    """The entries of ``data/`` whose key starts with one of ``prefixes`` (or the given keys):
-    symbol, value and unit as printed in the source, the SI value used, and the source."""
-    chosen = [e for e in P.entries if (keys is not None and e.key in keys) or
-              (keys is None and e.key.startswith(tuple(prefixes)))]
-    rows = []
+    """The entries of ``data/`` named in ``keys`` (in that order), or those whose key starts with
+    one of ``prefixes``: symbol, value and unit as printed in the source, the SI value used, and
+    the source. Assumptions and design choices carry their reasoning as numbered notes."""
+    if keys is not None:
+        chosen = [P.entry(k) for k in keys]
+    else:
+        chosen = [e for e in P.entries if e.key.startswith(tuple(prefixes))]
+    rows, notes = [], []
     for e in chosen:
-        source = e.source if not e.is_assumption else f"ASSUMPTION: {e.reasoning}"
         if e.kind == "design":
-            source = f"design choice ({e.source}): {e.reasoning}"
-        rows.append([e.key, e.symbol, e.description, f"{fmt(e.value)} {e.unit}",
-                     f"{fmt(e.si_value)} {e.si_unit}", source])
-    return Table(["key", "symbol", "description", "as printed", "SI", "source"], rows, title)
+            notes.append(f"{e.key}: {e.reasoning}")
+            source = f"design choice [{len(notes)}]"
+        elif e.is_assumption:
+            notes.append(f"{e.key}: {e.reasoning}")
+            source = f"ASSUMPTION [{len(notes)}]"
+        else:
+            source = e.source
+        printed = f"{fmt(e.value)} {e.unit}" if e.unit.strip() not in ("", "1") else fmt(e.value)
+        si = f"{fmt(e.si_value)} {pretty_unit(e.si_unit)}" if pretty_unit(e.si_unit) != "-" \
+            else fmt(e.si_value)
+        rows.append([e.key, e.symbol, e.description, printed, si, source])
+    return Table(["key", "symbol", "description", "value (as given)", "SI", "source"], rows,
+                 title, notes)

@@ -61,9 +61,13 @@ class GainTuner:
         Signals to plot.
     time_unit : str
         Time axis unit.
+    guides : dict, optional
+        Fixed horizontal lines per signal: ``{signal: [(value, label), ...]}`` (reference,
+        limits), in the signal's plotted scale.
     """
 
-    def __init__(self, sliders, simulate, evaluate, traces, time_unit="ms", title=""):
+    def __init__(self, sliders, simulate, evaluate, traces, time_unit="ms", title="",
+                 guides=None):
         self.specs = list(sliders)
         self.simulate, self.evaluate = simulate, evaluate
         self.traces, self.time_unit = list(traces), time_unit
@@ -74,6 +78,11 @@ class GainTuner:
             res = self.simulate(**self.gains)
             self.fig, self.axes, self.lines = plot_signals(res, self.traces, time_unit,
                                                            title=title)
+            for ax, tr in zip(self.axes, self.traces):
+                for value, text in (guides or {}).get(tr.signal, []):
+                    ax.axhline(value, color="tab:red", ls=":", lw=1, label=text)
+                if (guides or {}).get(tr.signal):
+                    ax.legend(loc="upper right", fontsize=7)
         self.report = None
         self.result = None
         for s in self.sliders.values():
@@ -139,8 +148,12 @@ def pd_tuner(params, k_p=None, k_d=None) -> GainTuner:
     def evaluate(k_p, k_d):
         return evaluate_pd(m, PDGains(k_p, k_d), ref, params.U_max, params.I_max)
 
+    # k_p spans decades (log); k_d must reach exactly 0 (P control), so it is linear
     sliders = [SliderSpec("k_p", "k_p [V·s/rad]", "V·s/rad", k_p or g0.k_p, 1e-2, 20.0),
-               SliderSpec("k_d", "k_d [V·s²/rad]", "V·s²/rad", k_d or max(g0.k_d, 1e-7),
-                          1e-7, 1e-2)]
+               SliderSpec("k_d", "k_d [V·s²/rad]", "V·s²/rad", g0.k_d if k_d is None else k_d,
+                          0.0, 1e-3, log=False, steps=1000)]
     traces = [Trace("omega", "ω", "rad/s"), Trace("u", "u", "V"), Trace("i", "i", "A")]
-    return GainTuner(sliders, simulate, evaluate, traces, "ms", "PD speed loop, 12 rad/s step")
+    guides = {"omega": [(ref, "reference")], "u": [(params.U_max, "voltage limit")],
+              "i": [(params.I_max, "current limit")]}
+    return GainTuner(sliders, simulate, evaluate, traces, "ms",
+                     f"PD speed loop, {ref:g} rad/s step", guides)

@@ -97,3 +97,24 @@ def test_simulate_lti_names_match_state_space(P):
     assert res.state_names == ("i", "omega")
     with pytest.raises(KeyError, match="no signal 'theta'"):
         res["theta"]
+
+
+def test_reduced_pd_loop_is_the_zero_inductance_limit(P):
+    g = P.pd_gains
+    red = c.pd_reduced_state_space(P.motor, g)
+    # same static gain as the full loop (closed form), and the full loop's slow pole tends to
+    # the reduced loop's pole as L -> 0
+    assert np.ravel(red.dcgain())[2] * 12.0 == pytest.approx(c.pd_steady_state(P.motor, g, 12.0))
+    tiny = dataclasses.replace(P.motor, L=P.motor.L * 1e-5)
+    slow = max(np.roots(c.pd_characteristic(tiny, g)).real)
+    assert slow == pytest.approx(red.A[0, 0], rel=1e-4)
+    # u and i outputs are consistent with the control law and the winding equation
+    res = simulate_lti(red, time_grid(2e-3, 201), 12.0)
+    u = g.k_p * (12.0 - res["omega"]) - g.k_d * res["alpha"]
+    np.testing.assert_allclose(res["u"], u, atol=1e-9)
+    np.testing.assert_allclose(res["i"], (u - P.motor.k_E * res["omega"]) / P.motor.R, atol=1e-9)
+
+
+def test_reduced_p_loop_cannot_overshoot(P):
+    res = simulate_lti(c.pd_reduced_state_space(P.motor, c.PDGains(5.0)), time_grid(2e-3, 401), 12)
+    assert np.all(np.diff(res["omega"]) >= -1e-12)

@@ -41,8 +41,10 @@ def test_no_load_speed_discrepancy_is_explained(P):
     ideal = U / m.k_E
     assert ideal / RPM == pytest.approx(5269, abs=1)               # not the printed 5 500 rpm
     assert P.ratings.n_0 / ideal == pytest.approx(1.044, abs=0.001)
-    # Block commutation: the mean of a sinusoidal line EMF over a 60° sector is 3/pi of its peak.
-    assert U / (3 / math.pi * m.k_E) == pytest.approx(P.ratings.n_0, rel=0.005)
+    # The sheet's own speed-torque line (slope x stall torque) and k_n agree with U_N/k_E, so
+    # the printed n_0 is the outlier, not k_E.
+    assert P.ratings.slope * P.ratings.M_H == pytest.approx(ideal, rel=0.01)
+    assert P.ratings.k_n * U == pytest.approx(ideal, rel=0.01)
     # The model's own no-load speed is below the ideal one by the viscous friction only.
     _, omega = motor.steady_state(m, U)
     assert omega < ideal and omega == pytest.approx(ideal, rel=0.01)
@@ -175,3 +177,10 @@ def test_reduced_speed_error_is_small(P):
 def test_bad_output_name(P):
     with pytest.raises(ValueError, match="output = 'theta'"):
         motor.transfer_function(P.motor, "theta")
+
+
+def test_winding_heating_of_a_constant_current(P):
+    t = np.linspace(0, 0.5, 501)
+    rise = motor.winding_heating(P.motor, P.ratings, t, np.full_like(t, 10.0))
+    C_th = P.ratings.tau_w1 / P.ratings.R_th1
+    assert rise == pytest.approx(P.motor.R * 100 * 0.5 / C_th, rel=1e-12)

@@ -80,10 +80,10 @@ def test_bad_input_names_file_key_value_and_expectation(data_copy, which, old, n
 def test_missing_entry_is_named(data_copy):
     facts, design, edit = data_copy
     text = facts.read_text(encoding="utf-8")
-    start = text.index("[motor.tau_w1]")
+    start = text.index("[motor.R_th1]")
     end = text.index("# --- Atlas")
     facts.write_text(text[:start] + text[end:], encoding="utf-8")
-    with pytest.raises(ParameterError, match=r"parameters.toml: missing entries \['motor.tau_w1'\]"):
+    with pytest.raises(ParameterError, match=r"parameters.toml: missing entries \[.motor.R_th1.\]"):
         _load(facts, design)
 
 

@@ -20,7 +20,7 @@ from nutrunner_lib.tables import Table, parameter_table
 def test_parameter_table_is_generated_from_data(P):
     table = parameter_table(P, keys=["motor.k_E", "gear.n_stage", "gear.n_stage_max"])
     text = repr(table)
-    assert "4.555 mV/rpm" in text and "0.0435 V*s/rad" in text
+    assert "4.555 mV/rpm" in text and "0.0435 V·s/rad" in text
     assert "design choice" in text and "ASSUMPTION" in text
     assert "<table>" in table._repr_html_()
     assert len(table.rows) == 3
