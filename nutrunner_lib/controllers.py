@@ -27,7 +27,9 @@ from .simulate import SimResult, simulate_lti, time_grid
 
 __all__ = ["PDGains", "pd_block_diagram", "pd_state_space", "pd_characteristic",
            "kd_critical", "kp_critical_p_only", "kd_resistance_equivalent", "kp_voltage_limit",
-           "pd_steady_state", "simulate_pd", "PDReport", "evaluate_pd", "pd_reduced_state_space"]
+           "pd_steady_state", "simulate_pd", "PDReport", "evaluate_pd", "pd_reduced_state_space",
+           "PIGains", "SmoothRamp", "SpeedLoop", "make_speed_loop", "speed_loop_rhs",
+           "sensed_torque", "simulate_speed_loop", "LoopRun", "LOOP_STATES", "pi_by_cancellation"]
 
 #: Sane ranges of the PD gains; outside them a value is almost surely a unit mistake.
 KP_RANGE = (0.0, 1e3)      # [V·s/rad]
@@ -223,3 +225,184 @@ def evaluate_pd(p: MotorParams, gains: PDGains, omega_ref: float, U_limit: float
     speed = step_metrics(res.time, res["omega"], reference=omega_ref, final=final)
     return PDReport(gains, speed, float(np.max(np.abs(res["u"]))),
                     float(np.max(np.abs(res["i"]))), float(U_limit), float(I_limit))
+
+
+# --- Tasks 7-10: PI speed control of the drive train, with saturation and a torque stop -------
+
+KI_RANGE = (0.0, 1e5)      # [V/rad]
+
+
+@dataclass(frozen=True)
+class PIGains:
+    """Gains of the PI speed controller on the motor speed.
+
+    Parameters
+    ----------
+    k_p : float
+        Proportional gain [V·s/rad].
+    k_i : float
+        Integral gain [V/rad]; 0 gives a P controller.
+    """
+
+    k_p: float
+    k_i: float = 0.0
+
+    def __post_init__(self):
+        check_dataclass(self, {"k_p": "positive", "k_i": "nonnegative"})
+        for name, (lo, hi) in (("k_p", KP_RANGE), ("k_i", KI_RANGE)):
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                raise ValueError(f"PIGains: {name} = {value!r} is outside the sane range "
+                                 f"[{lo}, {hi}]; check its unit")
+
+
+@dataclass(frozen=True)
+class SmoothRamp:
+    """A reference that accelerates smoothly from 0 to ``final`` in ``t_acc``, then holds.
+
+    ``r(t) = final (tau - sin(2 pi tau)/(2 pi))`` with ``tau = t/t_acc``: the acceleration
+    ``final/t_acc (1 - cos(2 pi tau))`` starts and ends at zero (no jerk step), peaking at
+    ``2 final/t_acc`` halfway.
+
+    Parameters
+    ----------
+    final : float
+        Final value [rad/s].
+    t_acc : float
+        Duration of the acceleration [s].
+    """
+
+    final: float
+    t_acc: float
+
+    def __post_init__(self):
+        check_dataclass(self, {"final": "finite", "t_acc": "positive"})
+
+    def __call__(self, t):
+        tau = np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0)
+        return self.final * (tau - np.sin(2 * np.pi * tau) / (2 * np.pi))
+
+    def rate(self, t):
+        """Time derivative of the reference [rad/s²]."""
+        tau = np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0)
+        inside = (np.asarray(t, float) > 0) & (np.asarray(t, float) < self.t_acc)
+        return np.where(inside, self.final / self.t_acc * (1 - np.cos(2 * np.pi * tau)), 0.0)
+
+
+@dataclass(frozen=True)
+class SpeedLoop:
+    """A PI speed loop around the 4th-order drive train (plant matrices precomputed).
+
+    The controller reads the motor speed ``omega_1`` and commands the voltage
+    ``u_c = k_p e + k_i z`` with ``e = r - omega_1`` and ``z`` the integral of ``e`` (a state of
+    the simulation). The applied voltage is ``u = clip(u_c, -U_max, U_max)``. Anti-windup by
+    conditional integration: while the output is saturated and the error would drive it further
+    into saturation, ``z`` is frozen, so it never winds up beyond what the unsaturated loop needs.
+    """
+
+    A: np.ndarray            # plant state matrix (4x4)
+    B: np.ndarray            # plant input matrix (4x1), per volt
+    C: np.ndarray            # output rows (drivetrain.OUTPUTS)
+    D: np.ndarray
+    gains: PIGains
+    reference: SmoothRamp    # motor-speed reference [rad/s]
+    U_max: float             # [V]
+    T_target: float = np.inf  # sensed torque at which the tool switches off [N·m]
+    anti_windup: bool = True
+
+
+LOOP_STATES = ("phi_1", "phi_2", "omega_1", "omega_2", "z")
+
+
+def make_speed_loop(m, dt, gains: PIGains, reference: SmoothRamp, U_max: float,
+                    k_nut: float = 0.0, T_target: float = np.inf, anti_windup=True) -> SpeedLoop:
+    """Assemble a :class:`SpeedLoop` for the rundown (``k_nut = 0``) or the clamping phase."""
+    from . import drivetrain as dtm
+
+    A, B = dtm.first_order_form(*dtm.mdk(m, dt, k_nut))
+    C, D = dtm.output_matrices(m, dt)
+    U_max = require("U_max", U_max, "positive", "make_speed_loop")
+    if not (T_target > 0):
+        raise ValueError(f"make_speed_loop: T_target = {T_target!r}: expected a torque > 0 "
+                         f"[N·m] (or inf for no stop)")
+    return SpeedLoop(A, B, C, D, gains, reference, U_max, float(T_target), anti_windup)
+
+
+def _control(t, x, L: SpeedLoop):
+    e = L.reference(t) - x[2]
+    u_c = L.gains.k_p * e + L.gains.k_i * x[4]
+    u = np.clip(u_c, -L.U_max, L.U_max)
+    return e, u_c, u
+
+
+def speed_loop_rhs(t, x, L: SpeedLoop):
+    """``dx/dt`` of the closed loop, ``x = (phi_1, phi_2, omega_1, omega_2, z)``."""
+    e, u_c, u = _control(t, x, L)
+    dq = L.A @ x[:4] + L.B[:, 0] * u
+    frozen = L.anti_windup and ((u_c > L.U_max and e > 0) or (u_c < -L.U_max and e < 0))
+    return np.append(dq, 0.0 if frozen else e)
+
+
+def sensed_torque(t, x, L: SpeedLoop):
+    """Torque in the transducer after the planetary gear [N·m]: ``k_t twist + d_t twist'``."""
+    return float(L.C[5] @ x[:4])
+
+
+def torque_event(t, x, L: SpeedLoop):
+    """Zero when the sensed torque reaches the switch-off target."""
+    return sensed_torque(t, x, L) - L.T_target
+
+
+def nut_reversal(t, x, L: SpeedLoop):
+    """Zero when the nut speed changes sign (the one-directional friction model then fails)."""
+    return x[3]
+
+
+@dataclass(frozen=True)
+class LoopRun:
+    """A closed-loop run: named signals, how it stopped, and the loop it ran."""
+
+    result: SimResult
+    stop: object             # simulate.Stop
+    loop: SpeedLoop
+
+    def __getitem__(self, name):
+        return self.result[name]
+
+
+def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001) -> LoopRun:
+    """Run the loop from rest until the torque target is reached or ``t_max`` [s] passes.
+
+    Signals: the loop states, ``u`` (applied) and ``u_c`` (commanded) [V], ``i`` [A],
+    ``omega_ref`` [rad/s at the motor], ``twist`` [rad], ``T_sensed`` [N·m] and ``omega_nut``
+    [rad/s]. ``run.stop`` gives the stop reason, time and state; reversals of the nut are in
+    ``run.result.info['watch']``.
+    """
+    from .simulate import simulate_until
+
+    event = torque_event if np.isfinite(L.T_target) else None
+    res, stop = simulate_until(speed_loop_rhs, np.zeros(5), t_max, L, LOOP_STATES, event=event,
+                               watch=(nut_reversal,), n_out=n_out)
+    X = res.states
+    r = L.reference(res.time)
+    e = r - X[2]
+    u_c = L.gains.k_p * e + L.gains.k_i * X[4]
+    u = np.clip(u_c, -L.U_max, L.U_max)
+    Y = L.C @ X[:4] + L.D @ u[None, :]
+    sig = dict(res.signals)
+    sig.update({"omega_ref": r, "e": e, "u_c": u_c, "u": u, "twist": Y[4], "T_sensed": Y[5],
+                "i": Y[6], "omega_nut": X[3]})
+    return LoopRun(SimResult(res.time, sig, res.state_names, res.info), stop, L)
+
+
+def pi_by_cancellation(K: float, tau: float, tau_cl: float) -> PIGains:
+    """PI gains that cancel a first-order plant's pole and set the closed-loop time constant.
+
+    For a plant ``K/(tau s + 1)`` [rad/s per V], ``k_i/k_p = 1/tau`` puts the controller's zero
+    on the plant's pole; the loop is then ``1/(tau_cl s + 1)`` with ``tau_cl = tau/(K k_p)``.
+    """
+    K = require("K", K, "positive", "pi_by_cancellation")
+    tau = require("tau", tau, "positive", "pi_by_cancellation")
+    tau_cl = require("tau_cl", tau_cl, "positive", "pi_by_cancellation")
+    k_p = tau / (K * tau_cl)
+    return PIGains(k_p, k_p / tau)

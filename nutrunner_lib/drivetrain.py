@@ -27,6 +27,7 @@ from .motor import MotorParams
 
 __all__ = ["DrivetrainParams", "STATES", "OUTPUTS", "mdk", "check_mdk", "first_order_form",
            "state_space", "output_matrices", "steady_speeds", "static_twist", "modes",
+           "undamped_torsion_frequency",
            "Modes", "InertiaPart", "OutputGeometry", "inertia_budget", "total_inertias"]
 
 STATES = ("phi_1", "phi_2", "omega_1", "omega_2")
@@ -161,6 +162,13 @@ def steady_speeds(m: MotorParams, p: DrivetrainParams, u: float):
 def static_twist(p: DrivetrainParams, T: float) -> float:
     """Load-side twist [rad] that carries the torque ``T`` [N·m] in steady state: ``T/k_t``."""
     return require("T", T, "finite", "static_twist") / p.k_t
+
+
+def undamped_torsion_frequency(p: DrivetrainParams) -> float:
+    """Frequency [Hz] of the single torsional mode without damping: the two inertias (the motor
+    side referred to the load side, ``n^2 J_1``) on the spring ``k_t``."""
+    J1_load = p.n ** 2 * p.J_1
+    return float(np.sqrt(p.k_t * (1.0 / J1_load + 1.0 / p.J_2)) / (2 * np.pi))
 
 
 @dataclass(frozen=True)

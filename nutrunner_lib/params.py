@@ -20,9 +20,11 @@ from pathlib import Path
 import pint
 
 from .checks import CONDITIONS, ParameterError
-from .controllers import PDGains
+from .bolt import BoltParams
+from .controllers import PDGains, PIGains
+from .drivetrain import DrivetrainParams, OutputGeometry, inertia_budget, total_inertias
 from .energy import Battery
-from .gearbox import GearDesign, ToolSpec
+from .gearbox import GearDesign, StageGeometry, ToolSpec
 from .motor import MotorParams, MotorRatings
 
 __all__ = ["ParameterError", "Entry", "Parameters", "SCHEMA", "load", "load_entries",
@@ -102,6 +104,17 @@ SCHEMA: dict[str, tuple[str, str, str]] = {
     "gear.n_stage": ("", "above_one", "design"),
     "task03.k_p": ("V*s/rad", "positive", "design"),
     "task03.k_d": ("V*s**2/rad", "nonnegative", "design"),
+    "bolt.mu": ("", "fraction", "design"),
+    "task07.t_acc": ("s", "positive", "design"),
+    "task07.k_p": ("V*s/rad", "positive", "design"),
+    "task07.k_i": ("V/rad", "nonnegative", "design"),
+    "task09.p.k_p": ("V*s/rad", "positive", "design"),
+    "task09.pi.k_p": ("V*s/rad", "positive", "design"),
+    "task09.pi.k_i": ("V/rad", "nonnegative", "design"),
+    "task10.yield_fraction": ("", "fraction", "design"),
+    "task10.T_target_reduced": ("N*m", "positive", "design"),
+    "task10.k_p": ("V*s/rad", "positive", "design"),
+    "task10.k_i": ("V/rad", "nonnegative", "design"),
 }
 
 REQUIRED_FIELDS = {"facts": ("value", "unit", "symbol", "description", "source"),
@@ -143,6 +156,14 @@ class Parameters:
     u_step: float             # task 2 voltage step [V]
     omega_ref: float          # task 3 reference step [rad/s]
     pd_gains: PDGains         # task 3 chosen gains
+    stage: StageGeometry      # planetary stage geometry (Roos)
+    output: OutputGeometry    # load-side geometry
+    drivetrain: DrivetrainParams
+    bolt: BoltParams          # with the thread friction chosen in design.toml
+    rundown_gains: PIGains    # task 7
+    clamp_p_gains: PIGains    # task 9, P controller (k_i = 0)
+    clamp_pi_gains: PIGains   # task 9, PI controller
+    clamp_final_gains: PIGains  # task 10, with thread friction and the reduced target
     entries: tuple[Entry, ...]
 
     def entry(self, key: str) -> Entry:
@@ -282,11 +303,32 @@ def _load_cached(facts: Path, design: Path, _stamp) -> Parameters:
         raise ParameterError(f"{facts.name}: tool.T_min = {tool.T_min} N·m must be below "
                              f"tool.T_max = {tool.T_max} N·m")
     gear = GearDesign(n_stage=v["gear.n_stage"], n_stage_max=v["gear.n_stage_max"])
+    stage = StageGeometry(rho=v["gear.rho"], r_g=v["gear.r_g"], C_gr=v["gear.C_gr"],
+                          b=v["gear.b"], b_c=v["gear.b_c"])
+    output = OutputGeometry(rho=v["gear.rho"], shaft_d=v["shaft.d"], shaft_L=v["shaft.L"],
+                            socket_d_out=v["socket.d_out"], socket_d_in=v["socket.d_in"],
+                            socket_L=v["socket.L"])
+    J_1, J_2 = total_inertias(inertia_budget(motor.J, stage, gear.n_stage, output))
+    drivetrain = DrivetrainParams(J_1=J_1, J_2=J_2, k_t=v["drivetrain.k_t"],
+                                  d_t=v["drivetrain.d_t"], d_j=v["drivetrain.d_j"],
+                                  n=gear.n_total)
+    bolt = BoltParams(d=v["bolt.d"], pitch=v["bolt.pitch"], L=v["bolt.L"], A_s=v["bolt.A_s"],
+                      E=v["bolt.E"], R_p02=v["bolt.R_p02"], R_m=v["bolt.R_m"],
+                      r_s=v["bolt.r_s"], mu=v["bolt.mu"])
+    if not v["bolt.mu_low"] <= v["bolt.mu"] <= v["bolt.mu_high"]:
+        raise ParameterError(f"{design.name}: bolt.mu = {v['bolt.mu']}: expected a value within "
+                             f"the typical range [{v['bolt.mu_low']}, {v['bolt.mu_high']}] of "
+                             f"{facts.name}")
     return Parameters(
         motor=motor, ratings=ratings, tool=tool,
         battery=Battery(V=v["battery.V"], Q=v["battery.Q"]), gear=gear,
         I_max=v["motor.I_max"], u_step=v["task02.u_step"], omega_ref=v["task03.omega_ref"],
-        pd_gains=PDGains(k_p=v["task03.k_p"], k_d=v["task03.k_d"]), entries=tuple(entries))
+        pd_gains=PDGains(k_p=v["task03.k_p"], k_d=v["task03.k_d"]), stage=stage,
+        output=output, drivetrain=drivetrain, bolt=bolt,
+        rundown_gains=PIGains(v["task07.k_p"], v["task07.k_i"]),
+        clamp_p_gains=PIGains(v["task09.p.k_p"], 0.0),
+        clamp_pi_gains=PIGains(v["task09.pi.k_p"], v["task09.pi.k_i"]),
+        clamp_final_gains=PIGains(v["task10.k_p"], v["task10.k_i"]), entries=tuple(entries))
 
 
 def load(facts: str | Path | None = None, design: str | Path | None = None) -> Parameters:

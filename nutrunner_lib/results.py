@@ -5,11 +5,13 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 
-from . import controllers, gearbox, motor
+from . import bolt as boltm
+from . import controllers, drivetrain, gearbox, motor, tightening
 from .metrics import time_to_fraction
 from .params import Parameters, load
 from .simulate import simulate_lti, time_grid
@@ -29,6 +31,21 @@ UNITS = {
     "task04.poles": "1/s", "task04.reduced_pole": "1/s",
     "task05.n_total_for_torque": "-", "task05.n_total_for_speed": "-",
     "task05.T_capacity": "N·m", "task05.n_free_nut": "rad/s",
+    "drivetrain.J_1": "kg·m²", "drivetrain.J_2": "kg·m²", "drivetrain.k_t": "N·m/rad",
+    "drivetrain.d_t": "N·m·s/rad", "drivetrain.d_j": "N·m·s/rad", "bolt.k_axial": "N/m",
+    "bolt.pitch": "m", "bolt.mu": "-", "bolt.r_s": "m", "bolt.A_s": "m²", "bolt.R_p02": "Pa",
+    "task06.omega_motor_1V": "rad/s", "task06.omega_nut_1V": "rad/s", "task06.tau_mech": "s",
+    "task06.f_osc": "Hz", "task06.f_torsion_undamped": "Hz",
+    "task07.k_p": "V·s/rad", "task07.k_i": "V/rad", "task07.overshoot_pct": "%",
+    "task07.ss_error": "rad/s", "task07.u_max": "V",
+    "task08.k_rot": "N·m/rad", "task08.T_nut_24V": "N·m", "task08.angle_nut_24V": "rad",
+    "task09.T_target": "N·m", "task09.omega_ref": "rad/s", "task09.p.k_p": "V·s/rad",
+    "task09.p.t_stop": "s", "task09.p.angle_stop": "rad", "task09.pi.k_p": "V·s/rad",
+    "task09.pi.k_i": "V/rad", "task09.pi.t_stop": "s", "task09.pi.angle_stop": "rad",
+    "task10.F_no_friction": "N", "task10.stress_no_friction": "Pa", "task10.F_friction": "N",
+    "task10.stress_friction": "Pa", "task10.T_target_reduced": "N·m",
+    "task10.angle_reduced": "rad", "task10.twist_load": "rad", "task10.twist_motor": "rad",
+    "task10.stress_reduced": "Pa",
 }
 TASK = {"motor": "-", "gear": "5", "battery": "-"}
 
@@ -74,7 +91,52 @@ def compute(P: Parameters | None = None) -> dict:
     res["task05.n_total_for_speed"] = sel.n_total_for_speed
     res["task05.T_capacity"] = float(gearbox.torque_capacity(P.gear.n_total, P.ratings.M_H))
     res["task05.n_free_nut"] = float(gearbox.free_speed(P.gear.n_total, omega_ss))
+    _drivetrain_results(P, params, res)
     return {"parameters": params, "results": res}
+
+
+def _drivetrain_results(P: Parameters, params: dict, res: dict) -> None:
+    """Keys of tasks 6-10."""
+    dt, b = P.drivetrain, P.bolt
+    params.update({"drivetrain.J_1": dt.J_1, "drivetrain.J_2": dt.J_2, "drivetrain.k_t": dt.k_t,
+                   "drivetrain.d_t": dt.d_t, "drivetrain.d_j": dt.d_j,
+                   "bolt.k_axial": boltm.axial_stiffness(b), "bolt.pitch": b.pitch,
+                   "bolt.mu": b.mu, "bolt.r_s": b.r_s, "bolt.A_s": b.A_s, "bolt.R_p02": b.R_p02})
+    # task 6
+    w1, w2 = drivetrain.steady_speeds(P.motor, dt, 1.0)
+    res["task06.omega_motor_1V"], res["task06.omega_nut_1V"] = w1, w2
+    res["task06.tau_mech"] = tightening.rundown_time_constant(P)
+    res["task06.f_osc"] = drivetrain.modes(drivetrain.state_space(P.motor, dt).A).frequencies_hz
+    res["task06.f_torsion_undamped"] = drivetrain.undamped_torsion_frequency(dt)
+    # task 7
+    rep = tightening.rundown_report(P, tightening.rundown_run(P))
+    res.update({"task07.k_p": P.rundown_gains.k_p, "task07.k_i": P.rundown_gains.k_i,
+                "task07.overshoot_pct": rep.overshoot_pct, "task07.ss_error": rep.ss_error,
+                "task07.u_max": rep.u_max})
+    # task 8
+    T24, angle24, _ = tightening.steady_clamp_24V(P)
+    res["task08.k_rot"] = boltm.rotational_stiffness(dataclasses.replace(b, mu=0.0))
+    res["task08.T_nut_24V"], res["task08.angle_nut_24V"] = T24, angle24
+    # task 9: no thread friction
+    res["task09.T_target"] = P.si("task09.T_target")
+    res["task09.omega_ref"] = P.si("task09.omega_nut_ref")
+    for tag, gains in (("p", P.clamp_p_gains), ("pi", P.clamp_pi_gains)):
+        c = tightening.clamp_report(P, tightening.clamp_run(P, gains, mu=0.0), mu=0.0)
+        res[f"task09.{tag}.k_p"] = gains.k_p
+        if tag == "pi":
+            res["task09.pi.k_i"] = gains.k_i
+        res[f"task09.{tag}.t_stop"], res[f"task09.{tag}.angle_stop"] = c.t_stop, c.angle_stop
+        if tag == "pi":
+            res["task10.F_no_friction"], res["task10.stress_no_friction"] = c.F, c.stress
+    # task 10: thread friction, then the reduced target
+    c = tightening.clamp_report(P, tightening.clamp_run(P, P.clamp_pi_gains, mu=b.mu), mu=b.mu)
+    res["task10.F_friction"], res["task10.stress_friction"] = c.F, c.stress
+    T_red = P.si("task10.T_target_reduced")
+    c = tightening.clamp_report(P, tightening.clamp_run(P, P.clamp_final_gains, mu=b.mu,
+                                                       T_target=T_red), mu=b.mu)
+    res["task10.T_target_reduced"], res["task10.angle_reduced"] = T_red, c.angle_stop
+    res["task10.stress_reduced"] = c.stress
+    res["task10.twist_load"], res["task10.twist_motor"] = c.twist_load, c.twist_motor
 
 
 def as_json(data: dict) -> str:

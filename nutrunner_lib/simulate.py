@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 from .checks import ParameterError, check_kwargs
 
 __all__ = ["SolverSettings", "SOLVER", "SimResult", "simulate_ode", "simulate_lti",
-           "step_by_partial_fractions", "max_deviation", "time_grid"]
+           "step_by_partial_fractions", "max_deviation", "time_grid", "Stop", "simulate_until"]
 
 
 @dataclass(frozen=True)
@@ -172,3 +172,88 @@ def max_deviation(results: dict, reference: str, signal: str) -> dict:
     ref = np.asarray(results[reference][signal])
     return {name: float(np.max(np.abs(np.asarray(res[signal]) - ref)))
             for name, res in results.items() if name != reference}
+
+
+@dataclass(frozen=True)
+class Stop:
+    """How an event-driven simulation ended."""
+
+    reason: str          # 'target reached' or 'not reached within t_max'
+    t: float             # stop time [s]
+    x: np.ndarray        # state at the stop
+    reached: bool
+
+    def __str__(self):
+        return f"{self.reason} at t = {self.t:.6g} s"
+
+
+def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2001,
+                   settings: SolverSettings = SOLVER, **kwargs):
+    """Integrate ``dx/dt = rhs(t, x, p)`` until a terminal event or ``t_max``.
+
+    The event is located by the solver itself (root finding on the dense output), so the stop
+    time and state are exact to the solver tolerance — not a scan of sampled output.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(t, x, p) -> dx`` (any input already closed into the loop).
+    x0 : array_like
+        Initial state.
+    t_max : float
+        Longest simulated time [s].
+    p : object
+        Passed to ``rhs`` and to the event functions.
+    state_names : sequence of str
+        State names.
+    event : callable, optional
+        Terminal event ``g(t, x, p)``; the run stops where it crosses zero upwards.
+    watch : sequence of callables
+        Non-terminal events ``g(t, x, p)`` whose zero crossings (either direction) are
+        recorded in ``info['watch']`` (e.g. the nut turning backwards).
+    n_out : int
+        Number of output samples (uniform up to the stop; the stop itself is the last sample).
+    **kwargs
+        ``max_step`` [s] is passed on; anything else raises TypeError.
+
+    Returns
+    -------
+    (SimResult, Stop)
+    """
+    check_kwargs("simulate_until", kwargs, ("max_step",))
+    t_max = float(t_max)
+    if not (np.isfinite(t_max) and t_max > 0):
+        raise ParameterError(f"simulate_until: t_max = {t_max!r}: expected a finite time > 0 [s]")
+    events = []
+    if event is not None:
+        def terminal(t, x):
+            return event(t, x, p)
+        terminal.terminal, terminal.direction = True, 1.0
+        events.append(terminal)
+    for g in watch:
+        def watcher(t, x, g=g):
+            return g(t, x, p)
+        watcher.terminal, watcher.direction = False, 0.0
+        events.append(watcher)
+    if event is not None and event(0.0, np.asarray(x0, float), p) >= 0:
+        raise ParameterError("simulate_until: the stop condition already holds at t = 0")
+    sol = solve_ivp(lambda t, x: rhs(t, x, p), (0.0, t_max), np.asarray(x0, float),
+                    method=settings.method, rtol=settings.rtol, atol=settings.atol,
+                    dense_output=True, events=events or None, **kwargs)
+    if not sol.success and sol.status != 1:
+        raise RuntimeError(f"simulate_until: the solver failed: {sol.message}")
+    reached = event is not None and sol.status == 1 and len(sol.t_events[0]) > 0
+    if reached:
+        t_stop, x_stop = float(sol.t_events[0][0]), np.asarray(sol.y_events[0][0])
+        reason = "target reached"
+    else:
+        t_stop, x_stop = float(sol.t[-1]), sol.y[:, -1]
+        reason = "not reached within t_max" if event is not None else "t_max"
+    t = np.linspace(0.0, t_stop, int(n_out))
+    y = sol.sol(t)
+    y[:, -1] = x_stop
+    signals = {n: y[k] for k, n in enumerate(state_names)}
+    watch_hits = [list(te) for te in sol.t_events[1 if event is not None else 0:]] \
+        if sol.t_events is not None else []
+    info = {"method": settings.method, "nfev": sol.nfev, "njev": sol.njev, "watch": watch_hits}
+    return SimResult(t, signals, tuple(state_names), info), Stop(reason, t_stop, x_stop, reached)

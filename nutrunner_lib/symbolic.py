@@ -14,7 +14,7 @@ import sympy as sp
 __all__ = ["MotorSymbols", "SYMBOLS", "motor_equations", "motor_state_space",
            "motor_transfer_function", "transfer_function_from_state_space",
            "reduced_motor_equation", "reduced_motor_transfer_function", "motor_poles",
-           "numeric", "to_control_tf"]
+           "numeric", "to_control_tf", "DT", "drivetrain_lagrange", "drivetrain_numeric"]
 
 
 @dataclass(frozen=True)
@@ -136,3 +136,67 @@ def to_control_tf(expr, params, inputs="u", outputs="omega"):
     num_c = [float(c) for c in sp.Poly(sp.expand(num), s).all_coeffs()]
     den_c = [float(c) for c in sp.Poly(sp.expand(den), s).all_coeffs()]
     return ct.tf(num_c, den_c, inputs=inputs, outputs=outputs)
+
+
+# --- The drive train (task 6/8): Lagrange's equations --------------------------------------------
+
+@dataclass(frozen=True)
+class DrivetrainSymbols:
+    """Symbols of the 4th-order drive-train model."""
+
+    J_1: sp.Symbol
+    J_2: sp.Symbol
+    k_t: sp.Symbol
+    d_t: sp.Symbol
+    d_j: sp.Symbol
+    n: sp.Symbol
+    k_nut: sp.Symbol
+    d_m: sp.Symbol      # motor damping seen on phi_1: b + k_M k_E / R
+    g_u: sp.Symbol      # motor torque per volt: k_M / R
+
+
+DT = DrivetrainSymbols(*sp.symbols("J_1 J_2 k_t d_t d_j n", positive=True),
+                       sp.Symbol("k_nut", nonnegative=True), *sp.symbols("d_m g_u", positive=True))
+
+
+def drivetrain_lagrange():
+    """M, D, K, B of the drive train from energies (Lagrange with Rayleigh dissipation).
+
+    Kinetic energy ``T = J_1 phi_1'^2/2 + J_2 phi_2'^2/2``; potential energy of the transmission
+    spring on the load-side twist and of the bolt, ``V = k_t (phi_1/n - phi_2)^2/2 +
+    k_nut phi_2^2/2``; Rayleigh function ``F = d_m phi_1'^2/2 + d_t (phi_1'/n - phi_2')^2/2 +
+    d_j phi_2'^2/2``; generalised force of the motor ``Q_1 = g_u u``. Returns the matrices of
+    ``M q'' + D q' + K q = B u`` and the two equations.
+    """
+    t = SYMBOLS.t
+    u = sp.Symbol("u")
+    p1, p2 = sp.Function("phi_1")(t), sp.Function("phi_2")(t)
+    q = [p1, p2]
+    T = DT.J_1 * p1.diff(t) ** 2 / 2 + DT.J_2 * p2.diff(t) ** 2 / 2
+    V = DT.k_t * (p1 / DT.n - p2) ** 2 / 2 + DT.k_nut * p2 ** 2 / 2
+    F = (DT.d_m * p1.diff(t) ** 2 / 2 + DT.d_t * (p1.diff(t) / DT.n - p2.diff(t)) ** 2 / 2
+         + DT.d_j * p2.diff(t) ** 2 / 2)
+    Q = [DT.g_u * u, 0]
+    L = T - V
+    eqs = [sp.expand(sp.diff(L.diff(qk.diff(t)), t) - L.diff(qk) + F.diff(qk.diff(t)) - Qk)
+           for qk, Qk in zip(q, Q)]
+    acc = [qk.diff(t, 2) for qk in q]
+    vel = [qk.diff(t) for qk in q]
+    Msym = sp.Matrix([[e.coeff(a) for a in acc] for e in eqs])
+    Dsym = sp.Matrix([[e.coeff(v) for v in vel] for e in eqs])
+    rest = [sp.expand(e - sum(Msym[k, j] * acc[j] + Dsym[k, j] * vel[j] for j in range(2)))
+            for k, e in enumerate(eqs)]
+    Ksym = sp.Matrix([[r.coeff(qk) for qk in q] for r in rest])
+    Bsym = sp.Matrix([[-sp.expand(r - sum(Ksym[k, j] * q[j] for j in range(2))).coeff(u)]
+                      for k, r in enumerate(rest)])
+    equations = [sp.Eq(sum(Msym[k, j] * acc[j] + Dsym[k, j] * vel[j] + Ksym[k, j] * q[j]
+                           for j in range(2)), Bsym[k] * u) for k in range(2)]
+    return Msym, Dsym, Ksym, Bsym, equations
+
+
+def drivetrain_numeric(expr, motor, dt, k_nut=0.0):
+    """Substitute motor and drive-train parameters into a drive-train expression."""
+    values = {DT.J_1: dt.J_1, DT.J_2: dt.J_2, DT.k_t: dt.k_t, DT.d_t: dt.d_t, DT.d_j: dt.d_j,
+              DT.n: dt.n, DT.k_nut: k_nut, DT.d_m: motor.b + motor.k_M * motor.k_E / motor.R,
+              DT.g_u: motor.k_M / motor.R}
+    return np.array(expr.subs(values).evalf(), dtype=float)

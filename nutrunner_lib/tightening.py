@@ -1,0 +1,179 @@
+"""The rundown and clamping runs of tasks 6-10, assembled from the loaded parameters.
+
+Each function takes the :class:`~nutrunner_lib.params.Parameters` and returns simulations or
+plain numbers, so notebooks, the key-results table and tests compute them the same way.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import bolt as boltm
+from . import drivetrain as dtm
+from .controllers import (LoopRun, PIGains, SmoothRamp, make_speed_loop, sensed_torque,
+                          simulate_speed_loop)
+from .metrics import time_to_fraction
+from .simulate import simulate_lti, time_grid
+
+__all__ = ["rundown_step", "rundown_time_constant", "rundown_reference", "rundown_run",
+           "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
+           "clamp_report", "steady_clamp_24V", "reduced_target"]
+
+
+def rundown_step(P, u=1.0, t_end=0.05, n=5001):
+    """Voltage step on the 4th-order rundown model (no bolt), exact LTI simulation."""
+    return simulate_lti(dtm.state_space(P.motor, P.drivetrain), time_grid(t_end, n), u)
+
+
+def rundown_time_constant(P, step=None) -> float:
+    """Mechanical time constant of the rundown model [s]: 63.2 % time of the motor speed."""
+    step = step or rundown_step(P)
+    w_ss = dtm.steady_speeds(P.motor, P.drivetrain, 1.0)[0] * step["u"][0]
+    return time_to_fraction(step.time, step["omega_1"], 1 - np.exp(-1), w_ss)
+
+
+def rundown_reference(P) -> SmoothRamp:
+    """Task 7 reference at the motor: the nut speed target times the total ratio."""
+    return SmoothRamp(P.si("task07.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
+
+
+def rundown_run(P, gains: PIGains | None = None, t_end=None, anti_windup=True,
+                reference: SmoothRamp | None = None) -> LoopRun:
+    """Closed-loop rundown with the PI controller (default: the task 7 design)."""
+    ref = reference or rundown_reference(P)
+    loop = make_speed_loop(P.motor, P.drivetrain, gains or P.rundown_gains, ref, P.U_max,
+                           anti_windup=anti_windup)
+    return simulate_speed_loop(loop, t_end or 3.0 * ref.t_acc)
+
+
+@dataclass(frozen=True)
+class RundownReport:
+    """Metrics of a rundown run (nut speed)."""
+
+    gains: PIGains
+    overshoot_pct: float      # nut speed above its final reference [%]
+    ss_error: float           # reference - nut speed at the end [rad/s]
+    max_tracking_error: float  # largest |reference - nut speed| during the run [rad/s]
+    u_max: float              # largest |applied voltage| [V]
+    i_max: float              # largest |current| [A]
+    saturated: bool           # did the commanded voltage exceed the limit?
+    U_limit: float
+    I_limit: float
+
+    @property
+    def violations(self) -> list[str]:
+        out = []
+        if self.overshoot_pct > 1e-3:
+            out.append(f"overshoot {self.overshoot_pct:.3g} %")
+        if self.saturated:
+            out.append(f"voltage saturated at {self.U_limit:.3g} V")
+        if self.i_max > self.I_limit:
+            out.append(f"current {self.i_max:.3g} A exceeds {self.I_limit:.3g} A")
+        if abs(self.ss_error) > 1e-3:
+            out.append(f"steady-state error {self.ss_error:.3g} rad/s")
+        return out
+
+    def rows(self):
+        return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
+                ("overshoot (nut speed)", f"{self.overshoot_pct:.3g} %"),
+                ("steady-state error (nut)", f"{self.ss_error:.2e} rad/s"),
+                ("largest tracking error (nut)", f"{self.max_tracking_error:.3g} rad/s"),
+                ("peak voltage", f"{self.u_max:.3g} V (limit {self.U_limit:.3g} V)"),
+                ("peak current", f"{self.i_max:.3g} A (limit {self.I_limit:.3g} A)")]
+
+
+def rundown_report(P, run: LoopRun) -> RundownReport:
+    """Measure a rundown run against the limits in ``P``."""
+    n = P.drivetrain.n
+    target = run.loop.reference.final / n
+    w = run["omega_nut"]
+    track = run["omega_ref"] / n - w
+    return RundownReport(run.loop.gains, max(0.0, (w.max() - target) / target * 100.0),
+                         float(target - w[-1]), float(np.max(np.abs(track))),
+                         float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
+                         bool(np.max(np.abs(run["u_c"])) > P.U_max), P.U_max, P.I_max)
+
+
+def clamp_stiffness(P, mu: float | None = None) -> float:
+    """Stiffness on the nut angle in the clamping phase [N·m/rad]: bolt plus thread friction."""
+    b = P.bolt if mu is None else dataclasses.replace(P.bolt, mu=mu)
+    return boltm.nut_stiffness(b)
+
+
+def clamp_run(P, gains: PIGains, mu: float = 0.0, T_target: float | None = None,
+              t_max: float = 20.0, n_out: int = 2001) -> LoopRun:
+    """Clamping from rest with the tool fixed, until the sensed torque reaches the target.
+
+    ``mu`` is the thread friction (0: task 9; the design value: task 10). The reference is the
+    same smooth ramp to the tightening speed as in the rundown.
+    """
+    T_target = P.si("task09.T_target") if T_target is None else T_target
+    ref = SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
+    loop = make_speed_loop(P.motor, P.drivetrain, gains, ref, P.U_max,
+                           k_nut=clamp_stiffness(P, mu), T_target=T_target)
+    return simulate_speed_loop(loop, t_max, n_out)
+
+
+@dataclass(frozen=True)
+class ClampReport:
+    """The state of the joint and the drive train at switch-off."""
+
+    reason: str
+    reached: bool
+    t_stop: float            # [s]
+    angle_stop: float        # nut angle from snug [rad]
+    T_sensed: float          # [N·m]
+    omega_nut: float         # nut speed at the stop [rad/s]
+    F: float                 # bolt force from the nut angle [N]
+    stress: float            # tensile stress in the stress area [Pa]
+    F_quasi_static: float    # T_sensed / (P/2pi + mu r_s), the textbook estimate [N]
+    twist_load: float        # phi_1/n - phi_2 [rad]
+    twist_motor: float       # phi_1 - n phi_2 [rad]
+    u_max: float             # [V]
+    i_max: float             # [A]
+    nut_reversed: bool       # did the nut ever turn backwards (friction model invalid)?
+
+
+def clamp_report(P, run: LoopRun, mu: float = 0.0) -> ClampReport:
+    """Evaluate a clamping run at its stop (exact event state, not the last sample)."""
+    b = dataclasses.replace(P.bolt, mu=mu)
+    x = run.stop.x
+    n = P.drivetrain.n
+    F = boltm.force_from_angle(b, x[1])
+    T = sensed_torque(run.stop.t, x, run.loop)
+    reversals = [t for t in run.result.info["watch"][0] if t > 1e-9] \
+        if run.result.info["watch"] else []
+    return ClampReport(run.stop.reason, run.stop.reached, run.stop.t, float(x[1]), T,
+                       float(x[3]), F, boltm.stress(b, F), boltm.force_from_torque(b, T),
+                       float(x[0] / n - x[1]), float(x[0] - n * x[1]),
+                       float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
+                       bool(reversals))
+
+
+def steady_clamp_24V(P, u: float | None = None):
+    """Task 8: steady state of the clamping model (no friction) with a constant voltage.
+
+    In steady state the motor is stalled against the bolt: its torque ``k_M u/R`` reaches the
+    nut multiplied by ``n`` (carried by the transmission twist), and the nut angle is that
+    torque over the bolt's rotational stiffness. Returns ``(T_nut [N·m], angle [rad],
+    twist [rad])``.
+    """
+    u = P.U_max if u is None else u
+    T = P.drivetrain.n * P.motor.k_M * u / P.motor.R
+    return T, T / boltm.rotational_stiffness(dataclasses.replace(P.bolt, mu=0.0)), \
+        dtm.static_twist(P.drivetrain, T)
+
+
+def reduced_target(P, fraction: float | None = None, mu: float | None = None) -> float:
+    """Torque target [N·m] that stresses the bolt to ``fraction`` of yield at friction ``mu``.
+
+    The sensed torque at switch-off carries the thread torque ``F (P/2pi + mu r_s)`` plus the nut
+    damping ``d_j omega_nut`` at the tightening speed (the nut is still turning when the tool
+    switches off); inertia torque is negligible at constant speed.
+    """
+    fraction = P.si("task10.yield_fraction") if fraction is None else fraction
+    b = dataclasses.replace(P.bolt, mu=P.si("bolt.mu_low") if mu is None else mu)
+    F = fraction * b.R_p02 * b.A_s
+    return boltm.torque_from_force(b, F) + P.drivetrain.d_j * P.si("task09.omega_nut_ref")
