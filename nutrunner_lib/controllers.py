@@ -294,10 +294,15 @@ class SpeedLoop:
     """A PI speed loop around the 4th-order drive train (plant matrices precomputed).
 
     The controller reads the motor speed ``omega_1`` and commands the voltage
-    ``u_c = k_p e + k_i z`` with ``e = r - omega_1`` and ``z`` the integral of ``e`` (a state of
-    the simulation). The applied voltage is ``u = clip(u_c, -U_max, U_max)``. Anti-windup by
-    conditional integration: while the output is saturated and the error would drive it further
-    into saturation, ``z`` is frozen, so it never winds up beyond what the unsaturated loop needs.
+    ``u_c = k_p e + k_i z`` with ``e = r - omega_1`` and ``z`` the integral state (a state of
+    the simulation). The applied voltage is ``u = clip(u_c, -U_max, U_max)``.
+
+    Anti-windup by back-calculation (Åström & Hägglund): ``z' = e + (u - u_c)/k_p``. While the
+    output is within its limits ``u = u_c`` and this is plain integration; while it saturates,
+    the difference pulls ``z`` back, with the integral time ``k_p/k_i`` as tracking time, so the
+    integrator settles where the controller output sits at the limit instead of winding up. The
+    right-hand side stays continuous (unlike freezing the integrator, which chatters at the
+    switching boundary and stalls a stiff solver).
     """
 
     A: np.ndarray            # plant state matrix (4x4)
@@ -339,8 +344,8 @@ def speed_loop_rhs(t, x, L: SpeedLoop):
     """``dx/dt`` of the closed loop, ``x = (phi_1, phi_2, omega_1, omega_2, z)``."""
     e, u_c, u = _control(t, x, L)
     dq = L.A @ x[:4] + L.B[:, 0] * u
-    frozen = L.anti_windup and ((u_c > L.U_max and e > 0) or (u_c < -L.U_max and e < 0))
-    return np.append(dq, 0.0 if frozen else e)
+    dz = e + (u - u_c) / L.gains.k_p if L.anti_windup else e
+    return np.append(dq, dz)
 
 
 def sensed_torque(t, x, L: SpeedLoop):

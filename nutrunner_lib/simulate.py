@@ -187,6 +187,10 @@ class Stop:
         return f"{self.reason} at t = {self.t:.6g} s"
 
 
+#: Right-hand-side evaluations after which a run is declared stalled (a guard against hangs).
+MAX_NFEV = 1_000_000
+
+
 def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2001,
                    settings: SolverSettings = SOLVER, **kwargs):
     """Integrate ``dx/dt = rhs(t, x, p)`` until a terminal event or ``t_max``.
@@ -237,7 +241,16 @@ def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2
         events.append(watcher)
     if event is not None and event(0.0, np.asarray(x0, float), p) >= 0:
         raise ParameterError("simulate_until: the stop condition already holds at t = 0")
-    sol = solve_ivp(lambda t, x: rhs(t, x, p), (0.0, t_max), np.asarray(x0, float),
+    count = [0]
+
+    def guarded(t, x):
+        count[0] += 1
+        if count[0] > MAX_NFEV:
+            raise RuntimeError(f"simulate_until: the solver stalled at t = {t:.6g} s after "
+                               f"{MAX_NFEV} evaluations (a discontinuous or chattering model?)")
+        return rhs(t, x, p)
+
+    sol = solve_ivp(guarded, (0.0, t_max), np.asarray(x0, float),
                     method=settings.method, rtol=settings.rtol, atol=settings.atol,
                     dense_output=True, events=events or None, **kwargs)
     if not sol.success and sol.status != 1:

@@ -1,0 +1,119 @@
+"""Rundown and clamping runs: exact torque stop, anti-windup, closed forms at the stop."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from nutrunner_lib import bolt as boltm
+from nutrunner_lib import controllers as c
+from nutrunner_lib import tightening as tg
+
+
+@pytest.fixture(scope="module")
+def clamp_pi(P):
+    return tg.clamp_run(P, P.clamp_pi_gains, mu=0.0)
+
+
+def test_torque_stop_is_exact(P, clamp_pi):
+    rep = tg.clamp_report(P, clamp_pi)
+    assert rep.reached and rep.reason == "target reached"
+    assert rep.T_sensed == pytest.approx(25.0, rel=1e-9)
+    # the stop is the last sample, and the sensed-torque signal ends exactly on the target
+    assert clamp_pi.result.time[-1] == rep.t_stop
+    assert clamp_pi["T_sensed"][-1] == pytest.approx(25.0, rel=1e-9)
+    assert np.all(clamp_pi["T_sensed"][:-1] < 25.0)
+
+
+def test_torque_stop_not_missed_by_a_dense_rerun(P, clamp_pi):
+    """A dense re-simulation without the event crosses the target at the same time."""
+    loop = dataclasses.replace(clamp_pi.loop, T_target=np.inf)
+    dense = c.simulate_speed_loop(loop, 1.01 * clamp_pi.stop.t, n_out=200001)
+    k = np.argmax(dense["T_sensed"] >= 25.0)
+    assert dense.result.time[k - 1] <= clamp_pi.stop.t <= dense.result.time[k]
+
+
+def test_unreachable_target_reports_not_reached(P):
+    T_stall = tg.steady_clamp_24V(P)[0]
+    run = tg.clamp_run(P, P.clamp_pi_gains, mu=0.0, T_target=1.2 * T_stall, t_max=15.0)
+    assert not run.stop.reached and run.stop.reason == "not reached within t_max"
+    assert run.stop.t == pytest.approx(15.0)
+
+
+def test_state_at_stop_matches_closed_forms(P, clamp_pi):
+    rep = tg.clamp_report(P, clamp_pi)
+    x = clamp_pi.stop.x
+    b0 = dataclasses.replace(P.bolt, mu=0.0)
+    # twist on the load side carries the torque: T ~ k_t twist (+ d_t twist', small)
+    assert rep.twist_load == pytest.approx(dataclasses.replace(P.drivetrain).k_t ** -1 * 25.0,
+                                           rel=0.01)
+    assert rep.twist_motor == pytest.approx(P.drivetrain.n * rep.twist_load)
+    # nut torque balance: sensed torque = bolt + nut damping + inertia (tiny)
+    T_bolt = boltm.rotational_stiffness(b0) * x[1]
+    assert 25.0 - T_bolt == pytest.approx(P.drivetrain.d_j * x[3], rel=0.01)
+    assert rep.F == pytest.approx(boltm.force_from_angle(b0, x[1]))
+
+
+def test_p_controller_droops_pi_does_not(P, clamp_pi):
+    p_run = tg.clamp_report(P, tg.clamp_run(P, P.clamp_p_gains, mu=0.0))
+    pi = tg.clamp_report(P, clamp_pi)
+    target = P.si("task09.omega_nut_ref")
+    assert p_run.omega_nut < 0.95 * target
+    assert pi.omega_nut == pytest.approx(target, rel=0.01)
+    assert p_run.t_stop > pi.t_stop
+    assert p_run.omega_nut >= 0.9 * target        # the design criterion for the P gain
+
+
+def test_rundown_design(P):
+    run = tg.rundown_run(P)
+    rep = tg.rundown_report(P, run)
+    assert rep.violations == []
+    assert rep.overshoot_pct < 1e-6 and abs(rep.ss_error) < 1e-6
+    assert not run.stop.reached and run.stop.reason == "t_max"
+
+
+def test_rundown_steady_voltage_closed_form(P):
+    run = tg.rundown_run(P)
+    w1 = run["omega_1"][-1]
+    m, d = P.motor, P.drivetrain
+    u_needed = w1 * (m.b + m.k_M * m.k_E / m.R + d.d_j / d.n ** 2) * m.R / m.k_M
+    assert run["u"][-1] == pytest.approx(u_needed, rel=1e-6)
+
+
+def test_anti_windup_prevents_overshoot(P):
+    """A step-like reference saturates the voltage; without anti-windup the integrator winds up
+    and the speed overshoots, with back-calculation it does not."""
+    steep = c.SmoothRamp(P.si("task07.omega_nut_ref") * P.drivetrain.n, 1e-4)
+    gains = c.PIGains(0.1, 270.0)
+    with_aw = tg.rundown_report(P, tg.rundown_run(P, gains, 0.2, True, steep))
+    without = tg.rundown_report(P, tg.rundown_run(P, gains, 0.2, False, steep))
+    assert with_aw.saturated and without.saturated
+    assert with_aw.overshoot_pct < 0.1 and without.overshoot_pct > 5.0
+
+
+def test_friction_and_reduced_target(P):
+    """With thread friction a torque gives less force; the reduced target meets its criterion."""
+    no_f = tg.clamp_report(P, tg.clamp_run(P, P.clamp_pi_gains, mu=0.0), mu=0.0)
+    with_f = tg.clamp_report(P, tg.clamp_run(P, P.clamp_pi_gains, mu=P.bolt.mu), mu=P.bolt.mu)
+    assert with_f.F < no_f.F / 3
+    assert with_f.stress > P.bolt.R_p02            # still beyond yield at 25 N·m
+    T_exact = tg.reduced_target(P)
+    T_red = P.si("task10.T_target_reduced")
+    assert T_red <= T_exact < T_red + 0.5           # rounded down
+    mu_low = P.si("bolt.mu_low")
+    low = tg.clamp_report(P, tg.clamp_run(P, P.clamp_final_gains, mu=mu_low, T_target=T_exact),
+                          mu=mu_low)
+    assert low.stress / P.bolt.R_p02 == pytest.approx(P.si("task10.yield_fraction"), rel=0.02)
+    assert not low.nut_reversed
+
+
+def test_speed_loop_rejects_bad_input(P):
+    with pytest.raises(ValueError, match="T_target = -5"):
+        c.make_speed_loop(P.motor, P.drivetrain, P.clamp_pi_gains, tg.rundown_reference(P),
+                          24.0, T_target=-5)
+    with pytest.raises(ValueError, match="k_i = 1000000.0 is outside"):
+        c.PIGains(0.1, 1e6)
+
+
+def test_pi_by_cancellation_closed_loop():
+    g = c.pi_by_cancellation(K=20.0, tau=4e-3, tau_cl=2e-3)
+    assert g.k_p == pytest.approx(0.1) and g.k_i == pytest.approx(25.0)
