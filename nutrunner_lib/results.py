@@ -166,6 +166,14 @@ def key_table(prefix: str, P: Parameters | None = None):
     from .tables import Table, fmt
 
     data = compute(P)["results"]
+
+    def show(v):   # round-off-level results (a zero error) shown as a bound, not as noise
+        return f"< {TINY:g}" if isinstance(v, float) and 0 < abs(v) < TINY else fmt(v, 5)
+
     return Table(["key", "value", "unit"],
-                 [[k, fmt(v, 5), UNITS.get(k, "")] for k, v in data.items()
+                 [[k, show(v), UNITS.get(k, "")] for k, v in data.items()
                   if k.startswith(prefix)], title=f"Key results: {prefix} (SI)")
+
+
+#: Below this magnitude a result is shown as a bound in notebook tables.
+TINY = 1e-8

@@ -17,7 +17,8 @@ from scipy.integrate import solve_ivp
 from .checks import ParameterError, check_kwargs
 
 __all__ = ["SolverSettings", "SOLVER", "SimResult", "simulate_ode", "simulate_lti",
-           "step_by_partial_fractions", "max_deviation", "time_grid", "Stop", "simulate_until"]
+           "step_by_partial_fractions", "max_deviation", "time_grid", "Stop", "simulate_until",
+           "trapezoidal_lti", "compare_solvers", "MAX_NFEV"]
 
 
 @dataclass(frozen=True)
@@ -270,3 +271,65 @@ def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2
         if sol.t_events is not None else []
     info = {"method": settings.method, "nfev": sol.nfev, "njev": sol.njev, "watch": watch_hits}
     return SimResult(t, signals, tuple(state_names), info), Stop(reason, t_stop, x_stop, reached)
+
+
+def trapezoidal_lti(A, B, t, u) -> np.ndarray:
+    """Fixed-step trapezoidal rule for ``x' = A x + B u`` from rest (the bilinear/Tustin map).
+
+    ``x_{k+1} = (I - hA/2)^{-1} [(I + hA/2) x_k + h B (u_k + u_{k+1})/2]``: A-stable, second
+    order, and for a linear model exactly what Simulink's ode23t does at a fixed step. Returns
+    the states, shape (n_states, len(t)).
+    """
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    t = np.asarray(t, float)
+    h = np.diff(t)
+    if np.any(h <= 0) or not np.allclose(h, h[0]):
+        raise ParameterError("trapezoidal_lti: t must be a uniform increasing grid")
+    h = h[0]
+    u = np.broadcast_to(np.asarray(u, float), t.shape)
+    n = A.shape[0]
+    I = np.eye(n)
+    lhs = np.linalg.inv(I - h * A / 2)
+    Phi, Gam = lhs @ (I + h * A / 2), lhs @ B[:, 0] * h / 2
+    X = np.zeros((n, t.size))
+    for k in range(t.size - 1):
+        X[:, k + 1] = Phi @ X[:, k] + Gam * (u[k] + u[k + 1])
+    return X
+
+
+def compare_solvers(A, B, u, t_end, methods=("RK45", "RK23", "Radau", "BDF", "LSODA"),
+                    rtol=1e-6, atol=1e-9, trapezoidal_steps=(200, 2000)):
+    """Run a linear step response through scipy's solvers and the trapezoidal rule.
+
+    Returns a list of dicts (method, nfev, seconds, max_error relative to the exact
+    matrix-exponential solution, n_steps) — the same step, the same tolerances.
+    """
+    import time
+
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    n = A.shape[0]
+    t_out = np.linspace(0.0, t_end, 401)
+    sys = ct.ss(A, B, np.eye(n), np.zeros((n, 1)))
+    exact = ct.forced_response(sys, t_out, np.full_like(t_out, u), return_x=True).states
+    scale = np.max(np.abs(exact), axis=1)
+    scale[scale == 0] = 1.0
+    rows = []
+    for method in methods:
+        t0 = time.perf_counter()
+        sol = solve_ivp(lambda tt, x: A @ x + B[:, 0] * u, (0.0, t_end), np.zeros(n),
+                        method=method, rtol=rtol, atol=atol, t_eval=t_out)
+        dt = time.perf_counter() - t0
+        err = float(np.max(np.abs(sol.y - exact) / scale[:, None]))
+        rows.append({"method": method, "nfev": int(sol.nfev), "seconds": dt,
+                     "max_error": err, "steps": int(sol.t.size)})
+    for steps in trapezoidal_steps:
+        t_grid = np.linspace(0.0, t_end, steps + 1)
+        t0 = time.perf_counter()
+        X = trapezoidal_lti(A, B, t_grid, u)
+        dt = time.perf_counter() - t0
+        Xo = np.array([np.interp(t_out, t_grid, X[k]) for k in range(n)])
+        rows.append({"method": f"trapezoidal, {steps} fixed steps", "nfev": steps,
+                     "seconds": dt, "max_error": float(np.max(np.abs(Xo - exact) /
+                                                              scale[:, None])),
+                     "steps": steps})
+    return rows

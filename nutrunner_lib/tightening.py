@@ -78,7 +78,8 @@ class RundownReport:
     def rows(self):
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
                 ("overshoot (nut speed)", f"{self.overshoot_pct:.3g} %"),
-                ("steady-state error (nut)", f"{self.ss_error:.2e} rad/s"),
+                ("steady-state error (nut)", f"{self.ss_error:.2e} rad/s"
+                 if abs(self.ss_error) >= 1e-6 else "< 1e-6 rad/s"),
                 ("largest tracking error (nut)", f"{self.max_tracking_error:.3g} rad/s"),
                 ("peak voltage", f"{self.u_max:.3g} V (limit {self.U_limit:.3g} V)"),
                 ("peak current", f"{self.i_max:.3g} A (limit {self.I_limit:.3g} A)")]

@@ -157,3 +157,33 @@ def pd_tuner(params, k_p=None, k_d=None) -> GainTuner:
               "i": [(params.I_max, "current limit")]}
     return GainTuner(sliders, simulate, evaluate, traces, "ms",
                      f"PD speed loop, {ref:g} rad/s step", guides)
+
+
+def rundown_tuner(params) -> GainTuner:
+    """The task 7 tuner: k_p and k_i of the rundown PI loop (saturation and anti-windup on)."""
+    from .controllers import PIGains
+    from .tightening import rundown_report, rundown_reference, rundown_run
+
+    g0 = params.rundown_gains
+    ref = rundown_reference(params)
+    n = params.drivetrain.n
+    cache = {}
+
+    def run(k_p, k_i):
+        key = (k_p, k_i)
+        if key not in cache:
+            cache.clear()
+            r = rundown_run(params, PIGains(k_p, k_i))
+            r.result.signals["omega_ref_nut"] = r["omega_ref"] / n
+            cache[key] = r
+        return cache[key]
+
+    sliders = [SliderSpec("k_p", "k_p [V·s/rad]", "V·s/rad", g0.k_p, 1e-3, 2.0),
+               SliderSpec("k_i", "k_i [V/rad]", "V/rad", max(g0.k_i, 1e-2), 1e-2, 1e4)]
+    traces = [Trace("omega_nut", "nut speed", "rad/s"), Trace("u", "u", "V"),
+              Trace("i", "i", "A")]
+    guides = {"omega_nut": [(ref.final / n, "target")], "u": [(params.U_max, "voltage limit")],
+              "i": [(params.I_max, "current limit")]}
+    return GainTuner(sliders, lambda k_p, k_i: run(k_p, k_i).result,
+                     lambda k_p, k_i: rundown_report(params, run(k_p, k_i)), traces, "ms",
+                     "Rundown PI loop", guides)
