@@ -10,10 +10,21 @@ from nutrunner_lib import controllers, motor, results
 
 CONTRACT_PARAMETERS = ["motor.U_N", "motor.R", "motor.L", "motor.k_M", "motor.k_E", "motor.J",
                        "motor.b", "motor.I_max", "gear.n_stage", "gear.n_total", "battery.V",
-                       "battery.Q"]
+                       "battery.Q", "drivetrain.J_1", "drivetrain.J_2", "drivetrain.k_t",
+                       "drivetrain.d_t", "drivetrain.d_j", "bolt.k_axial", "bolt.pitch",
+                       "bolt.mu", "bolt.r_s", "bolt.A_s", "bolt.R_p02"]
 CONTRACT_RESULTS = ["task02.i_stall", "task02.T_stall", "task02.omega_no_load", "task02.tau_m",
                     "task03.k_p", "task03.k_d", "task03.overshoot_pct", "task03.u_max",
-                    "task03.i_max", "task04.poles", "task04.reduced_pole"]
+                    "task03.i_max", "task04.poles", "task04.reduced_pole",
+                    "task06.omega_motor_1V", "task06.omega_nut_1V", "task06.tau_mech",
+                    "task06.f_osc", "task07.k_p", "task07.k_i", "task07.overshoot_pct",
+                    "task07.ss_error", "task07.u_max", "task08.k_rot", "task08.T_nut_24V",
+                    "task08.angle_nut_24V", "task09.T_target", "task09.omega_ref",
+                    "task09.p.k_p", "task09.p.t_stop", "task09.p.angle_stop", "task09.pi.k_p",
+                    "task09.pi.k_i", "task09.pi.t_stop", "task09.pi.angle_stop",
+                    "task10.F_no_friction", "task10.stress_no_friction", "task10.F_friction",
+                    "task10.stress_friction", "task10.T_target_reduced", "task10.angle_reduced",
+                    "task10.twist_load", "task10.twist_motor"]
 
 
 @pytest.fixture(scope="module")
@@ -62,3 +73,16 @@ def test_cli_rejects_unknown_command():
     proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "frobnicate"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
+
+
+def test_part2_values_follow_closed_forms(data, P):
+    r, p = data["results"], data["parameters"]
+    from nutrunner_lib import bolt as boltm, drivetrain, tightening
+    assert r["task06.omega_motor_1V"] == pytest.approx(P.drivetrain.n * r["task06.omega_nut_1V"])
+    assert r["task08.T_nut_24V"] == pytest.approx(81 * P.motor.k_M * 24 / P.motor.R)
+    assert r["task08.angle_nut_24V"] == pytest.approx(r["task08.T_nut_24V"] / r["task08.k_rot"])
+    assert r["task10.twist_motor"] == pytest.approx(81 * r["task10.twist_load"])
+    assert r["task10.stress_friction"] == pytest.approx(r["task10.F_friction"] / p["bolt.A_s"])
+    assert r["task10.stress_no_friction"] > p["bolt.R_p02"] > r["task10.stress_reduced"]
+    assert r["task09.pi.t_stop"] < r["task09.p.t_stop"]
+    assert len(r["task06.f_osc"]) == 1

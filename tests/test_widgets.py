@@ -29,3 +29,27 @@ def test_violation_is_flagged_in_the_panel(P):
     with pytest.raises(KeyError, match="no slider 'k_i'"):
         tuner.set(k_i=1.0)
     plt.close(tuner.fig)
+
+
+def test_rundown_tuner_matches_direct_call(P):
+    from nutrunner_lib import tightening
+    from nutrunner_lib.controllers import PIGains
+    from nutrunner_lib.widgets import rundown_tuner
+    tuner = rundown_tuner(P)
+    tuner.set(k_p=0.3)
+    direct = tightening.rundown_report(P, tightening.rundown_run(
+        P, PIGains(tuner.gains["k_p"], tuner.gains["k_i"])))
+    assert tuner.report.u_max == pytest.approx(direct.u_max)
+    assert tuner.report.max_tracking_error == pytest.approx(direct.max_tracking_error)
+    assert "all limits respected" in tuner.panel.value
+    plt.close(tuner.fig)
+
+
+def test_rundown_report_flags_saturation_and_overshoot(P):
+    from nutrunner_lib import tightening
+    from nutrunner_lib.controllers import PIGains, SmoothRamp
+    steep = SmoothRamp(tightening.rundown_reference(P).final, 1e-4)
+    rep = tightening.rundown_report(P, tightening.rundown_run(P, PIGains(0.1, 270.0), 0.2, False,
+                                                              steep))
+    text = " ".join(rep.violations)
+    assert "saturated at 24 V" in text and "overshoot" in text
