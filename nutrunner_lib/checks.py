@@ -10,7 +10,7 @@ import dataclasses
 import math
 import numbers
 
-__all__ = ["ParameterError", "require", "check_dataclass", "check_kwargs"]
+__all__ = ["ParameterError", "require", "check_dataclass", "check_ranges", "check_kwargs"]
 
 
 class ParameterError(ValueError):
@@ -67,6 +67,18 @@ def check_dataclass(obj, conditions: dict[str, str]) -> None:
             continue
         value = require(field.name, getattr(obj, field.name), condition, where)
         object.__setattr__(obj, field.name, value)
+
+
+def check_ranges(obj, ranges: dict[str, tuple[float, float]]) -> None:
+    """Raise ValueError if a field of ``obj`` lies outside its sane range ``(lo, hi)``.
+
+    A gain far outside the range that makes sense is almost surely a unit mistake.
+    """
+    for name, (lo, hi) in ranges.items():
+        value = getattr(obj, name)
+        if not lo <= value <= hi:
+            raise ValueError(f"{type(obj).__name__}: {name} = {value!r} is outside the sane "
+                             f"range [{lo}, {hi}]; check its unit")
 
 
 def check_kwargs(function: str, given: dict, allowed) -> None:

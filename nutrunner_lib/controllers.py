@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from .blockdiagram import BlockDiagram, gain, summer
-from .checks import check_dataclass, require
+from .checks import check_dataclass, check_ranges, require
 from .metrics import StepMetrics, step_metrics
 from .motor import MotorParams, block_diagram, matrices
 from .simulate import SimResult, simulate_lti, time_grid
@@ -53,11 +53,7 @@ class PDGains:
 
     def __post_init__(self):
         check_dataclass(self, {"k_p": "positive", "k_d": "nonnegative"})
-        for name, (lo, hi) in (("k_p", KP_RANGE), ("k_d", KD_RANGE)):
-            value = getattr(self, name)
-            if not lo <= value <= hi:
-                raise ValueError(f"PDGains: {name} = {value!r} is outside the sane range "
-                                 f"[{lo}, {hi}]; check its unit")
+        check_ranges(self, {"k_p": KP_RANGE, "k_d": KD_RANGE})
 
 
 def pd_block_diagram(p: MotorParams, gains: PDGains) -> BlockDiagram:
@@ -249,11 +245,7 @@ class PIGains:
 
     def __post_init__(self):
         check_dataclass(self, {"k_p": "positive", "k_i": "nonnegative"})
-        for name, (lo, hi) in (("k_p", KP_RANGE), ("k_i", KI_RANGE)):
-            value = getattr(self, name)
-            if not lo <= value <= hi:
-                raise ValueError(f"PIGains: {name} = {value!r} is outside the sane range "
-                                 f"[{lo}, {hi}]; check its unit")
+        check_ranges(self, {"k_p": KP_RANGE, "k_i": KI_RANGE})
 
 
 @dataclass(frozen=True)
