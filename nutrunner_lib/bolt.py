@@ -19,7 +19,8 @@ from .checks import check_dataclass, require
 
 __all__ = ["BoltParams", "axial_stiffness", "lead", "rotational_stiffness",
            "friction_stiffness", "nut_stiffness", "force_from_torque", "torque_from_force",
-           "stress", "force_from_angle", "angle_from_force", "cross_sections"]
+           "stress", "force_from_angle", "angle_from_force", "cross_sections", "stress_diameter",
+           "thread_torque", "torsional_stress", "equivalent_stress", "force_for_equivalent_stress"]
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,37 @@ def torque_from_force(b: BoltParams, F: float) -> float:
 def stress(b: BoltParams, F: float) -> float:
     """Tensile stress in the stress area [Pa]."""
     return F / b.A_s
+
+
+def stress_diameter(b: BoltParams) -> float:
+    """Diameter of the stress area, ``d_s = sqrt(4 A_s / pi)`` [m]."""
+    return math.sqrt(4 * b.A_s / math.pi)
+
+
+def thread_torque(b: BoltParams, F: float) -> float:
+    """Torque the thread transmits into the bolt [N·m]: ``F (P/2 pi + mu r_s)``.
+
+    In this model all friction is thread friction, so this is the whole quasi-static nut torque
+    (no friction under the nut face), and it twists the bolt.
+    """
+    return F * (lead(b) + b.mu * b.r_s)
+
+
+def torsional_stress(b: BoltParams, F: float) -> float:
+    """Torsional stress from the thread torque on the stress diameter [Pa]: ``16 M / (pi d_s^3)``."""
+    return 16.0 * thread_torque(b, F) / (math.pi * stress_diameter(b) ** 3)
+
+
+def equivalent_stress(b: BoltParams, F: float) -> float:
+    """Von Mises stress of tension plus torsion [Pa]: ``sqrt(sigma^2 + 3 tau^2)`` (VDI 2230)."""
+    return math.hypot(stress(b, F), math.sqrt(3.0) * torsional_stress(b, F))
+
+
+def force_for_equivalent_stress(b: BoltParams, sigma_eq: float) -> float:
+    """Bolt force [N] at which the von Mises stress of tension and thread torsion is
+    ``sigma_eq`` [Pa] (both grow in proportion to the force)."""
+    return require("sigma_eq", sigma_eq, "positive", "force_for_equivalent_stress") / \
+        equivalent_stress(b, 1.0)
 
 
 def force_from_angle(b: BoltParams, phi: float) -> float:

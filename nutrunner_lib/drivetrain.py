@@ -180,6 +180,13 @@ class Modes:
     damping_ratios: list          # of the complex pairs [-]
     stiffness_ratio: float        # fastest / slowest nonzero |Re|
 
+    @property
+    def oscillation_hz(self) -> list:
+        """Damped frequencies [Hz] of the pairs that oscillate visibly: damping ratio below
+        1/sqrt(2), the bound below which a mode shows a resonance peak. A pair damped more
+        strongly than that decays almost like a real pole."""
+        return [f for f, z in zip(self.frequencies_hz, self.damping_ratios) if z < 2 ** -0.5]
+
 
 def modes(A) -> Modes:
     """Eigenvalues of ``A``, oscillation frequencies of complex pairs, stiffness ratio."""

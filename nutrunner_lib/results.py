@@ -45,7 +45,8 @@ UNITS = {
     "task10.F_no_friction": "N", "task10.stress_no_friction": "Pa", "task10.F_friction": "N",
     "task10.stress_friction": "Pa", "task10.T_target_reduced": "N·m",
     "task10.angle_reduced": "rad", "task10.twist_load": "rad", "task10.twist_motor": "rad",
-    "task10.stress_reduced": "Pa",
+    "task10.stress_reduced": "Pa", "task10.equivalent_stress_reduced": "Pa",
+    "task10.overrun_angle": "rad", "task06.f_damped_pairs": "Hz",
 }
 TASK = {"motor": "-", "gear": "5", "battery": "-"}
 
@@ -106,7 +107,9 @@ def _drivetrain_results(P: Parameters, params: dict, res: dict) -> None:
     w1, w2 = drivetrain.steady_speeds(P.motor, dt, 1.0)
     res["task06.omega_motor_1V"], res["task06.omega_nut_1V"] = w1, w2
     res["task06.tau_mech"] = tightening.rundown_time_constant(P)
-    res["task06.f_osc"] = drivetrain.modes(drivetrain.state_space(P.motor, dt).A).frequencies_hz
+    modes = drivetrain.modes(drivetrain.state_space(P.motor, dt).A)
+    res["task06.f_osc"] = modes.oscillation_hz
+    res["task06.f_damped_pairs"] = modes.frequencies_hz
     res["task06.f_torsion_undamped"] = drivetrain.undamped_torsion_frequency(dt)
     # task 7
     rep = tightening.rundown_report(P, tightening.rundown_run(P))
@@ -132,10 +135,13 @@ def _drivetrain_results(P: Parameters, params: dict, res: dict) -> None:
     c = tightening.clamp_report(P, tightening.clamp_run(P, P.clamp_pi_gains, mu=b.mu), mu=b.mu)
     res["task10.F_friction"], res["task10.stress_friction"] = c.F, c.stress
     T_red = P.si("task10.T_target_reduced")
-    c = tightening.clamp_report(P, tightening.clamp_run(P, P.clamp_final_gains, mu=b.mu,
-                                                       T_target=T_red), mu=b.mu)
+    run = tightening.clamp_run(P, P.clamp_final_gains, mu=b.mu, T_target=T_red)
+    c = tightening.clamp_report(P, run, mu=b.mu)
     res["task10.T_target_reduced"], res["task10.angle_reduced"] = T_red, c.angle_stop
     res["task10.stress_reduced"] = c.stress
+    res["task10.equivalent_stress_reduced"] = boltm.equivalent_stress(b, c.F)
+    over = tightening.after_switch_off(P, run, b.mu, "open")
+    res["task10.overrun_angle"] = over.overrun
     res["task10.twist_load"], res["task10.twist_motor"] = c.twist_load, c.twist_motor
 
 
@@ -176,4 +182,4 @@ def key_table(prefix: str, P: Parameters | None = None):
 
 
 #: Below this magnitude a result is shown as a bound in notebook tables.
-TINY = 1e-8
+TINY = 1e-6

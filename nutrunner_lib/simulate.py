@@ -301,8 +301,10 @@ def compare_solvers(A, B, u, t_end, methods=("RK45", "RK23", "Radau", "BDF", "LS
                     rtol=1e-6, atol=1e-9, trapezoidal_steps=(200, 2000)):
     """Run a linear step response through scipy's solvers and the trapezoidal rule.
 
-    Returns a list of dicts (method, nfev, seconds, max_error relative to the exact
-    matrix-exponential solution, n_steps) — the same step, the same tolerances.
+    Returns a list of dicts (method, nfev, njev, nlu, seconds, max_error relative to the exact
+    matrix-exponential solution, and for the trapezoidal rule its fixed steps — one
+    matrix-vector product each after a single factorisation; its error includes the linear
+    interpolation onto the comparison grid) — the same step, the same tolerances.
     """
     import time
 
@@ -320,16 +322,15 @@ def compare_solvers(A, B, u, t_end, methods=("RK45", "RK23", "Radau", "BDF", "LS
                         method=method, rtol=rtol, atol=atol, t_eval=t_out)
         dt = time.perf_counter() - t0
         err = float(np.max(np.abs(sol.y - exact) / scale[:, None]))
-        rows.append({"method": method, "nfev": int(sol.nfev), "seconds": dt,
-                     "max_error": err, "steps": int(sol.t.size)})
+        rows.append({"method": method, "nfev": int(sol.nfev), "njev": int(sol.njev),
+                     "nlu": int(sol.nlu), "seconds": dt, "max_error": err})
     for steps in trapezoidal_steps:
         t_grid = np.linspace(0.0, t_end, steps + 1)
         t0 = time.perf_counter()
         X = trapezoidal_lti(A, B, t_grid, u)
         dt = time.perf_counter() - t0
         Xo = np.array([np.interp(t_out, t_grid, X[k]) for k in range(n)])
-        rows.append({"method": f"trapezoidal, {steps} fixed steps", "nfev": steps,
-                     "seconds": dt, "max_error": float(np.max(np.abs(Xo - exact) /
-                                                              scale[:, None])),
-                     "steps": steps})
+        rows.append({"method": f"trapezoidal, {steps} fixed steps", "nfev": 0, "njev": 0,
+                     "nlu": 1, "steps": steps, "seconds": dt,
+                     "max_error": float(np.max(np.abs(Xo - exact) / scale[:, None]))})
     return rows

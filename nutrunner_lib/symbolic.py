@@ -14,7 +14,8 @@ import sympy as sp
 __all__ = ["MotorSymbols", "SYMBOLS", "motor_equations", "motor_state_space",
            "motor_transfer_function", "transfer_function_from_state_space",
            "reduced_motor_equation", "reduced_motor_transfer_function", "motor_poles",
-           "numeric", "to_control_tf", "DT", "drivetrain_lagrange", "drivetrain_numeric"]
+           "numeric", "to_control_tf", "DT", "drivetrain_lagrange", "drivetrain_numeric",
+           "drivetrain_energies", "drivetrain_state_space"]
 
 
 @dataclass(frozen=True)
@@ -192,6 +193,29 @@ def drivetrain_lagrange():
     equations = [sp.Eq(sum(Msym[k, j] * acc[j] + Dsym[k, j] * vel[j] + Ksym[k, j] * q[j]
                            for j in range(2)), Bsym[k] * u) for k in range(2)]
     return Msym, Dsym, Ksym, Bsym, equations
+
+
+def drivetrain_energies():
+    """The kinetic energy, potential energy and Rayleigh function used by
+    :func:`drivetrain_lagrange` (for display)."""
+    t = SYMBOLS.t
+    p1, p2 = sp.Function("phi_1")(t), sp.Function("phi_2")(t)
+    T = DT.J_1 * p1.diff(t) ** 2 / 2 + DT.J_2 * p2.diff(t) ** 2 / 2
+    V = DT.k_t * (p1 / DT.n - p2) ** 2 / 2 + DT.k_nut * p2 ** 2 / 2
+    F = (DT.d_m * p1.diff(t) ** 2 / 2 + DT.d_t * (p1.diff(t) / DT.n - p2.diff(t)) ** 2 / 2
+         + DT.d_j * p2.diff(t) ** 2 / 2)
+    return T, V, F
+
+
+def drivetrain_state_space():
+    """Symbolic ``A, B`` of ``x' = A x + B u``, ``x = (phi_1, phi_2, phi_1', phi_2')``, and the
+    output rows for the load-side twist and the sensed torque."""
+    M, D, K, B, _ = drivetrain_lagrange()
+    Minv = M.inv()
+    A = sp.BlockMatrix([[sp.zeros(2), sp.eye(2)], [-Minv * K, -Minv * D]]).as_explicit()
+    Bx = sp.Matrix.vstack(sp.zeros(2, 1), Minv * B)
+    C = sp.Matrix([[1 / DT.n, -1, 0, 0], [DT.k_t / DT.n, -DT.k_t, DT.d_t / DT.n, -DT.d_t]])
+    return sp.simplify(A), sp.simplify(Bx), C
 
 
 def drivetrain_numeric(expr, motor, dt, k_nut=0.0):

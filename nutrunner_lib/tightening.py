@@ -19,7 +19,7 @@ from .simulate import simulate_lti, time_grid
 
 __all__ = ["rundown_step", "rundown_time_constant", "rundown_reference", "rundown_run",
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
-           "clamp_report", "steady_clamp_24V", "reduced_target"]
+           "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off"]
 
 
 def rundown_step(P, u=1.0, t_end=0.05, n=5001):
@@ -168,13 +168,66 @@ def steady_clamp_24V(P, u: float | None = None):
 
 
 def reduced_target(P, fraction: float | None = None, mu: float | None = None) -> float:
-    """Torque target [N·m] that stresses the bolt to ``fraction`` of yield at friction ``mu``.
+    """Torque target [N·m] at which the bolt's equivalent stress is ``fraction`` of yield.
 
-    The sensed torque at switch-off carries the thread torque ``F (P/2pi + mu r_s)`` plus the nut
-    damping ``d_j omega_nut`` at the tightening speed (the nut is still turning when the tool
-    switches off); inertia torque is negligible at constant speed.
+    Criterion (VDI 2230's utilisation of the yield point): the von Mises stress of the tension
+    and of the torsion the thread torque puts into the bolt reaches ``fraction * R_p0.2`` at the
+    friction ``mu`` (default: the lowest of the typical range, where a torque gives the largest
+    force). The sensed torque at switch-off carries that thread torque plus the nut damping
+    ``d_j omega_nut`` at the tightening speed (the nut is still turning); inertia torque is
+    negligible at constant speed.
     """
     fraction = P.si("task10.yield_fraction") if fraction is None else fraction
     b = dataclasses.replace(P.bolt, mu=P.si("bolt.mu_low") if mu is None else mu)
-    F = fraction * b.R_p02 * b.A_s
-    return boltm.torque_from_force(b, F) + P.drivetrain.d_j * P.si("task09.omega_nut_ref")
+    F = boltm.force_for_equivalent_stress(b, fraction * b.R_p02)
+    return boltm.thread_torque(b, F) + P.drivetrain.d_j * P.si("task09.omega_nut_ref")
+
+
+@dataclass(frozen=True)
+class Overrun:
+    """What happens after the switch-off, until the self-locking nut stops."""
+
+    mode: str                 # 'short' (winding shorted by the drive) or 'open'
+    t_after: float            # time from switch-off to the nut's stop [s]
+    angle_final: float        # nut angle when it stops [rad]
+    overrun: float            # extra nut angle after the switch-off [rad]
+    F_final: float            # bolt force then [N]
+    stress_final: float       # tensile stress then [Pa]
+    equivalent_final: float   # von Mises stress then (with the thread torque) [Pa]
+    result: object            # SimResult of the coast-down
+
+
+def after_switch_off(P, run: LoopRun, mu: float, mode: str = "short",
+                     t_max: float = 0.2) -> Overrun:
+    """Coast-down after the torque switch-off, from the exact state at the stop.
+
+    The drive stops supplying voltage. ``mode='short'``: it shorts the winding (u = 0), so the
+    back-EMF brakes the motor; ``mode='open'``: it opens the winding (no current, no braking).
+    The nut keeps turning on the energy in the rotating parts and the wound-up transmission
+    until it stops; the thread is self-locking, so it stays there. The run ends when the nut
+    speed reaches zero (a solver event).
+    """
+    from .simulate import simulate_until
+
+    if mode not in ("short", "open"):
+        raise ValueError(f"after_switch_off: mode = {mode!r}: expected 'short' or 'open'")
+    b = dataclasses.replace(P.bolt, mu=mu)
+    m = P.motor if mode == "short" else dataclasses.replace(P.motor, R=P.motor.R * 1e9)
+    A, _ = dtm.first_order_form(*dtm.mdk(m, P.drivetrain, boltm.nut_stiffness(b)))
+
+    def rhs(t, x, _p):
+        return A @ x
+
+    def nut_stops(t, x, _p):
+        return -x[3]
+
+    x0 = np.asarray(run.stop.x[:4], float)
+    if x0[3] <= 0:
+        raise ValueError("after_switch_off: the nut is not turning at the switch-off")
+    res, stop = simulate_until(rhs, x0, t_max, None, dtm.STATES, event=nut_stops, n_out=801)
+    if not stop.reached:
+        raise RuntimeError(f"after_switch_off: the nut still turns after {t_max} s")
+    angle = float(stop.x[1])
+    F = boltm.force_from_angle(b, angle)
+    return Overrun(mode, stop.t, angle, angle - float(x0[1]), F, boltm.stress(b, F),
+                   boltm.equivalent_stress(b, F), res)

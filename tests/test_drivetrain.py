@@ -139,3 +139,33 @@ def test_bolt_bad_input(P):
         dataclasses.replace(P.bolt, pitch=-1e-3)
     with pytest.raises(ParameterError, match="k_nut = -1.0"):
         dt.mdk(P.motor, P.drivetrain, -1.0)
+
+
+def test_equivalent_stress_closed_form(P):
+    b = P.bolt
+    F = 10e3
+    d_s = math.sqrt(4 * b.A_s / math.pi)
+    M = F * (b.pitch / (2 * math.pi) + b.mu * b.r_s)
+    sigma, tau = F / b.A_s, 16 * M / (math.pi * d_s ** 3)
+    assert boltm.equivalent_stress(b, F) == pytest.approx(math.sqrt(sigma ** 2 + 3 * tau ** 2))
+    F_eq = boltm.force_for_equivalent_stress(b, 500e6)
+    assert boltm.equivalent_stress(b, F_eq) == pytest.approx(500e6)
+    assert d_s == pytest.approx((7.188e-3 + 6.466e-3) / 2, rel=0.001)  # (d2 + d3)/2
+
+
+def test_symbolic_state_space_matches(P):
+    A, B, C = symbolic.drivetrain_state_space()
+    ss = dt.state_space(P.motor, P.drivetrain, 3.0)
+    np.testing.assert_allclose(symbolic.drivetrain_numeric(A, P.motor, P.drivetrain, 3.0), ss.A,
+                               rtol=1e-12)
+    np.testing.assert_allclose(symbolic.drivetrain_numeric(B, P.motor, P.drivetrain, 3.0), ss.B,
+                               rtol=1e-12)
+    np.testing.assert_allclose(symbolic.drivetrain_numeric(C, P.motor, P.drivetrain),
+                               dt.output_matrices(P.motor, P.drivetrain)[0][4:6], rtol=1e-12)
+
+
+def test_oscillation_list_uses_the_resonance_bound(P):
+    md = dt.modes(dt.state_space(P.motor, P.drivetrain).A)
+    assert md.frequencies_hz and md.oscillation_hz == []      # one pair, but damped beyond 0.707
+    light = dataclasses.replace(P.drivetrain, d_t=0.01, d_j=0.01)
+    assert len(dt.modes(dt.state_space(P.motor, light).A).oscillation_hz) == 1

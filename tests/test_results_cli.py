@@ -85,4 +85,4 @@ def test_part2_values_follow_closed_forms(data, P):
     assert r["task10.stress_friction"] == pytest.approx(r["task10.F_friction"] / p["bolt.A_s"])
     assert r["task10.stress_no_friction"] > p["bolt.R_p02"] > r["task10.stress_reduced"]
     assert r["task09.pi.t_stop"] < r["task09.p.t_stop"]
-    assert len(r["task06.f_osc"]) == 1
+    assert r["task06.f_osc"] == [] and len(r["task06.f_damped_pairs"]) == 1

@@ -98,12 +98,19 @@ def test_friction_and_reduced_target(P):
     assert with_f.stress > P.bolt.R_p02            # still beyond yield at 25 N·m
     T_exact = tg.reduced_target(P)
     T_red = P.si("task10.T_target_reduced")
-    assert T_red <= T_exact < T_red + 0.5           # rounded down
+    assert T_red <= T_exact < T_red + 1.0           # rounded down to a whole N·m
     mu_low = P.si("bolt.mu_low")
-    low = tg.clamp_report(P, tg.clamp_run(P, P.clamp_final_gains, mu=mu_low, T_target=T_exact),
-                          mu=mu_low)
-    assert low.stress / P.bolt.R_p02 == pytest.approx(P.si("task10.yield_fraction"), rel=0.02)
-    assert not low.nut_reversed
+    b_low = dataclasses.replace(P.bolt, mu=mu_low)
+    nu = P.si("task10.yield_fraction")
+    exact = tg.clamp_report(P, tg.clamp_run(P, P.clamp_final_gains, mu=mu_low, T_target=T_exact),
+                            mu=mu_low)
+    assert boltm.equivalent_stress(b_low, exact.F) / P.bolt.R_p02 == pytest.approx(nu, rel=0.02)
+    # the chosen target keeps the criterion after the overrun, whichever way the drive stops
+    run = tg.clamp_run(P, P.clamp_final_gains, mu=mu_low, T_target=T_red)
+    assert not tg.clamp_report(P, run, mu=mu_low).nut_reversed
+    for mode in ("short", "open"):
+        over = tg.after_switch_off(P, run, mu_low, mode)
+        assert over.overrun > 0 and over.equivalent_final <= nu * P.bolt.R_p02
 
 
 def test_speed_loop_rejects_bad_input(P):
@@ -117,3 +124,13 @@ def test_speed_loop_rejects_bad_input(P):
 def test_pi_by_cancellation_closed_loop():
     g = c.pi_by_cancellation(K=20.0, tau=4e-3, tau_cl=2e-3)
     assert g.k_p == pytest.approx(0.1) and g.k_i == pytest.approx(25.0)
+
+
+def test_overrun_ends_with_the_nut_at_rest(P, clamp_pi):
+    over = tg.after_switch_off(P, clamp_pi, 0.0, "short")
+    assert over.result["omega_2"][-1] == pytest.approx(0.0, abs=1e-9)
+    assert np.all(np.diff(over.result["phi_2"]) >= -1e-12)     # the nut never turns back
+    opened = tg.after_switch_off(P, clamp_pi, 0.0, "open")
+    assert opened.overrun > over.overrun        # no back-EMF braking: the nut runs on further
+    with pytest.raises(ValueError, match="mode = 'brake'"):
+        tg.after_switch_off(P, clamp_pi, 0.0, "brake")
