@@ -297,24 +297,48 @@ class SpeedLoop:
     switching boundary and stalls a stiff solver).
     """
 
-    A: np.ndarray            # plant state matrix (4x4)
-    B: np.ndarray            # plant input matrix (4x1), per volt
-    C: np.ndarray            # output rows (drivetrain.OUTPUTS)
+    A: np.ndarray            # plant state matrix (n x n)
+    B: np.ndarray            # plant input matrix (n x 1), per volt
+    C: np.ndarray            # output rows, named by output_names
     D: np.ndarray
     gains: PIGains
-    reference: SmoothRamp    # motor-speed reference [rad/s]
+    reference: SmoothRamp    # measured-speed reference [rad/s, motor shaft]
     U_max: float             # [V]
     T_target: float = np.inf  # sensed torque at which the tool switches off [N·m]
     anti_windup: bool = True
+    state_names: tuple = ("phi_1", "phi_2", "omega_1", "omega_2")
+    output_names: tuple = ("phi_1", "phi_2", "omega_1", "omega_2", "twist", "T_sensed", "i")
+    speed_index: int = 2     # plant state the speed sensor measures
+    nut_speed_index: int = 3  # plant state of the nut speed (reversal watch)
+    energy: object = None    # energy.EnergyModel: integrate the ledger as extra states
+
+    @property
+    def n_plant(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def torque_row(self) -> np.ndarray:
+        return self.C[self.output_names.index("T_sensed")]
+
+    @property
+    def loop_state_names(self) -> tuple:
+        extra = tuple(self.energy.names) if self.energy is not None else ()
+        return tuple(self.state_names) + ("z",) + extra
 
 
 LOOP_STATES = ("phi_1", "phi_2", "omega_1", "omega_2", "z")
 
 
 def make_speed_loop(m, dt, gains: PIGains, reference: SmoothRamp, U_max: float,
-                    k_nut: float = 0.0, T_target: float = np.inf, anti_windup=True) -> SpeedLoop:
-    """Assemble a :class:`SpeedLoop` for the rundown (``k_nut = 0``) or the clamping phase."""
+                    k_nut: float = 0.0, T_target: float = np.inf, anti_windup=True,
+                    energy: bool = False, k_fric: float = 0.0) -> SpeedLoop:
+    """Assemble a :class:`SpeedLoop` for the rundown (``k_nut = 0``) or the clamping phase.
+
+    ``k_nut`` is the whole stiffness on the nut angle; ``k_fric`` the part of it that is thread
+    friction (dissipated, not stored) — it matters only for the energy ledger (``energy=True``).
+    """
     from . import drivetrain as dtm
+    from .energy import EnergyModel
 
     A, B = dtm.first_order_form(*dtm.mdk(m, dt, k_nut))
     C, D = dtm.output_matrices(m, dt)
@@ -322,27 +346,33 @@ def make_speed_loop(m, dt, gains: PIGains, reference: SmoothRamp, U_max: float,
     if not (T_target > 0):
         raise ValueError(f"make_speed_loop: T_target = {T_target!r}: expected a torque > 0 "
                          f"[N·m] (or inf for no stop)")
-    return SpeedLoop(A, B, C, D, gains, reference, U_max, float(T_target), anti_windup)
+    model = EnergyModel.from_parts(m, *dtm.energy_parts(m, dt, k_nut - k_fric, k_fric),
+                                   motor_index=0) if energy else None
+    return SpeedLoop(A, B, C, D, gains, reference, U_max, float(T_target), anti_windup,
+                     energy=model)
 
 
 def _control(t, x, L: SpeedLoop):
-    e = L.reference(t) - x[2]
-    u_c = L.gains.k_p * e + L.gains.k_i * x[4]
+    e = L.reference(t) - x[L.speed_index]
+    u_c = L.gains.k_p * e + L.gains.k_i * x[L.n_plant]
     u = np.clip(u_c, -L.U_max, L.U_max)
     return e, u_c, u
 
 
 def speed_loop_rhs(t, x, L: SpeedLoop):
-    """``dx/dt`` of the closed loop, ``x = (phi_1, phi_2, omega_1, omega_2, z)``."""
+    """``dx/dt`` of the closed loop: plant states, the integral state ``z``, energy states."""
+    n = L.n_plant
     e, u_c, u = _control(t, x, L)
-    dq = L.A @ x[:4] + L.B[:, 0] * u
+    dq = L.A @ x[:n] + L.B[:, 0] * u
     dz = e + (u - u_c) / L.gains.k_p if L.anti_windup else e
-    return np.append(dq, dz)
+    if L.energy is None:
+        return np.append(dq, dz)
+    return np.concatenate([dq, [dz], L.energy.powers(x[:n], u)])
 
 
 def sensed_torque(t, x, L: SpeedLoop):
     """Torque in the transducer after the planetary gear [N·m]: ``k_t twist + d_t twist'``."""
-    return float(L.C[5] @ x[:4])
+    return float(L.torque_row @ x[:L.n_plant])
 
 
 def torque_event(t, x, L: SpeedLoop):
@@ -352,7 +382,7 @@ def torque_event(t, x, L: SpeedLoop):
 
 def nut_reversal(t, x, L: SpeedLoop):
     """Zero when the nut speed changes sign (the one-directional friction model then fails)."""
-    return x[3]
+    return x[L.nut_speed_index]
 
 
 @dataclass(frozen=True)
@@ -370,25 +400,29 @@ class LoopRun:
 def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001) -> LoopRun:
     """Run the loop from rest until the torque target is reached or ``t_max`` [s] passes.
 
-    Signals: the loop states, ``u`` (applied) and ``u_c`` (commanded) [V], ``i`` [A],
-    ``omega_ref`` [rad/s at the motor], ``twist`` [rad], ``T_sensed`` [N·m] and ``omega_nut``
-    [rad/s]. ``run.stop`` gives the stop reason, time and state; reversals of the nut are in
+    Signals: the loop states, ``u`` (applied) and ``u_c`` (commanded) [V], ``omega_ref`` [rad/s
+    at the motor], every plant output (``twist`` [rad], ``T_sensed`` [N·m], ``i`` [A], ...) and
+    ``omega_nut`` [rad/s]; with an energy model also the ledger's energies [J]. ``run.stop``
+    gives the stop reason, time and state; reversals of the nut are in
     ``run.result.info['watch']``.
     """
     from .simulate import simulate_until
 
+    n = L.n_plant
+    names = L.loop_state_names
     event = torque_event if np.isfinite(L.T_target) else None
-    res, stop = simulate_until(speed_loop_rhs, np.zeros(5), t_max, L, LOOP_STATES, event=event,
+    x0 = np.zeros(len(names))
+    res, stop = simulate_until(speed_loop_rhs, x0, t_max, L, names, event=event,
                                watch=(nut_reversal,), n_out=n_out)
     X = res.states
     r = L.reference(res.time)
-    e = r - X[2]
-    u_c = L.gains.k_p * e + L.gains.k_i * X[4]
+    e = r - X[L.speed_index]
+    u_c = L.gains.k_p * e + L.gains.k_i * X[n]
     u = np.clip(u_c, -L.U_max, L.U_max)
-    Y = L.C @ X[:4] + L.D @ u[None, :]
+    Y = L.C @ X[:n] + L.D @ u[None, :]
     sig = dict(res.signals)
-    sig.update({"omega_ref": r, "e": e, "u_c": u_c, "u": u, "twist": Y[4], "T_sensed": Y[5],
-                "i": Y[6], "omega_nut": X[3]})
+    sig.update({"omega_ref": r, "e": e, "u_c": u_c, "u": u, "omega_nut": X[L.nut_speed_index]})
+    sig.update({name: Y[k] for k, name in enumerate(L.output_names) if name not in sig})
     return LoopRun(SimResult(res.time, sig, res.state_names, res.info), stop, L)
 
 

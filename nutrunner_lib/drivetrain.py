@@ -27,7 +27,7 @@ from .motor import MotorParams
 
 __all__ = ["DrivetrainParams", "STATES", "OUTPUTS", "mdk", "check_mdk", "first_order_form",
            "state_space", "output_matrices", "steady_speeds", "static_twist", "modes",
-           "undamped_torsion_frequency",
+           "undamped_torsion_frequency", "energy_parts",
            "Modes", "InertiaPart", "OutputGeometry", "inertia_budget", "total_inertias"]
 
 STATES = ("phi_1", "phi_2", "omega_1", "omega_2")
@@ -90,14 +90,40 @@ def mdk(m: MotorParams, p: DrivetrainParams, k_nut: float = 0.0):
     return M, D, K, B
 
 
-def check_mdk(M, D, K, tol=1e-12) -> dict:
+def energy_parts(m: MotorParams, p: DrivetrainParams, k_store: float = 0.0,
+                 k_fric: float = 0.0):
+    """``M`` and the element matrices for the energy ledger of the 4th-order model.
+
+    Returns ``(M, D_parts, K_parts, K_fric)``: the dissipating dampers (motor friction ``b``,
+    transmission ``d_t`` on the twist rate, nut ``d_j``), the springs that store energy
+    (transmission ``k_t`` on the twist, the bolt ``k_store`` on the nut angle) and the thread
+    friction ``k_fric`` on the nut angle (dissipative). With the electrical damping
+    ``k_M k_E/R`` on ``phi_1'`` they add up to :func:`mdk`'s ``D`` and ``K``.
+    """
+    n = p.n
+    e1, e2 = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+    tw = np.array([1.0 / n, -1.0])
+    M = np.diag([p.J_1, p.J_2])
+    D_parts = {"motor_friction": m.b * np.outer(e1, e1),
+               "transmission_damping": p.d_t * np.outer(tw, tw),
+               "nut_damping": p.d_j * np.outer(e2, e2)}
+    K_parts = {"transmission": p.k_t * np.outer(tw, tw), "bolt": k_store * np.outer(e2, e2)}
+    return M, D_parts, K_parts, k_fric * np.outer(e2, e2)
+
+
+def check_mdk(M, D, K, tol=1e-12, coupling_signs=None) -> dict:
     """Structural checks of a multi-mass oscillator (Janschek pp. 233, 236-237).
 
     Returns a dict of named booleans: M, D, K symmetric; M positive definite; D and K positive
-    semi-definite; diagonal entries positive and coupling entries non-positive (for springs and
-    dampers between neighbouring masses with the coordinates pointing the same way).
+    semi-definite; diagonal entries positive; and the coupling (off-diagonal) entries of the sign
+    the structure requires. By default that is non-positive — springs and dampers between
+    neighbouring masses whose coordinates point the same way. ``coupling_signs`` gives another
+    pattern (+1, -1 or 0 per entry), e.g. when a coordinate is measured relative to another.
     """
     out = {}
+    n = len(np.asarray(M))
+    signs = -np.ones((n, n)) if coupling_signs is None else np.asarray(coupling_signs, float)
+    label = "off-diagonal <= 0" if coupling_signs is None else "off-diagonal signs as required"
     for name, X in (("M", M), ("D", D), ("K", K)):
         X = np.asarray(X, float)
         scale = max(np.max(np.abs(X)), 1e-300)
@@ -105,8 +131,9 @@ def check_mdk(M, D, K, tol=1e-12) -> dict:
         out[f"{name} symmetric"] = bool(np.allclose(X, X.T, rtol=0, atol=tol * scale))
         out[f"{name} positive semi-definite"] = bool(ev.min() >= -tol * scale)
         out[f"{name} diagonal > 0"] = bool(np.all(np.diag(X) > 0))
-        off = X[~np.eye(len(X), dtype=bool)]
-        out[f"{name} off-diagonal <= 0"] = bool(np.all(off <= tol * scale))
+        off = ~np.eye(len(X), dtype=bool)
+        ok = (np.abs(X) <= tol * scale) | (np.sign(X) == signs)
+        out[f"{name} {label}"] = bool(np.all(ok[off]))
     out["M positive definite"] = bool(np.linalg.eigvalsh(np.asarray(M, float)).min() > 0)
     return out
 

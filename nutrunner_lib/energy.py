@@ -1,11 +1,13 @@
-"""Energy accounting. So far: the battery; the energy ledger of a tightening follows (task 12)."""
+"""Energy accounting: the battery, and the energy ledger of a tightening (task 12)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .checks import check_dataclass
+import numpy as np
 
-__all__ = ["Battery"]
+from .checks import check_dataclass, require
+
+__all__ = ["Battery", "EnergyModel", "Ledger", "ledger", "tightenings_per_charge"]
 
 
 @dataclass(frozen=True)
@@ -30,3 +32,99 @@ class Battery:
     def energy(self) -> float:
         """Stored energy ``V Q`` [J]."""
         return self.V * self.Q
+
+
+@dataclass(frozen=True)
+class EnergyModel:
+    """The energy ledger of a multi-mass model driven by the reduced motor.
+
+    Power balance (exact for the model): the electrical input ``u i`` splits into the copper loss
+    ``R i^2``, the data sheet's small ``k_E != k_M`` mismatch ``(k_E - k_M) i omega_m`` and the
+    mechanical power ``k_M i omega_m``; that goes into the dampers ``q'^T D_k q'``, the thread
+    friction ``q'^T K_f q`` and the change of the kinetic ``q'^T M q'/2`` and elastic
+    ``q^T K_k q/2`` energies. Each dissipated energy is integrated as a state of the simulation.
+    """
+
+    names: tuple          # energy states, in order
+    M: np.ndarray
+    D_parts: dict         # name -> matrix, the dissipating dampers (not the electrical term)
+    K_parts: dict         # name -> matrix, the springs that store energy
+    K_fric: np.ndarray    # the thread-friction "stiffness": dissipative
+    motor: object         # MotorParams
+    motor_index: int      # index of the motor coordinate in q
+
+    @classmethod
+    def from_parts(cls, motor, M, D_parts, K_parts, K_fric, motor_index=0):
+        names = ("E_el", "E_copper", "E_kE_kM_mismatch") + \
+            tuple(f"E_{k}" for k in D_parts) + ("E_thread_friction",)
+        return cls(names, np.asarray(M, float), {k: np.asarray(v, float) for k, v in
+                                                  D_parts.items()},
+                   {k: np.asarray(v, float) for k, v in K_parts.items()},
+                   np.asarray(K_fric, float), motor, motor_index)
+
+    @property
+    def n_q(self) -> int:
+        return self.M.shape[0]
+
+    def current(self, x, u):
+        """Motor current of the reduced motor [A]."""
+        m = self.motor
+        return (u - m.k_E * x[self.n_q + self.motor_index]) / m.R
+
+    def powers(self, x, u):
+        """The integrands of the energy states [W], in the order of :attr:`names`."""
+        m, n = self.motor, self.n_q
+        q, v = x[:n], x[n:2 * n]
+        i = self.current(x, u)
+        w_m = v[self.motor_index]
+        out = [u * i, m.R * i * i, (m.k_E - m.k_M) * i * w_m]
+        out += [v @ Dk @ v for Dk in self.D_parts.values()]
+        out.append(v @ self.K_fric @ q)
+        return np.array(out)
+
+    def stored(self, x) -> dict:
+        """Kinetic and elastic energies [J] of the plant state ``x``."""
+        n = self.n_q
+        q, v = x[:n], x[n:2 * n]
+        out = {"kinetic": 0.5 * v @ self.M @ v}
+        out.update({f"elastic, {k}": 0.5 * q @ Kk @ q for k, Kk in self.K_parts.items()})
+        return out
+
+
+@dataclass(frozen=True)
+class Ledger:
+    """Where the electrical energy of a run went."""
+
+    rows: tuple          # (name, energy [J])
+    E_el: float          # electrical input [J]
+    residual: float      # input minus everything accounted for [J]
+
+    @property
+    def relative_residual(self) -> float:
+        return abs(self.residual) / abs(self.E_el)
+
+
+def ledger(run) -> Ledger:
+    """The energy ledger at the end of a run made with an energy model (``run.stop.x``)."""
+    L = run.loop
+    em = L.energy
+    if em is None:
+        raise ValueError("ledger: the run was made without an energy model (energy=True)")
+    x = np.asarray(run.stop.x, float)
+    names = L.loop_state_names
+    E = {name: float(x[names.index(name)]) for name in em.names}
+    rows = [(name[2:].replace("_", " "), E[name]) for name in em.names if name != "E_el"]
+    rows += list(em.stored(x[:L.n_plant]).items())
+    total = sum(v for _, v in rows)
+    return Ledger(tuple(rows), E["E_el"], E["E_el"] - total)
+
+
+def tightenings_per_charge(battery: Battery, E_clamp: float, other_share: float = 1.0) -> float:
+    """Tightenings per battery charge [-]: ``V Q / (E_clamp (1 + other_share))``.
+
+    ``other_share`` is the energy of run-down and alignment relative to the clamping phase (the
+    assignment: the same amount, 1). Converter and battery losses are not included.
+    """
+    E_clamp = require("E_clamp", E_clamp, "positive", "tightenings_per_charge")
+    other_share = require("other_share", other_share, "nonnegative", "tightenings_per_charge")
+    return battery.energy / (E_clamp * (1.0 + other_share))

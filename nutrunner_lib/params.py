@@ -25,6 +25,7 @@ from .controllers import PDGains, PIGains
 from .drivetrain import DrivetrainParams, OutputGeometry, inertia_budget, total_inertias
 from .energy import Battery
 from .gearbox import GearDesign, StageGeometry, ToolSpec
+from .human import HoldParams, Operator, hold_params
 from .motor import MotorParams, MotorRatings
 
 __all__ = ["ParameterError", "Entry", "Parameters", "SCHEMA", "load", "load_entries",
@@ -98,6 +99,15 @@ SCHEMA: dict[str, tuple[str, str, str]] = {
     "task07.omega_nut_ref": ("rad/s", "positive", "facts"),
     "task09.T_target": ("N*m", "positive", "facts"),
     "task09.omega_nut_ref": ("rad/s", "positive", "facts"),
+    "tool.mass": ("kg", "positive", "facts"),
+    "tool.r_cm": ("m", "positive", "facts"),
+    "battery.mass": ("kg", "positive", "facts"),
+    "battery.r_cm": ("m", "positive", "facts"),
+    "operator.r": ("m", "positive", "facts"),
+    "operator.m": ("kg", "positive", "facts"),
+    "operator.d": ("N*s/m", "nonnegative", "facts"),
+    "operator.k": ("N/m", "positive", "facts"),
+    "task12.other_phases_share": ("", "nonnegative", "facts"),
     # design choices
     "task02.u_step": ("V", "positive", "design"),
     "motor.I_max": ("A", "positive", "design"),
@@ -164,6 +174,8 @@ class Parameters:
     clamp_p_gains: PIGains    # task 9, P controller (k_i = 0)
     clamp_pi_gains: PIGains   # task 9, PI controller
     clamp_final_gains: PIGains  # task 10, with thread friction and the reduced target
+    operator: Operator        # translational hand-arm model at the handle
+    hold: HoldParams          # tool + operator, rotational about the nut axis
     entries: tuple[Entry, ...]
 
     def entry(self, key: str) -> Entry:
@@ -319,6 +331,8 @@ def _load_cached(facts: Path, design: Path, _stamp) -> Parameters:
         raise ParameterError(f"{design.name}: bolt.mu = {v['bolt.mu']}: expected a value within "
                              f"the typical range [{v['bolt.mu_low']}, {v['bolt.mu_high']}] of "
                              f"{facts.name}")
+    operator = Operator(m=v["operator.m"], d=v["operator.d"], k=v["operator.k"],
+                        r=v["operator.r"])
     return Parameters(
         motor=motor, ratings=ratings, tool=tool,
         battery=Battery(V=v["battery.V"], Q=v["battery.Q"]), gear=gear,
@@ -328,7 +342,9 @@ def _load_cached(facts: Path, design: Path, _stamp) -> Parameters:
         rundown_gains=PIGains(v["task07.k_p"], v["task07.k_i"]),
         clamp_p_gains=PIGains(v["task09.p.k_p"], 0.0),
         clamp_pi_gains=PIGains(v["task09.pi.k_p"], v["task09.pi.k_i"]),
-        clamp_final_gains=PIGains(v["task10.k_p"], v["task10.k_i"]), entries=tuple(entries))
+        clamp_final_gains=PIGains(v["task10.k_p"], v["task10.k_i"]), operator=operator,
+        hold=hold_params(operator, v["tool.mass"], v["tool.r_cm"], v["battery.mass"],
+                         v["battery.r_cm"]), entries=tuple(entries))
 
 
 def load(facts: str | Path | None = None, design: str | Path | None = None) -> Parameters:

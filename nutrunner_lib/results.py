@@ -47,8 +47,14 @@ UNITS = {
     "task10.angle_reduced": "rad", "task10.twist_load": "rad", "task10.twist_motor": "rad",
     "task10.stress_reduced": "Pa", "task10.equivalent_stress_reduced": "Pa",
     "task10.overrun_angle": "rad", "task06.f_damped_pairs": "Hz",
+    "operator.m": "kg", "operator.k": "N/m", "operator.d": "N·s/m", "operator.r": "m",
+    "tool.J_T": "kg·m²", "task11.k_p": "V·s/rad", "task11.k_i": "V/rad", "task11.T_target": "N·m",
+    "task11.tool_angle_max": "rad", "task11.twist_load": "rad",
+    "task11.twist_load_tool_fixed": "rad", "task11.t_stop": "s", "task12.E_tightening": "J",
+    "task12.n_tightenings": "-", "task12.ledger_residual_rel": "-",
 }
-TASK = {"motor": "-", "gear": "5", "battery": "-"}
+TASK = {"motor": "-", "gear": "5", "battery": "-", "drivetrain": "6", "bolt": "8",
+        "operator": "11", "tool": "11"}
 
 
 def task02_step(P: Parameters, t=None):
@@ -143,6 +149,30 @@ def _drivetrain_results(P: Parameters, params: dict, res: dict) -> None:
     over = tightening.after_switch_off(P, run, b.mu, "open")
     res["task10.overrun_angle"] = over.overrun
     res["task10.twist_load"], res["task10.twist_motor"] = c.twist_load, c.twist_motor
+    _held_results(P, params, res)
+
+
+def _held_results(P: Parameters, params: dict, res: dict) -> None:
+    """Keys of tasks 11-12."""
+    from . import energy
+
+    op, h = P.operator, P.hold
+    params.update({"operator.m": op.m, "operator.k": op.k, "operator.d": op.d,
+                   "operator.r": op.r, "tool.J_T": h.J_T})
+    run = tightening.held_clamp_run(P, energy=True)
+    fixed = tightening.final_clamp_run(P)
+    g = P.clamp_final_gains
+    res.update({"task11.k_p": g.k_p, "task11.k_i": g.k_i,
+                "task11.T_target": P.si("task10.T_target_reduced"),
+                "task11.tool_angle_max": float(np.max(np.abs(run["theta"]))),
+                "task11.twist_load": float(np.max(np.abs(run["twist"]))),
+                "task11.twist_load_tool_fixed": float(np.max(np.abs(fixed["twist"]))),
+                "task11.t_stop": run.stop.t})
+    led = energy.ledger(run)
+    res["task12.E_tightening"] = led.E_el
+    res["task12.n_tightenings"] = energy.tightenings_per_charge(
+        P.battery, led.E_el, P.si("task12.other_phases_share"))
+    res["task12.ledger_residual_rel"] = led.relative_residual
 
 
 def as_json(data: dict) -> str:

@@ -15,7 +15,8 @@ __all__ = ["MotorSymbols", "SYMBOLS", "motor_equations", "motor_state_space",
            "motor_transfer_function", "transfer_function_from_state_space",
            "reduced_motor_equation", "reduced_motor_transfer_function", "motor_poles",
            "numeric", "to_control_tf", "DT", "drivetrain_lagrange", "drivetrain_numeric",
-           "drivetrain_energies", "drivetrain_state_space"]
+           "drivetrain_energies", "drivetrain_state_space", "lagrange_matrices", "HOLD",
+           "hold_energies", "hold_lagrange", "hold_numeric"]
 
 
 @dataclass(frozen=True)
@@ -224,3 +225,59 @@ def drivetrain_numeric(expr, motor, dt, k_nut=0.0):
               DT.n: dt.n, DT.k_nut: k_nut, DT.d_m: motor.b + motor.k_M * motor.k_E / motor.R,
               DT.g_u: motor.k_M / motor.R}
     return np.array(expr.subs(values).evalf(), dtype=float)
+
+
+# --- The tool held by the operator (task 11): 6th order -----------------------------------------
+
+def lagrange_matrices(q, T, V, F, Q, u):
+    """``M, D, K, B`` of a linear model from its energies by Lagrange's equations."""
+    t = SYMBOLS.t
+    eqs = [sp.expand(sp.diff(T.diff(qk.diff(t)), t) - (T - V).diff(qk) + F.diff(qk.diff(t))
+                     - Qk) for qk, Qk in zip(q, Q)]
+    acc = [qk.diff(t, 2) for qk in q]
+    vel = [qk.diff(t) for qk in q]
+    n = len(q)
+    M = sp.Matrix([[e.coeff(a) for a in acc] for e in eqs])
+    D = sp.Matrix([[e.coeff(v) for v in vel] for e in eqs])
+    rest = [sp.expand(e - sum(M[k, j] * acc[j] + D[k, j] * vel[j] for j in range(n)))
+            for k, e in enumerate(eqs)]
+    K = sp.Matrix([[r.coeff(qk) for qk in q] for r in rest])
+    B = sp.Matrix([[-sp.expand(r - sum(K[k, j] * q[j] for j in range(n))).coeff(u)]
+                   for k, r in enumerate(rest)])
+    return M, D, K, B
+
+
+HOLD = sp.symbols("J k_o d_o", positive=True)
+
+
+def hold_energies():
+    """Energies of the 6th-order model, ``q = (theta, phi_m, phi_n)``.
+
+    Kinetic: the tool with the operator's mass (``J``), the rotor relative to the tool
+    (its axis is orthogonal to theta), the load side absolute. Potential: the operator's spring
+    on theta, the transmission spring on the twist ``theta + phi_m/n - phi_n``, the bolt on
+    phi_n. Rayleigh: the operator's damper, the motor's damping on phi_m', the transmission damper
+    on the twist rate, the nut damper.
+    """
+    t = SYMBOLS.t
+    J, k_o, d_o = HOLD
+    th, pm, pn = (sp.Function(f)(t) for f in ("theta", "phi_m", "phi_n"))
+    tw = th + pm / DT.n - pn
+    T = J * th.diff(t) ** 2 / 2 + DT.J_1 * pm.diff(t) ** 2 / 2 + DT.J_2 * pn.diff(t) ** 2 / 2
+    V = k_o * th ** 2 / 2 + DT.k_t * tw ** 2 / 2 + DT.k_nut * pn ** 2 / 2
+    F = (d_o * th.diff(t) ** 2 / 2 + DT.d_m * pm.diff(t) ** 2 / 2
+         + DT.d_t * tw.diff(t) ** 2 / 2 + DT.d_j * pn.diff(t) ** 2 / 2)
+    return (th, pm, pn), T, V, F
+
+
+def hold_lagrange():
+    """``M, D, K, B`` of the 6th-order model; the motor torque ``g_u u`` acts on phi_m only."""
+    q, T, V, F = hold_energies()
+    u = sp.Symbol("u")
+    return lagrange_matrices(list(q), T, V, F, [0, DT.g_u * u, 0], u)
+
+
+def hold_numeric(expr, motor, dt, hold, k_nut=0.0):
+    """Substitute parameters into a 6th-order expression."""
+    J, k_o, d_o = HOLD
+    return drivetrain_numeric(expr.subs({J: hold.J, k_o: hold.k, d_o: hold.d}), motor, dt, k_nut)

@@ -104,16 +104,19 @@ def clamp_stiffness(P, mu: float | None = None) -> float:
 
 
 def clamp_run(P, gains: PIGains, mu: float = 0.0, T_target: float | None = None,
-              t_max: float = 20.0, n_out: int = 2001) -> LoopRun:
+              t_max: float = 20.0, n_out: int = 2001, energy: bool = False) -> LoopRun:
     """Clamping from rest with the tool fixed, until the sensed torque reaches the target.
 
     ``mu`` is the thread friction (0: task 9; the design value: task 10). The reference is the
-    same smooth ramp to the tightening speed as in the rundown.
+    same smooth ramp to the tightening speed as in the rundown. ``energy=True`` integrates the
+    energy ledger as extra states (:func:`nutrunner_lib.energy.ledger`).
     """
     T_target = P.si("task09.T_target") if T_target is None else T_target
     ref = SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
+    b = dataclasses.replace(P.bolt, mu=mu)
     loop = make_speed_loop(P.motor, P.drivetrain, gains, ref, P.U_max,
-                           k_nut=clamp_stiffness(P, mu), T_target=T_target)
+                           k_nut=boltm.nut_stiffness(b), T_target=T_target, energy=energy,
+                           k_fric=boltm.friction_stiffness(b))
     return simulate_speed_loop(loop, t_max, n_out)
 
 
@@ -231,3 +234,60 @@ def after_switch_off(P, run: LoopRun, mu: float, mode: str = "short",
     F = boltm.force_from_angle(b, angle)
     return Overrun(mode, stop.t, angle, angle - float(x0[1]), F, boltm.stress(b, F),
                    boltm.equivalent_stress(b, F), res)
+
+
+# --- Task 11: the tool held by the operator; task 12: energy -------------------------------------
+
+def held_clamp_run(P, gains: PIGains | None = None, mu: float | None = None,
+                   T_target: float | None = None, t_max: float = 20.0, n_out: int = 2001,
+                   energy: bool = False) -> LoopRun:
+    """Clamping with the 6th-order model: the operator holds the tool (task 11).
+
+    Defaults: the final task 10 design — its gains, the design friction and the reduced target.
+    """
+    from . import human
+
+    gains = gains or P.clamp_final_gains
+    mu = P.bolt.mu if mu is None else mu
+    T_target = P.si("task10.T_target_reduced") if T_target is None else T_target
+    b = dataclasses.replace(P.bolt, mu=mu)
+    ref = SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
+    loop = human.make_speed_loop(P.motor, P.drivetrain, P.hold, gains, ref, P.U_max,
+                                 k_nut=boltm.nut_stiffness(b), T_target=T_target, energy=energy,
+                                 k_fric=boltm.friction_stiffness(b))
+    return simulate_speed_loop(loop, t_max, n_out)
+
+
+def final_clamp_run(P, energy: bool = False) -> LoopRun:
+    """The task 10 design with the tool fixed (4th order), for comparison with task 11."""
+    return clamp_run(P, P.clamp_final_gains, mu=P.bolt.mu,
+                     T_target=P.si("task10.T_target_reduced"), energy=energy)
+
+
+def rebound(P, run: LoopRun, t_end: float = 1.0, n: int = 2001):
+    """The tool's motion after the switch-off, with the nut locked where it stopped.
+
+    After the switch-off the drive shorts the winding (u = 0); the self-locking thread holds the
+    nut (its small overrun is neglected: the nut is held at its switch-off angle). The wound-up
+    transmission and the operator's spring then swing the tool back. Coordinates
+    ``(theta, psi)`` with ``psi = phi_m - n phi_n,stop``, so the twist is ``theta + psi/n``.
+    Returns a SimResult with ``theta``, ``omega_theta``, ``twist`` and ``T_sensed``.
+    """
+    from .simulate import SimResult
+
+    m, d, h = P.motor, P.drivetrain, P.hold
+    x = np.asarray(run.stop.x, float)
+    tw = np.array([1.0, 1.0 / d.n])
+    M = np.diag([h.J, d.J_1])
+    D = np.diag([h.d, m.b + m.k_M * m.k_E / m.R]) + d.d_t * np.outer(tw, tw)
+    K = np.diag([h.k, 0.0]) + d.k_t * np.outer(tw, tw)
+    A, _ = dtm.first_order_form(M, D, K, np.zeros((2, 1)))
+    x0 = np.array([x[0], x[1] - d.n * x[2], x[3], x[4]])
+    t = time_grid(t_end, n)
+    import scipy.linalg as sl
+    X = np.array([sl.expm(A * tt) @ x0 for tt in t]).T
+    twist = X[0] + X[1] / d.n
+    T = d.k_t * twist + d.d_t * (X[2] + X[3] / d.n)
+    return SimResult(t, {"theta": X[0], "psi": X[1], "omega_theta": X[2], "omega_m": X[3],
+                         "twist": twist, "T_sensed": T}, ("theta", "psi", "omega_theta",
+                                                           "omega_m"))

@@ -12,7 +12,8 @@ CONTRACT_PARAMETERS = ["motor.U_N", "motor.R", "motor.L", "motor.k_M", "motor.k_
                        "motor.b", "motor.I_max", "gear.n_stage", "gear.n_total", "battery.V",
                        "battery.Q", "drivetrain.J_1", "drivetrain.J_2", "drivetrain.k_t",
                        "drivetrain.d_t", "drivetrain.d_j", "bolt.k_axial", "bolt.pitch",
-                       "bolt.mu", "bolt.r_s", "bolt.A_s", "bolt.R_p02"]
+                       "bolt.mu", "bolt.r_s", "bolt.A_s", "bolt.R_p02", "operator.m",
+                       "operator.k", "operator.d", "operator.r", "tool.J_T"]
 CONTRACT_RESULTS = ["task02.i_stall", "task02.T_stall", "task02.omega_no_load", "task02.tau_m",
                     "task03.k_p", "task03.k_d", "task03.overshoot_pct", "task03.u_max",
                     "task03.i_max", "task04.poles", "task04.reduced_pole",
@@ -24,7 +25,9 @@ CONTRACT_RESULTS = ["task02.i_stall", "task02.T_stall", "task02.omega_no_load", 
                     "task09.pi.k_i", "task09.pi.t_stop", "task09.pi.angle_stop",
                     "task10.F_no_friction", "task10.stress_no_friction", "task10.F_friction",
                     "task10.stress_friction", "task10.T_target_reduced", "task10.angle_reduced",
-                    "task10.twist_load", "task10.twist_motor"]
+                    "task10.twist_load", "task10.twist_motor", "task11.k_p", "task11.k_i",
+                    "task11.T_target", "task11.tool_angle_max", "task11.twist_load",
+                    "task12.E_tightening", "task12.n_tightenings"]
 
 
 @pytest.fixture(scope="module")
