@@ -283,7 +283,7 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
                 not math.isfinite(value):
             raise ParameterError(f"{where}: value = {value!r}: expected a finite number in "
                                  f"the unit {item['unit']!r}")
-        source = str(item.get("source", "design choice"))
+        source = " ".join(str(item.get("source", "design choice")).split())
         reasoning = str(item.get("reasoning", "")).strip()
         if kind == "facts" and source.strip().lower() == "assumption" and not reasoning:
             raise ParameterError(f"{where}: an assumption needs a 'reasoning' field saying why "

@@ -19,7 +19,8 @@ from .simulate import simulate_lti, time_grid
 
 __all__ = ["rundown_step", "rundown_time_constant", "rundown_reference", "rundown_run",
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
-           "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off"]
+           "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off",
+           "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report"]
 
 
 def rundown_step(P, u=1.0, t_end=0.05, n=5001):
@@ -271,7 +272,9 @@ def rebound(P, run: LoopRun, t_end: float = 1.0, n: int = 2001):
     nut (its small overrun is neglected: the nut is held at its switch-off angle). The wound-up
     transmission and the operator's spring then swing the tool back. Coordinates
     ``(theta, psi)`` with ``psi = phi_m - n phi_n,stop``, so the twist is ``theta + psi/n``.
-    Returns a SimResult with ``theta``, ``omega_theta``, ``twist`` and ``T_sensed``.
+    Returns a SimResult with ``theta``, ``omega_theta``, ``twist`` and ``T_spring``
+    (``k_t twist``; the damper part is left out, since stopping the nut instantly makes the twist
+    rate jump — an artefact of this approximation).
     """
     from .simulate import SimResult
 
@@ -287,7 +290,52 @@ def rebound(P, run: LoopRun, t_end: float = 1.0, n: int = 2001):
     import scipy.linalg as sl
     X = np.array([sl.expm(A * tt) @ x0 for tt in t]).T
     twist = X[0] + X[1] / d.n
-    T = d.k_t * twist + d.d_t * (X[2] + X[3] / d.n)
     return SimResult(t, {"theta": X[0], "psi": X[1], "omega_theta": X[2], "omega_m": X[3],
-                         "twist": twist, "T_sensed": T}, ("theta", "psi", "omega_theta",
-                                                           "omega_m"))
+                         "twist": twist, "T_spring": d.k_t * twist},
+                     ("theta", "psi", "omega_theta", "omega_m"))
+
+
+@dataclass(frozen=True)
+class HeldReport:
+    """Metrics of a clamping run with the operator holding the tool."""
+
+    gains: PIGains
+    reached: bool
+    t_stop: float            # [s]
+    tool_angle_max: float    # largest |theta| [rad]
+    twist_max: float         # largest |load-side twist| [rad]
+    omega_nut_stop: float    # [rad/s]
+    u_max: float             # [V]
+    i_max: float             # [A]
+    U_limit: float
+    I_limit: float
+    r_operator: float        # lever arm of the operator's hand [m]
+
+    @property
+    def violations(self) -> list[str]:
+        out = []
+        if not self.reached:
+            out.append("torque target not reached")
+        if self.u_max >= self.U_limit * (1 - 1e-9):
+            out.append(f"voltage at the {self.U_limit:.3g} V limit")
+        if self.i_max > self.I_limit:
+            out.append(f"current {self.i_max:.3g} A exceeds {self.I_limit:.3g} A")
+        return out
+
+    def rows(self):
+        return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
+                ("tool angle, largest", f"{np.degrees(self.tool_angle_max):.3g}° "
+                                        f"({self.tool_angle_max * self.r_operator * 1e3:.3g} mm "
+                                        f"at the hand)"),
+                ("switch-off time", f"{self.t_stop:.3g} s"),
+                ("nut speed at switch-off", f"{self.omega_nut_stop:.3g} rad/s"),
+                ("load-side twist, largest", f"{self.twist_max:.3g} rad"),
+                ("peak voltage", f"{self.u_max:.3g} V"), ("peak current", f"{self.i_max:.3g} A")]
+
+
+def held_report(P, run: LoopRun) -> HeldReport:
+    """Measure a held-tool clamping run."""
+    return HeldReport(run.loop.gains, run.stop.reached, run.stop.t,
+                      float(np.max(np.abs(run["theta"]))), float(np.max(np.abs(run["twist"]))),
+                      float(run.stop.x[5]), float(np.max(np.abs(run["u"]))),
+                      float(np.max(np.abs(run["i"]))), P.U_max, P.I_max, P.operator.r)

@@ -18,7 +18,7 @@ from IPython.display import display
 from .controllers import PDGains, evaluate_pd, simulate_pd
 from .plotting import TIME_UNITS, Trace, plot_signals
 
-__all__ = ["SliderSpec", "GainTuner", "pd_tuner"]
+__all__ = ["SliderSpec", "GainTuner", "pd_tuner", "rundown_tuner", "held_tuner"]
 
 
 @dataclass(frozen=True)
@@ -187,3 +187,30 @@ def rundown_tuner(params) -> GainTuner:
     return GainTuner(sliders, lambda k_p, k_i: run(k_p, k_i).result,
                      lambda k_p, k_i: rundown_report(params, run(k_p, k_i)), traces, "ms",
                      "Rundown PI loop", guides)
+
+
+def held_tuner(params) -> GainTuner:
+    """The task 11 tuner: the clamping PI loop with the operator holding the tool; the tool
+    angle (the operator's discomfort) is a live metric."""
+    from .controllers import PIGains
+    from .tightening import held_clamp_run, held_report
+
+    g0 = params.clamp_final_gains
+    cache = {}
+
+    def run(k_p, k_i):
+        if (k_p, k_i) not in cache:
+            cache.clear()
+            r = held_clamp_run(params, PIGains(k_p, k_i), t_max=5.0, n_out=801)
+            r.result.signals["theta_deg"] = np.degrees(r["theta"])
+            cache[(k_p, k_i)] = r
+        return cache[(k_p, k_i)]
+
+    sliders = [SliderSpec("k_p", "k_p [V·s/rad]", "V·s/rad", g0.k_p, 1e-3, 2.0),
+               SliderSpec("k_i", "k_i [V/rad]", "V/rad", max(g0.k_i, 1e-2), 1e-2, 1e4)]
+    traces = [Trace("omega_n", "nut speed", "rad/s"), Trace("T_sensed", "sensed torque", "N·m"),
+              Trace("theta_deg", "tool angle", "°")]
+    guides = {"T_sensed": [(params.si("task10.T_target_reduced"), "switch-off")]}
+    return GainTuner(sliders, lambda k_p, k_i: run(k_p, k_i).result,
+                     lambda k_p, k_i: held_report(params, run(k_p, k_i)), traces, "s",
+                     "Clamping with the operator holding the tool", guides)
