@@ -1,5 +1,6 @@
 """The command-line entry point.
 
+    python -m nutrunner_lib report [--out DIR]     execute the workbook, write HTML + PDF
     python -m nutrunner_lib results [--json]       the key-results table
     python -m nutrunner_lib refresh [NOTEBOOK ...]  re-execute notebooks in place (fresh kernel)
 """
@@ -63,7 +64,20 @@ def main(argv=None) -> int:
     p_res.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p_ref = sub.add_parser("refresh", help="re-execute notebooks in place (fresh kernel)")
     p_ref.add_argument("notebooks", nargs="*", help="notebooks (default: all task notebooks)")
+    p_rep = sub.add_parser("report", help="execute every notebook and write the report appendix "
+                                          "(HTML pages, index, PDF)")
+    p_rep.add_argument("--out", default="report", help="output folder (default: report/)")
+    p_rep.add_argument("--in-place", action="store_true",
+                       help="also write the executed notebooks back to notebooks/")
+    p_rep.add_argument("--force", action="store_true",
+                       help="with --in-place: overwrite notebooks with uncommitted edits")
+    p_rep.add_argument("--no-pdf", action="store_true", help="skip the PDF")
+    p_rep.add_argument("notebooks", nargs="*", help="notebooks (default: all task notebooks)")
     args = parser.parse_args(argv)
+    if args.command == "report":
+        from .report import main as report_main
+
+        return report_main(args)
     if args.command == "results":
         from .results import as_json, as_table, compute
 
