@@ -50,6 +50,7 @@ UNITS = {
     "operator.m": "kg", "operator.k": "N/m", "operator.d": "N·s/m", "operator.r": "m",
     "tool.J_T": "kg·m²", "task11.k_p": "V·s/rad", "task11.k_i": "V/rad", "task11.T_target": "N·m",
     "task11.tool_angle_max": "rad", "task11.twist_load": "rad",
+    "task11.tool_angle_at_switch_off": "rad",
     "task11.twist_load_tool_fixed": "rad", "task11.t_stop": "s", "task12.E_tightening": "J",
     "task12.n_tightenings": "-", "task12.ledger_residual_rel": "-",
 }
@@ -162,16 +163,20 @@ def _held_results(P: Parameters, params: dict, res: dict) -> None:
     run = tightening.held_clamp_run(P, energy=True)
     fixed = tightening.final_clamp_run(P)
     g = P.clamp_final_gains
+    after = tightening.rebound(P, run)
     res.update({"task11.k_p": g.k_p, "task11.k_i": g.k_i,
                 "task11.T_target": P.si("task10.T_target_reduced"),
-                "task11.tool_angle_max": float(np.max(np.abs(run["theta"]))),
-                "task11.twist_load": float(np.max(np.abs(run["twist"]))),
+                "task11.tool_angle_max": float(max(np.max(np.abs(run["theta"])),
+                                                   np.max(np.abs(after["theta"])))),
+                "task11.tool_angle_at_switch_off": float(abs(run.stop.x[0])),
+                "task11.twist_load": float(max(np.max(np.abs(run["twist"])),
+                                               np.max(np.abs(after["twist"])))),
                 "task11.twist_load_tool_fixed": float(np.max(np.abs(fixed["twist"]))),
                 "task11.t_stop": run.stop.t})
     led = energy.ledger(run)
     res["task12.E_tightening"] = led.E_el
-    res["task12.n_tightenings"] = energy.tightenings_per_charge(
-        P.battery, led.E_el, P.si("task12.other_phases_share"))
+    res["task12.n_tightenings"] = float(np.floor(energy.tightenings_per_charge(
+        P.battery, led.E_el, P.si("task12.other_phases_share"))))
     res["task12.ledger_residual_rel"] = led.relative_residual
 
 

@@ -20,7 +20,8 @@ from .simulate import simulate_lti, time_grid
 __all__ = ["rundown_step", "rundown_time_constant", "rundown_reference", "rundown_run",
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
            "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off",
-           "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report"]
+           "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report",
+           "held_final_equivalent_stress", "held_target_for_criterion"]
 
 
 def rundown_step(P, u=1.0, t_end=0.05, n=5001):
@@ -265,34 +266,52 @@ def final_clamp_run(P, energy: bool = False) -> LoopRun:
                      T_target=P.si("task10.T_target_reduced"), energy=energy)
 
 
-def rebound(P, run: LoopRun, t_end: float = 1.0, n: int = 2001):
-    """The tool's motion after the switch-off, with the nut locked where it stopped.
+def rebound(P, run: LoopRun, t_end: float = 1.0, n: int = 2001, mu: float | None = None):
+    """The held tool after the switch-off: overrun of the nut, then the tool's return.
 
-    After the switch-off the drive shorts the winding (u = 0); the self-locking thread holds the
-    nut (its small overrun is neglected: the nut is held at its switch-off angle). The wound-up
-    transmission and the operator's spring then swing the tool back. Coordinates
-    ``(theta, psi)`` with ``psi = phi_m - n phi_n,stop``, so the twist is ``theta + psi/n``.
-    Returns a SimResult with ``theta``, ``omega_theta``, ``twist`` and ``T_spring``
-    (``k_t twist``; the damper part is left out, since stopping the nut instantly makes the twist
-    rate jump — an artefact of this approximation).
+    At the switch-off the drive shorts the winding (u = 0). Phase 1: the full 6th-order model
+    (thread friction included) while the nut still turns forward, until its speed reaches zero
+    (a solver event). Phase 2: the self-locking thread holds the nut there (it cannot turn back);
+    the transmission and the operator's spring swing the tool back (coordinates ``theta`` and
+    ``psi = phi_m - n phi_n,stop``, twist ``theta + psi/n``). Returns a SimResult from the
+    switch-off on, with ``theta``, ``omega_theta``, ``twist``, ``T_spring`` (``k_t twist``) and
+    ``phi_n``, plus ``info['t_nut_stop']``. ``mu`` is the thread friction of the run (default:
+    the design value).
     """
-    from .simulate import SimResult
+    import scipy.linalg as sl
+
+    from . import human
+    from .simulate import SimResult, simulate_until
 
     m, d, h = P.motor, P.drivetrain, P.hold
-    x = np.asarray(run.stop.x, float)
-    tw = np.array([1.0, 1.0 / d.n])
+    b = dataclasses.replace(P.bolt, mu=P.bolt.mu if mu is None else mu)
+    A6, _ = dtm.first_order_form(*human.mdk(m, d, h, boltm.nut_stiffness(b)))
+    x0 = np.asarray(run.stop.x[:6], float)
+
+    def nut_stops(t, x, _p):
+        return -x[5]
+
+    res1, stop1 = simulate_until(lambda t, x, _p: A6 @ x, x0, t_end, None, human.STATES,
+                                 event=nut_stops, n_out=max(n // 4, 50))
+    x1 = stop1.x
+    tw2 = np.array([1.0, 1.0 / d.n])
     M = np.diag([h.J, d.J_1])
-    D = np.diag([h.d, m.b + m.k_M * m.k_E / m.R]) + d.d_t * np.outer(tw, tw)
-    K = np.diag([h.k, 0.0]) + d.k_t * np.outer(tw, tw)
-    A, _ = dtm.first_order_form(M, D, K, np.zeros((2, 1)))
-    x0 = np.array([x[0], x[1] - d.n * x[2], x[3], x[4]])
-    t = time_grid(t_end, n)
-    import scipy.linalg as sl
-    X = np.array([sl.expm(A * tt) @ x0 for tt in t]).T
-    twist = X[0] + X[1] / d.n
-    return SimResult(t, {"theta": X[0], "psi": X[1], "omega_theta": X[2], "omega_m": X[3],
-                         "twist": twist, "T_spring": d.k_t * twist},
-                     ("theta", "psi", "omega_theta", "omega_m"))
+    D = np.diag([h.d, m.b + m.k_M * m.k_E / m.R]) + d.d_t * np.outer(tw2, tw2)
+    K = np.diag([h.k, 0.0]) + d.k_t * np.outer(tw2, tw2)
+    A2, _ = dtm.first_order_form(M, D, K, np.zeros((2, 1)))
+    y0 = np.array([x1[0], x1[1] - d.n * x1[2], x1[3], x1[4]])
+    t2 = np.linspace(0.0, max(t_end - stop1.t, 0.0), n)
+    Y = np.array([sl.expm(A2 * tt) @ y0 for tt in t2]).T
+    th = np.concatenate([res1["theta"], Y[0][1:]])
+    wth = np.concatenate([res1["omega_theta"], Y[2][1:]])
+    twist1 = res1["theta"] + res1["phi_m"] / d.n - res1["phi_n"]
+    twist = np.concatenate([twist1, (Y[0] + Y[1] / d.n)[1:]])
+    phi_n = np.concatenate([res1["phi_n"], np.full(n - 1, x1[2])])
+    t = np.concatenate([res1.time, stop1.t + t2[1:]])
+    return SimResult(t, {"theta": th, "omega_theta": wth, "twist": twist,
+                         "T_spring": d.k_t * twist, "phi_n": phi_n},
+                     ("theta", "omega_theta"), {"t_nut_stop": stop1.t,
+                                                "phi_n_final": float(x1[2])})
 
 
 @dataclass(frozen=True)
@@ -339,3 +358,26 @@ def held_report(P, run: LoopRun) -> HeldReport:
                       float(np.max(np.abs(run["theta"]))), float(np.max(np.abs(run["twist"]))),
                       float(run.stop.x[5]), float(np.max(np.abs(run["u"]))),
                       float(np.max(np.abs(run["i"]))), P.U_max, P.I_max, P.operator.r)
+
+
+def held_final_equivalent_stress(P, T_target: float, mu: float) -> float:
+    """Von Mises stress [Pa] of the bolt after the overrun, with the operator holding the tool."""
+    b = dataclasses.replace(P.bolt, mu=mu)
+    run = held_clamp_run(P, mu=mu, T_target=T_target)
+    if not run.stop.reached:
+        raise ValueError(f"held_final_equivalent_stress: target {T_target} N·m not reached")
+    after = rebound(P, run, mu=mu)
+    return boltm.equivalent_stress(b, boltm.force_from_angle(b, after.info["phi_n_final"]))
+
+
+def held_target_for_criterion(P, mu: float | None = None, tol: float = 1e-3) -> float:
+    """Torque target [N·m] at which the held tool, overrun included, just meets the task 10
+    criterion (the yield fraction of the equivalent stress) at the friction ``mu`` (default: the
+    lowest of the range). Bisection on simulations."""
+    mu = P.si("bolt.mu_low") if mu is None else mu
+    limit = P.si("task10.yield_fraction") * P.bolt.R_p02
+    lo, hi = 0.5 * P.si("task10.T_target_reduced"), 1.5 * P.si("task10.T_target_reduced")
+    while hi - lo > tol:
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if held_final_equivalent_stress(P, mid, mu) <= limit else (lo, mid)
+    return lo

@@ -13,16 +13,26 @@ from nutrunner_lib.results import compute
 pytestmark = pytest.mark.slow
 
 
+NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+
+
+def _digests():
+    import hashlib
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(NOTEBOOKS.glob("*.ipynb"))}
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
+    before = _digests()
     proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "report", "--out", str(out)],
                           capture_output=True, text=True, timeout=1200)
-    return out, proc
+    return out, proc, before
 
 
 def test_index_lists_all_tasks_and_matches_results(report):
-    out, proc = report
+    out, proc, _ = report
     assert proc.returncode == 0, proc.stderr[-2000:]
     index = (out / "index.html").read_text(encoding="utf-8")
     toc = re.search(r"<ol id='toc'>(.*?)</ol>", index, re.S).group(1)
@@ -39,7 +49,7 @@ def test_index_lists_all_tasks_and_matches_results(report):
 
 
 def test_every_page_exists_with_figures(report):
-    out, _ = report
+    out, _, _ = report
     pages = sorted(out.glob("task*.html"))
     assert len(pages) == 12
     for page in pages:
@@ -51,16 +61,14 @@ def test_every_page_exists_with_figures(report):
 @pytest.mark.skipif(find_chromium() is None, reason="Chromium is not installed (Debian package "
                     "'chromium'); the PDF needs it")
 def test_pdf_has_pages(report):
-    out, _ = report
+    out, _, _ = report
     pdf = out / "appendix.pdf"
     assert pdf.is_file() and pdf_page_count(pdf) > 12
 
 
 def test_notebooks_untouched_without_in_place(report):
-    root = Path(__file__).resolve().parent.parent
-    status = subprocess.run(["git", "status", "--porcelain", "notebooks"], cwd=root,
-                            capture_output=True, text=True).stdout
-    assert status == "", status
+    _, _, before = report
+    assert _digests() == before
 
 
 def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
