@@ -79,6 +79,43 @@ def _static_widgets(nb) -> None:
     nb.metadata.pop("widgets", None)
 
 
+_DISPLAY = re.compile(r"\$\$(.+?)\$\$", re.S)
+_INLINE = re.compile(r"(?<![\\$])\$([^$]{1,400}?)\$(?!\$)")
+
+
+def _mathml(tex: str, display: bool) -> str:
+    """LaTeX to MathML (which Chromium renders natively, offline); the source on failure."""
+    import latex2mathml.converter
+
+    try:
+        return latex2mathml.converter.convert(tex.strip(), display="block" if display
+                                              else "inline")
+    except Exception:   # an unsupported construct: show the LaTeX source
+        return html.escape(f"${tex}$")
+
+
+def _math_to_mathml(nb) -> None:
+    """Replace LaTeX in markdown cells and ``text/latex`` outputs by MathML.
+
+    The pages must read without network access, so MathJax (loaded from a CDN) is not an option.
+    """
+    from nbformat import NotebookNode
+
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            src = _DISPLAY.sub(lambda m: _mathml(m.group(1), True), cell.source)
+            cell.source = _INLINE.sub(lambda m: _mathml(m.group(1), False), src)
+        elif cell.cell_type == "code":
+            for out in cell.outputs:
+                data = out.get("data", {})
+                tex = data.get("text/latex")
+                if tex and "text/html" not in data:
+                    body = tex.strip().strip("$").replace("\\displaystyle", "", 1)
+                    data["text/html"] = _mathml(body, True)
+                    del data["text/latex"]
+                    out["data"] = NotebookNode(data)
+
+
 def _failing_cell(exc) -> str:
     text = str(exc)
     last = [line for line in text.strip().splitlines() if line.strip()]
@@ -137,7 +174,8 @@ def _tables_html(P, data) -> str:
             f"design choice: {e.reasoning}" if e.kind == "design" else e.source)
         rows.append(f"<tr{cls}><td>{html.escape(e.key)}</td><td>{html.escape(e.symbol)}</td>"
                     f"<td>{html.escape(e.description)}</td>"
-                    f"<td>{html.escape(fmt(e.value))} {html.escape(e.unit)}</td>"
+                    f"<td>{html.escape(fmt(e.value))} "
+                    f"{html.escape(e.unit if e.unit.strip() not in ('', '1') else '')}</td>"
                     f"<td>{html.escape(fmt(e.si_value))} {html.escape(pretty_unit(e.si_unit))}"
                     f"</td><td>{html.escape(src)}</td></tr>")
     params = ("<table><tr><th>key</th><th>symbol</th><th>description</th><th>value (as given)"
@@ -188,6 +226,7 @@ def build_report(out: str | Path = "report", in_place: bool = False, force: bool
         if in_place:
             nbformat.write(nb, path)
         _static_widgets(nb)
+        _math_to_mathml(nb)
         body, _ = exporter.from_notebook_node(nb)
         page = out / (path.stem + ".html")
         page.write_text(body, encoding="utf-8")

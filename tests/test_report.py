@@ -56,6 +56,9 @@ def test_every_page_exists_with_figures(report):
         text = page.read_text(encoding="utf-8")
         assert "data:image/png;base64" in text, page.name
         assert "application/vnd.jupyter.widget-view+json" not in text
+    # formulas are MathML (offline), not LaTeX source waiting for MathJax
+    first = (out / "task01_dc_motor_models.html").read_text(encoding="utf-8")
+    assert first.count("<math") > 10 and "$\\omega$" not in first
 
 
 @pytest.mark.skipif(find_chromium() is None, reason="Chromium is not installed (Debian package "
