@@ -27,7 +27,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .cli import NOTEBOOK_DIR, execute_notebook
+from .cli import NOTEBOOK_DIR
 
 __all__ = ["build_report", "ReportResult", "find_chromium"]
 
@@ -88,8 +88,11 @@ def _mathml(tex: str, display: bool) -> str:
     import latex2mathml.converter
 
     try:
-        return latex2mathml.converter.convert(tex.strip(), display="block" if display
-                                              else "inline")
+        out = latex2mathml.converter.convert(tex.strip(), display="block" if display
+                                             else "inline")
+        # HTML5 knows <math> without a namespace; with it, nbconvert's heading anchors would
+        # re-serialise the element with an 'ns0:' prefix that browsers do not render
+        return out.replace(' xmlns="http://www.w3.org/1998/Math/MathML"', "")
     except Exception:   # an unsupported construct: show the LaTeX source
         return html.escape(f"${tex}$")
 
@@ -116,10 +119,28 @@ def _math_to_mathml(nb) -> None:
                     out["data"] = NotebookNode(data)
 
 
-def _failing_cell(exc) -> str:
-    text = str(exc)
-    last = [line for line in text.strip().splitlines() if line.strip()]
-    return last[-1] if last else text
+def _execute(path: Path):
+    """Execute a notebook in a fresh kernel; return ``(notebook, None)`` or ``(None, message)``
+    where the message names the failing cell (its number and first line) and the error."""
+    import nbformat
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
+
+    nb = nbformat.read(path, as_version=4)
+    client = NotebookClient(nb, timeout=600, kernel_name="python3",
+                            resources={"metadata": {"path": str(path.parent)}},
+                            record_timing=False, store_widget_state=True)
+    try:
+        client.execute()
+    except CellExecutionError as exc:
+        for k, cell in enumerate(nb.cells):
+            errors = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]
+            if errors:
+                first = cell.source.strip().splitlines()[0] if cell.source.strip() else ""
+                return None, (f"cell {k} ({first[:60]!r}): {errors[0].get('ename')}: "
+                              f"{errors[0].get('evalue')}")
+        return None, str(exc).strip().splitlines()[-1]
+    return nb, None
 
 
 def _git(*args) -> str:
@@ -196,7 +217,6 @@ def build_report(out: str | Path = "report", in_place: bool = False, force: bool
                  pdf: bool = True, notebooks=None, stream=sys.stderr) -> ReportResult:
     """Execute the notebooks and write the appendix; see the module docstring."""
     import nbformat
-    from nbclient.exceptions import CellExecutionError
     from nbconvert import HTMLExporter
 
     from .params import load
@@ -216,12 +236,11 @@ def build_report(out: str | Path = "report", in_place: bool = False, force: bool
     for k, path in enumerate(paths, 1):
         _progress(k - 1, len(paths), f"executing {path.name}", stream)
         try:
-            nb = execute_notebook(path)
-        except CellExecutionError as exc:
-            result.failures.append((path.name, _failing_cell(exc)))
-            continue
+            nb, failure = _execute(path)
         except Exception as exc:          # a kernel that dies, a notebook that is not JSON
-            result.failures.append((path.name, f"{type(exc).__name__}: {exc}"))
+            nb, failure = None, f"{type(exc).__name__}: {exc}"
+        if failure:
+            result.failures.append((path.name, failure))
             continue
         if in_place:
             nbformat.write(nb, path)

@@ -88,6 +88,33 @@ def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
     res = build_report(tmp_path / "out", pdf=False, notebooks=[good, bad])
     assert [p[0] for p in res.pages] == ["task01_good"]
     assert res.failures and res.failures[0][0] == "task02_bad.ipynb"
-    assert "broken on purpose" in res.failures[0][1]
+    assert "broken on purpose" in res.failures[0][1] and "cell 1" in res.failures[0][1]
     index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
     assert "task02_bad.ipynb" in index and "broken on purpose" in index
+
+
+def test_same_inputs_give_identical_pages(tmp_path):
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+    from nutrunner_lib.report import build_report
+    nbp = tmp_path / "task01_tiny.ipynb"
+    nb = new_notebook(cells=[new_markdown_cell("# Tiny, with $\\omega_1$"),
+                             new_code_cell("import numpy as np\nprint(np.arange(3) / 7)")])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    nbformat.write(nb, nbp)
+    pages = []
+    for k in range(2):
+        build_report(tmp_path / f"out{k}", pdf=False, notebooks=[nbp])
+        pages.append(((tmp_path / f"out{k}" / "task01_tiny.html").read_bytes(),
+                      (tmp_path / f"out{k}" / "index.html").read_bytes()))
+    assert pages[0] == pages[1]
+    assert b"<math" in pages[0][0]
+
+
+def test_in_place_refuses_uncommitted_edits(monkeypatch, tmp_path):
+    from nutrunner_lib import report
+    monkeypatch.setattr(report, "_dirty", lambda path: True)
+    with pytest.raises(SystemExit, match="uncommitted edits"):
+        report.build_report(tmp_path, in_place=True, pdf=False)
