@@ -13,16 +13,22 @@ from pathlib import Path
 NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
 
 
+def notebook_client(nb, path: Path, timeout: int = 600):
+    """A client that runs ``nb`` top to bottom in a fresh kernel, in the notebook's folder,
+    without timing metadata (so the same inputs give the same file)."""
+    from nbclient import NotebookClient
+
+    return NotebookClient(nb, timeout=timeout, kernel_name="python3",
+                          resources={"metadata": {"path": str(Path(path).parent)}},
+                          record_timing=False, store_widget_state=True)
+
+
 def execute_notebook(path: Path, timeout: int = 600):
     """Execute a notebook top to bottom in a fresh kernel (cwd = its folder); return it."""
     import nbformat
-    from nbclient import NotebookClient
 
     nb = nbformat.read(path, as_version=4)
-    client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                            resources={"metadata": {"path": str(path.parent)}},
-                            record_timing=False, store_widget_state=True)
-    client.execute()
+    notebook_client(nb, path, timeout).execute()
     return nb
 
 

@@ -27,7 +27,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .cli import NOTEBOOK_DIR
+from .cli import NOTEBOOK_DIR, notebook_client
 
 __all__ = ["build_report", "ReportResult", "find_chromium"]
 
@@ -123,15 +123,11 @@ def _execute(path: Path):
     """Execute a notebook in a fresh kernel; return ``(notebook, None)`` or ``(None, message)``
     where the message names the failing cell (its number and first line) and the error."""
     import nbformat
-    from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
 
     nb = nbformat.read(path, as_version=4)
-    client = NotebookClient(nb, timeout=600, kernel_name="python3",
-                            resources={"metadata": {"path": str(path.parent)}},
-                            record_timing=False, store_widget_state=True)
     try:
-        client.execute()
+        notebook_client(nb, path).execute()
     except CellExecutionError as exc:
         for k, cell in enumerate(nb.cells):
             errors = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]
