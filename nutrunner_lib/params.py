@@ -29,7 +29,7 @@ from .human import HoldParams, Operator, hold_params
 from .motor import MotorParams, MotorRatings
 
 __all__ = ["ParameterError", "Entry", "Parameters", "SCHEMA", "load", "load_entries",
-           "DATA_DIR", "FACTS_FILE", "DESIGN_FILE"]
+           "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "write_design_values"]
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 FACTS_FILE = DATA_DIR / "parameters.toml"
@@ -129,7 +129,7 @@ SCHEMA: dict[str, tuple[str, str, str]] = {
 
 REQUIRED_FIELDS = {"facts": ("value", "unit", "symbol", "description", "source"),
                    "design": ("value", "unit", "symbol", "description", "reasoning")}
-OPTIONAL_FIELDS = {"facts": ("reasoning",), "design": ("source",)}
+OPTIONAL_FIELDS = {"facts": ("reasoning",), "design": ("source", "previous")}
 
 
 @dataclass(frozen=True)
@@ -366,3 +366,72 @@ def load(facts: str | Path | None = None, design: str | Path | None = None) -> P
     # The files' modification times are part of the cache key: an edited file is read again.
     stamp = tuple(p.stat().st_mtime_ns if p.exists() else None for p in (facts, design))
     return _load_cached(facts, design, stamp)
+
+
+def _table_block(lines, key):
+    """Index range ``[start, end)`` of the TOML table ``[key]`` in ``lines``."""
+    header = f"[{key}]"
+    try:
+        start = next(k for k, line in enumerate(lines) if line.strip() == header)
+    except StopIteration:
+        raise ParameterError(f"design file: no entry [{key}] to update") from None
+    end = next((k for k in range(start + 1, len(lines)) if lines[k].lstrip().startswith("[")),
+               len(lines))
+    return start, end
+
+
+def write_design_values(updates: dict, path: str | Path | None = None) -> list[str]:
+    """Write design choices (SI values) into ``design.toml``, atomically, keeping the old value.
+
+    Only keys that the schema marks as design choices are accepted; facts are never touched. Each
+    value is converted to the unit its entry is written in, the old value goes to ``previous``
+    (so a change can be undone), the new file is validated by loading it, and only then does it
+    replace the old one (``os.replace`` of a complete temporary file in the same folder: a crash
+    leaves either the old or the new file, never a partial one). Returns one line per change.
+    """
+    import os
+    import tempfile
+
+    path = Path(path or DESIGN_FILE)
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines(keepends=True)
+    raw = tomllib.loads(text)
+    entries = dict(_flatten(raw))
+    report = []
+    for key, si_value in updates.items():
+        if key not in SCHEMA or SCHEMA[key][2] != "design":
+            raise ParameterError(f"write_design_values: {key!r} is not a design choice; "
+                                 f"expected one of {[k for k, v in SCHEMA.items() if v[2] == 'design']}")
+        item = entries[key]
+        si_unit, condition, _ = SCHEMA[key]
+        per_unit = convert(1.0, str(item["unit"]), si_unit, f"{path.name}: {key}")
+        value = float(si_value) / per_unit
+        expected, test = CONDITIONS[condition]
+        if not (math.isfinite(value) and test(float(si_value))):
+            raise ParameterError(f"write_design_values: {key} = {si_value!r}: expected {expected}")
+        start, end = _table_block(lines, key)
+        block = [ln for ln in lines[start:end] if not ln.lstrip().startswith("previous")]
+        old = item["value"]
+        new_block = []
+        for ln in block:
+            if ln.lstrip().startswith("value"):
+                new_block.append(f"value = {value:.6g}\n")
+                new_block.append(f"previous = {old!r}\n")
+            else:
+                new_block.append(ln)
+        lines[start:end] = new_block
+        report.append(f"{key} = {value:.6g} {item['unit']} (previous {old!r})")
+    new_text = "".join(lines)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".design-", suffix=".toml")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(new_text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        load_entries(Path(tmp), "design")          # the new file must load
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return report

@@ -64,10 +64,15 @@ class GainTuner:
     guides : dict, optional
         Fixed horizontal lines per signal: ``{signal: [(value, label), ...]}`` (reference,
         limits), in the signal's plotted scale.
+    design_keys : dict, optional
+        ``{slider name: key in data/design.toml}``: enables the "keep these gains" button, which
+        writes the current values there (atomically, keeping the previous ones).
+    design_path : path, optional
+        The design file to write (default ``data/design.toml``).
     """
 
     def __init__(self, sliders, simulate, evaluate, traces, time_unit="ms", title="",
-                 guides=None):
+                 guides=None, design_keys=None, design_path=None):
         self.specs = list(sliders)
         self.simulate, self.evaluate = simulate, evaluate
         self.traces, self.time_unit = list(traces), time_unit
@@ -85,9 +90,29 @@ class GainTuner:
                     ax.legend(loc="upper right", fontsize=7)
         self.report = None
         self.result = None
+        self.design_keys = dict(design_keys or {})
+        self.design_path = design_path
+        self.keep_button = W.Button(description="Keep these gains", icon="save",
+                                    disabled=not self.design_keys)
+        self.keep_message = W.HTML()
+        self.keep_button.on_click(lambda _b: self.keep())
         for s in self.sliders.values():
             s.observe(self._on_change, names="value")
         self.update()
+
+    def keep(self) -> list[str]:
+        """Write the current gains to the design file; returns (and shows) what was written."""
+        from .params import write_design_values
+
+        if not self.design_keys:
+            raise RuntimeError("this tuner has no design keys to write to")
+        written = write_design_values({key: self.gains[name]
+                                       for name, key in self.design_keys.items()},
+                                      self.design_path)
+        self.keep_message.value = ("<p>wrote to data/design.toml: " +
+                                   html.escape("; ".join(written)) +
+                                   " — re-run the notebook to use them</p>")
+        return written
 
     @property
     def gains(self) -> dict:
@@ -130,13 +155,14 @@ class GainTuner:
     @property
     def widget(self):
         """The whole tuner as one widget (sliders, metrics, figure)."""
-        return W.VBox([*self.sliders.values(), W.HBox([self.out, self.panel])])
+        return W.VBox([*self.sliders.values(), W.HBox([self.out, self.panel]),
+                       W.HBox([self.keep_button, self.keep_message])])
 
     def _ipython_display_(self):
         display(self.widget)
 
 
-def pd_tuner(params, k_p=None, k_d=None) -> GainTuner:
+def pd_tuner(params, k_p=None, k_d=None, design_path=None) -> GainTuner:
     """The task 3 tuner: k_p and k_d of the PD speed loop on the full motor model."""
     g0 = params.pd_gains
     m, ref = params.motor, params.omega_ref
@@ -156,10 +182,11 @@ def pd_tuner(params, k_p=None, k_d=None) -> GainTuner:
     guides = {"omega": [(ref, "reference")], "u": [(params.U_max, "voltage limit")],
               "i": [(params.I_max, "current limit")]}
     return GainTuner(sliders, simulate, evaluate, traces, "ms",
-                     f"PD speed loop, {ref:g} rad/s step", guides)
+                     f"PD speed loop, {ref:g} rad/s step", guides,
+                     {"k_p": "task03.k_p", "k_d": "task03.k_d"}, design_path)
 
 
-def rundown_tuner(params) -> GainTuner:
+def rundown_tuner(params, design_path=None) -> GainTuner:
     """The task 7 tuner: k_p and k_i of the rundown PI loop (saturation and anti-windup on)."""
     from .controllers import PIGains
     from .tightening import rundown_report, rundown_reference, rundown_run
@@ -186,10 +213,11 @@ def rundown_tuner(params) -> GainTuner:
               "i": [(params.I_max, "current limit")]}
     return GainTuner(sliders, lambda k_p, k_i: run(k_p, k_i).result,
                      lambda k_p, k_i: rundown_report(params, run(k_p, k_i)), traces, "ms",
-                     "Rundown PI loop", guides)
+                     "Rundown PI loop", guides, {"k_p": "task07.k_p", "k_i": "task07.k_i"},
+                     design_path)
 
 
-def held_tuner(params) -> GainTuner:
+def held_tuner(params, design_path=None) -> GainTuner:
     """The task 11 tuner: the clamping PI loop with the operator holding the tool; the tool
     angle (the operator's discomfort) is a live metric."""
     from .controllers import PIGains
@@ -213,4 +241,5 @@ def held_tuner(params) -> GainTuner:
     guides = {"T_sensed": [(params.si("task10.T_target_reduced"), "switch-off")]}
     return GainTuner(sliders, lambda k_p, k_i: run(k_p, k_i).result,
                      lambda k_p, k_i: held_report(params, run(k_p, k_i)), traces, "s",
-                     "Clamping with the operator holding the tool", guides)
+                     "Clamping with the operator holding the tool", guides,
+                     {"k_p": "task10.k_p", "k_i": "task10.k_i"}, design_path)
