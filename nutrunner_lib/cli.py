@@ -2,6 +2,7 @@
 
     python -m nutrunner_lib report [--out DIR]     execute the workbook, write HTML + PDF
     python -m nutrunner_lib results [--json]       the key-results table
+    python -m nutrunner_lib bench [--json]         benchmarks (slider latency)
     python -m nutrunner_lib refresh [NOTEBOOK ...]  re-execute notebooks in place (fresh kernel)
 """
 from __future__ import annotations
@@ -79,7 +80,14 @@ def main(argv=None) -> int:
                        help="with --in-place: overwrite notebooks with uncommitted edits")
     p_rep.add_argument("--no-pdf", action="store_true", help="skip the PDF")
     p_rep.add_argument("notebooks", nargs="*", help="notebooks (default: all task notebooks)")
+    p_bench = sub.add_parser("bench", help="benchmarks: slider latency of the tuners")
+    p_bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p_bench.add_argument("--moves", type=int, default=25, help="slider moves per tuner")
     args = parser.parse_args(argv)
+    if args.command == "bench":
+        from .bench import main as bench_main
+
+        return bench_main(args)
     if args.command == "report":
         from .report import main as report_main
 

@@ -18,7 +18,8 @@ from IPython.display import display
 from .controllers import PDGains, evaluate_pd, simulate_pd
 from .plotting import TIME_UNITS, Trace, plot_signals
 
-__all__ = ["SliderSpec", "GainTuner", "pd_tuner", "rundown_tuner", "held_tuner"]
+__all__ = ["SliderSpec", "GainTuner", "pd_tuner", "rundown_tuner", "clamp_tuner", "held_tuner",
+           "ClampTuning"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,9 @@ class GainTuner:
             res = self.simulate(**self.gains)
             self.fig, self.axes, self.lines = plot_signals(res, self.traces, time_unit,
                                                            title=title)
+            # a compact, low-dpi figure: it is re-rendered as a PNG on every slider move
+            self.fig.set_size_inches(6.5, 1.45 * len(self.traces) + 0.7)
+            self.fig.set_dpi(72)
             for ax, tr in zip(self.axes, self.traces):
                 for value, text in (guides or {}).get(tr.signal, []):
                     ax.axhline(value, color="tab:red", ls=":", lw=1, label=text)
@@ -243,3 +247,69 @@ def held_tuner(params, design_path=None) -> GainTuner:
                      lambda k_p, k_i: held_report(params, run(k_p, k_i)), traces, "s",
                      "Clamping with the operator holding the tool", guides,
                      {"k_p": "task10.k_p", "k_i": "task10.k_i"}, design_path)
+
+
+def clamp_tuner(params, design_path=None) -> GainTuner:
+    """The task 9 tuner: the clamping PI loop with the tool fixed (k_i = 0 gives P control),
+    switching off at the task 9 torque target."""
+    from .controllers import PIGains
+    from .tightening import clamp_report, clamp_run
+
+    g0 = params.clamp_pi_gains
+    cache = {}
+
+    def run(k_p, k_i):
+        if (k_p, k_i) not in cache:
+            cache.clear()
+            cache[(k_p, k_i)] = clamp_run(params, PIGains(k_p, k_i), mu=0.0, t_max=10.0,
+                                          n_out=801)
+        return cache[(k_p, k_i)]
+
+    def evaluate(k_p, k_i):
+        return ClampTuning(clamp_report(params, run(k_p, k_i)), PIGains(k_p, k_i),
+                           params.si("task09.omega_nut_ref"), params.U_max, params.I_max)
+
+    sliders = [SliderSpec("k_p", "k_p [V·s/rad]", "V·s/rad", g0.k_p, 1e-3, 5.0),
+               SliderSpec("k_i", "k_i [V/rad]", "V/rad", g0.k_i, 0.0, 200.0, log=False,
+                          steps=400)]
+    traces = [Trace("omega_nut", "nut speed", "rad/s"), Trace("T_sensed", "sensed torque", "N·m"),
+              Trace("u", "u", "V")]
+    guides = {"T_sensed": [(params.si("task09.T_target"), "switch-off")],
+              "omega_nut": [(params.si("task09.omega_nut_ref"), "target speed")],
+              "u": [(params.U_max, "voltage limit")]}
+    return GainTuner(sliders, lambda k_p, k_i: run(k_p, k_i).result, evaluate, traces, "s",
+                     "Clamping, tool fixed: torque switch-off", guides,
+                     {"k_p": "task09.pi.k_p", "k_i": "task09.pi.k_i"}, design_path)
+
+
+@dataclass(frozen=True)
+class ClampTuning:
+    """Metrics of a task 9 clamping run for the tuner."""
+
+    report: object       # tightening.ClampReport
+    gains: object
+    omega_target: float
+    U_limit: float
+    I_limit: float
+
+    @property
+    def violations(self) -> list[str]:
+        r, out = self.report, []
+        if not r.reached:
+            out.append("torque target not reached")
+        if r.u_max >= self.U_limit * (1 - 1e-9):
+            out.append(f"voltage at the {self.U_limit:.3g} V limit")
+        if r.i_max > self.I_limit:
+            out.append(f"current {r.i_max:.3g} A exceeds {self.I_limit:.3g} A")
+        if r.omega_nut < 0.9 * self.omega_target:
+            out.append(f"nut speed at switch-off {r.omega_nut:.3g} rad/s, more than 10 % low")
+        return out
+
+    def rows(self):
+        r = self.report
+        return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
+                ("switch-off", f"{r.reason} at {r.t_stop:.4g} s"),
+                ("torque at switch-off", f"{r.T_sensed:.4g} N·m"),
+                ("nut angle at switch-off", f"{np.degrees(r.angle_stop):.4g}°"),
+                ("nut speed at switch-off", f"{r.omega_nut:.3g} rad/s"),
+                ("peak voltage", f"{r.u_max:.3g} V"), ("peak current", f"{r.i_max:.3g} A")]

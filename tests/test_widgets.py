@@ -87,3 +87,22 @@ def test_keep_writes_design_atomically_and_keeps_previous(P, data_copy, monkeypa
     with pytest.raises(ParameterError, match="task03.k_p = -1.0"):
         write_design_values({"task03.k_p": -1.0}, design)
     plt.close(tuner.fig)
+
+
+def test_clamp_tuner_matches_direct_call(P):
+    from nutrunner_lib import tightening
+    from nutrunner_lib.controllers import PIGains
+    from nutrunner_lib.widgets import clamp_tuner
+    tuner = clamp_tuner(P)
+    tuner.set(k_i=0.0)                      # P control: the speed droops, which is flagged
+    direct = tightening.clamp_report(P, tightening.clamp_run(
+        P, PIGains(tuner.gains["k_p"], 0.0), mu=0.0, t_max=10.0))
+    assert tuner.report.report.t_stop == pytest.approx(direct.t_stop, rel=1e-9)
+    assert "more than 10 % low" in tuner.panel.value
+    plt.close(tuner.fig)
+
+
+def test_bench_reports_every_tuner():
+    from nutrunner_lib.bench import tuner_latency
+    rows = tuner_latency(moves=2)
+    assert len(rows) == 4 and all(r["p50_ms"] > 0 for r in rows)
