@@ -29,7 +29,7 @@ __all__ = ["PDGains", "pd_block_diagram", "pd_state_space", "pd_characteristic",
            "kd_critical", "kp_critical_p_only", "kd_resistance_equivalent", "kp_voltage_limit",
            "pd_steady_state", "simulate_pd", "PDReport", "evaluate_pd", "pd_reduced_state_space",
            "PIGains", "SmoothRamp", "SpeedLoop", "make_speed_loop", "speed_loop_rhs",
-           "sensed_torque", "simulate_speed_loop", "LoopRun", "LOOP_STATES", "pi_by_cancellation"]
+           "sensed_torque", "simulate_speed_loop", "LoopRun", "pi_by_cancellation"]
 
 #: Sane ranges of the PD gains; outside them a value is almost surely a unit mistake.
 KP_RANGE = (0.0, 1e3)      # [V·s/rad]
@@ -324,9 +324,6 @@ class SpeedLoop:
     def loop_state_names(self) -> tuple:
         extra = tuple(self.energy.names) if self.energy is not None else ()
         return tuple(self.state_names) + ("z",) + extra
-
-
-LOOP_STATES = ("phi_1", "phi_2", "omega_1", "omega_2", "z")
 
 
 def make_speed_loop(m, dt, gains: PIGains, reference: SmoothRamp, U_max: float,

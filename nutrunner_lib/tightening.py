@@ -21,7 +21,7 @@ __all__ = ["rundown_step", "rundown_time_constant", "rundown_reference", "rundow
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
            "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off",
            "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report",
-           "held_final_equivalent_stress", "held_target_for_criterion"]
+           "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations"]
 
 
 def rundown_step(P, u=1.0, t_end=0.05, n=5001):
@@ -314,6 +314,20 @@ def rebound(P, run: LoopRun, t_end: float = 1.0, n: int = 2001, mu: float | None
                                                 "phi_n_final": float(x1[2])})
 
 
+def stop_violations(reached: bool, u_max: float, i_max: float, U_limit: float,
+                    I_limit: float) -> list[str]:
+    """The limits a torque-stopped run breaks: target not reached, voltage at its limit,
+    current above its limit (plain-language, for tables and the tuners' flags)."""
+    out = []
+    if not reached:
+        out.append("torque target not reached")
+    if u_max >= U_limit * (1 - 1e-9):
+        out.append(f"voltage at the {U_limit:.3g} V limit")
+    if i_max > I_limit:
+        out.append(f"current {i_max:.3g} A exceeds {I_limit:.3g} A")
+    return out
+
+
 @dataclass(frozen=True)
 class HeldReport:
     """Metrics of a clamping run with the operator holding the tool."""
@@ -332,14 +346,7 @@ class HeldReport:
 
     @property
     def violations(self) -> list[str]:
-        out = []
-        if not self.reached:
-            out.append("torque target not reached")
-        if self.u_max >= self.U_limit * (1 - 1e-9):
-            out.append(f"voltage at the {self.U_limit:.3g} V limit")
-        if self.i_max > self.I_limit:
-            out.append(f"current {self.i_max:.3g} A exceeds {self.I_limit:.3g} A")
-        return out
+        return stop_violations(self.reached, self.u_max, self.i_max, self.U_limit, self.I_limit)
 
     def rows(self):
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),

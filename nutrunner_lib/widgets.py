@@ -294,13 +294,10 @@ class ClampTuning:
 
     @property
     def violations(self) -> list[str]:
-        r, out = self.report, []
-        if not r.reached:
-            out.append("torque target not reached")
-        if r.u_max >= self.U_limit * (1 - 1e-9):
-            out.append(f"voltage at the {self.U_limit:.3g} V limit")
-        if r.i_max > self.I_limit:
-            out.append(f"current {r.i_max:.3g} A exceeds {self.I_limit:.3g} A")
+        from .tightening import stop_violations
+
+        r = self.report
+        out = stop_violations(r.reached, r.u_max, r.i_max, self.U_limit, self.I_limit)
         if r.omega_nut < 0.9 * self.omega_target:
             out.append(f"nut speed at switch-off {r.omega_nut:.3g} rad/s, more than 10 % low")
         return out
