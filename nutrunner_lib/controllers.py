@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from .blockdiagram import BlockDiagram, gain, summer
-from .checks import check_dataclass, check_ranges, require
+from .checks import ParameterError, check_dataclass, check_ranges, require
 from .metrics import StepMetrics, step_metrics
 from .motor import MotorParams, block_diagram, matrices
 from .simulate import SimResult, simulate_lti, time_grid
@@ -29,7 +29,7 @@ __all__ = ["PDGains", "pd_block_diagram", "pd_state_space", "pd_characteristic",
            "kd_critical", "kp_critical_p_only", "kd_resistance_equivalent", "kp_voltage_limit",
            "pd_steady_state", "simulate_pd", "PDReport", "evaluate_pd", "pd_reduced_state_space",
            "PIGains", "SmoothRamp", "SpeedLoop", "make_speed_loop", "speed_loop_rhs",
-           "sensed_torque", "simulate_speed_loop", "LoopRun", "pi_by_cancellation"]
+           "sensed_torque", "simulate_speed_loop", "METHODS", "LoopRun", "pi_by_cancellation"]
 
 #: Sane ranges of the PD gains; outside them a value is almost surely a unit mistake.
 KP_RANGE = (0.0, 1e3)      # [V·s/rad]
@@ -394,8 +394,19 @@ class LoopRun:
         return self.result[name]
 
 
-def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001) -> LoopRun:
+#: The two routes of :func:`simulate_speed_loop`.
+METHODS = ("solver", "exact")
+
+
+def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001,
+                        method: str = "solver") -> LoopRun:
     """Run the loop from rest until the torque target is reached or ``t_max`` [s] passes.
+
+    ``method="solver"`` (default) integrates the right-hand side with the workbook's solver
+    (:data:`~nutrunner_lib.simulate.SOLVER`) and ``n_out`` uniform samples; ``"exact"`` uses
+    :func:`nutrunner_lib.exact.simulate_exact` — the loop's linear modes advanced by their
+    matrix exponentials, the events located on the exact solution; about 20x faster (the
+    sliders use it), no energy states. The two agree to about 1e-8 (a test).
 
     Signals: the loop states, ``u`` (applied) and ``u_c`` (commanded) [V], ``omega_ref`` [rad/s
     at the motor], every plant output (``twist`` [rad], ``T_sensed`` [N·m], ``i`` [A], ...) and
@@ -405,6 +416,13 @@ def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001) -> LoopRu
     """
     from .simulate import simulate_until
 
+    if method not in METHODS:
+        raise ParameterError(f"simulate_speed_loop: method = {method!r}: expected one of "
+                             f"{METHODS}")
+    if method == "exact":
+        from .exact import simulate_exact
+
+        return simulate_exact(L, t_max)
     n = L.n_plant
     names = L.loop_state_names
     event = torque_event if np.isfinite(L.T_target) else None

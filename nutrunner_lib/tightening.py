@@ -42,12 +42,13 @@ def rundown_reference(P) -> SmoothRamp:
 
 
 def rundown_run(P, gains: PIGains | None = None, t_end=None, anti_windup=True,
-                reference: SmoothRamp | None = None) -> LoopRun:
-    """Closed-loop rundown with the PI controller (default: the task 7 design)."""
+                reference: SmoothRamp | None = None, method: str = "solver") -> LoopRun:
+    """Closed-loop rundown with the PI controller (default: the task 7 design); ``method`` as
+    in :func:`~nutrunner_lib.controllers.simulate_speed_loop`."""
     ref = reference or rundown_reference(P)
     loop = make_speed_loop(P.motor, P.drivetrain, gains or P.rundown_gains, ref, P.U_max,
                            anti_windup=anti_windup)
-    return simulate_speed_loop(loop, t_end or 3.0 * ref.t_acc)
+    return simulate_speed_loop(loop, t_end or 3.0 * ref.t_acc, method=method)
 
 
 @dataclass(frozen=True)
@@ -106,12 +107,14 @@ def clamp_stiffness(P, mu: float | None = None) -> float:
 
 
 def clamp_run(P, gains: PIGains, mu: float = 0.0, T_target: float | None = None,
-              t_max: float = 20.0, n_out: int = 2001, energy: bool = False) -> LoopRun:
+              t_max: float = 20.0, n_out: int = 2001, energy: bool = False,
+              method: str = "solver") -> LoopRun:
     """Clamping from rest with the tool fixed, until the sensed torque reaches the target.
 
     ``mu`` is the thread friction (0: task 9; the design value: task 10). The reference is the
     same smooth ramp to the tightening speed as in the rundown. ``energy=True`` integrates the
-    energy ledger as extra states (:func:`nutrunner_lib.energy.ledger`).
+    energy ledger as extra states (:func:`nutrunner_lib.energy.ledger`); ``method`` as in
+    :func:`~nutrunner_lib.controllers.simulate_speed_loop`.
     """
     T_target = P.si("task09.T_target") if T_target is None else T_target
     ref = SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
@@ -119,7 +122,7 @@ def clamp_run(P, gains: PIGains, mu: float = 0.0, T_target: float | None = None,
     loop = make_speed_loop(P.motor, P.drivetrain, gains, ref, P.U_max,
                            k_nut=boltm.nut_stiffness(b), T_target=T_target, energy=energy,
                            k_fric=boltm.friction_stiffness(b))
-    return simulate_speed_loop(loop, t_max, n_out)
+    return simulate_speed_loop(loop, t_max, n_out, method)
 
 
 @dataclass(frozen=True)
@@ -242,10 +245,11 @@ def after_switch_off(P, run: LoopRun, mu: float, mode: str = "short",
 
 def held_clamp_run(P, gains: PIGains | None = None, mu: float | None = None,
                    T_target: float | None = None, t_max: float = 20.0, n_out: int = 2001,
-                   energy: bool = False) -> LoopRun:
+                   energy: bool = False, method: str = "solver") -> LoopRun:
     """Clamping with the 6th-order model: the operator holds the tool (task 11).
 
     Defaults: the final task 10 design — its gains, the design friction and the reduced target.
+    ``method`` as in :func:`~nutrunner_lib.controllers.simulate_speed_loop`.
     """
     from . import human
 
@@ -257,7 +261,7 @@ def held_clamp_run(P, gains: PIGains | None = None, mu: float | None = None,
     loop = human.make_speed_loop(P.motor, P.drivetrain, P.hold, gains, ref, P.U_max,
                                  k_nut=boltm.nut_stiffness(b), T_target=T_target, energy=energy,
                                  k_fric=boltm.friction_stiffness(b))
-    return simulate_speed_loop(loop, t_max, n_out)
+    return simulate_speed_loop(loop, t_max, n_out, method)
 
 
 def final_clamp_run(P, energy: bool = False) -> LoopRun:
