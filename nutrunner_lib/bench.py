@@ -17,7 +17,10 @@ __all__ = ["tuner_latency", "main"]
 
 
 def tuner_latency(moves: int = 25) -> list[dict]:
-    """Median and 95th percentile [ms] of a slider move in each tuner."""
+    """Median and 95th percentile [ms] of a slider move in each tuner: simulate, measure,
+    update the lines and render the PNG the image widget sends (a drag of k_p from 0.7 to 1.4
+    times its design value in ``moves`` steps; ``redraws`` counts the moves that rescaled the
+    axes and so redrew the whole figure)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -25,25 +28,24 @@ def tuner_latency(moves: int = 25) -> list[dict]:
     from .params import load
 
     P = load()
-    cases = [("task 3, PD, motor", widgets.pd_tuner, "k_p", (0.5, 3.0)),
-             ("task 7, PI rundown, 4th order", widgets.rundown_tuner, "k_p", (0.05, 0.3)),
-             ("task 9, PI clamping with torque stop, 4th order", widgets.clamp_tuner, "k_p",
-              (0.05, 0.3)),
-             ("task 11, PI clamping, operator, 6th order", widgets.held_tuner, "k_p",
-              (0.05, 0.3))]
+    cases = [("task 3, PD, motor", widgets.pd_tuner),
+             ("task 7, PI rundown, 4th order", widgets.rundown_tuner),
+             ("task 9, PI clamping with torque stop, 4th order", widgets.clamp_tuner),
+             ("task 11, PI clamping, operator, 6th order", widgets.held_tuner)]
     rows = []
-    for name, make, key, (lo, hi) in cases:
+    for name, make in cases:
         with contextlib.redirect_stdout(io.StringIO()):
             tuner = make(P)
+            k0 = tuner.gains["k_p"]
+            redraws0 = tuner.redraws
             times = []
-            for value in np.linspace(lo, hi, moves):
+            for value in np.linspace(0.7 * k0, 1.4 * k0, moves):
                 t0 = time.perf_counter()
-                tuner.set(**{key: float(value)})
-                # what the inline backend sends to the browser: the figure as a PNG
-                tuner.fig.savefig(io.BytesIO(), format="png")
+                tuner.set(k_p=float(value))
                 times.append(time.perf_counter() - t0)
         rows.append({"case": name, "p50_ms": float(np.median(times) * 1e3),
-                     "p95_ms": float(np.percentile(times, 95) * 1e3), "moves": moves})
+                     "p95_ms": float(np.percentile(times, 95) * 1e3), "moves": moves,
+                     "redraws": tuner.redraws - redraws0})
     return rows
 
 

@@ -1,19 +1,28 @@
 """Slider tuning of controller gains, shared by every task that tunes a controller.
 
 A :class:`GainTuner` holds explicit sliders (``continuous_update`` on, log scale where a gain
-spans decades), one figure whose lines are updated in place on every change, and a metrics
-panel that flags any violated limit. It is usable without a browser: set a slider's ``value``
-and read :attr:`GainTuner.report`.
+spans decades), one figure whose lines are updated in place on every change and sent as a PNG
+to an image widget (blitted over a cached background while the axes limits still suit the
+response), and a metrics panel that flags any violated limit. It is usable without a browser:
+set a slider's ``value`` and read :attr:`GainTuner.report`.
+
+Measured choice (``python -m nutrunner_lib bench``): the inline backend's redraw of a new
+figure per move costs ~130 ms here (a full draw, twice, for its tight bounding box); ipympl
+would add a front-end extension and a second rendering route for the same Agg drawing. Blitting
+the lines into a PNG costs ~5 ms, so a move is dominated by the simulation.
 """
 from __future__ import annotations
 
 import html
+import io
 from dataclasses import dataclass
 
 import ipywidgets as W
 import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import display
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from PIL import Image
 
 from .controllers import PDGains, evaluate_pd, simulate_pd
 from .plotting import TIME_UNITS, Trace, plot_signals
@@ -45,6 +54,13 @@ class SliderSpec:
                                     **common)
         return W.FloatSlider(min=self.min, max=self.max, step=(self.max - self.min) / self.steps,
                              **common)
+
+
+def _fits(limits, lo, hi) -> bool:
+    """Does the data range ``[lo, hi]`` lie within the axis ``limits`` and fill at least a
+    third of them?"""
+    a, b = limits
+    return a <= lo and hi <= b and (hi == lo or (hi - lo) >= (b - a) / 3)
 
 
 class GainTuner:
@@ -79,19 +95,32 @@ class GainTuner:
         self.traces, self.time_unit = list(traces), time_unit
         self.sliders = {s.name: s.widget() for s in self.specs}
         self.panel = W.HTML()
-        self.out = W.Output()
+        self.image = W.Image(format="png")
         with plt.ioff():
             res = self.simulate(**self.gains)
             self.fig, self.axes, self.lines = plot_signals(res, self.traces, time_unit,
                                                            title=title)
-            # a compact, low-dpi figure: it is re-rendered as a PNG on every slider move
-            self.fig.set_size_inches(6.5, 1.45 * len(self.traces) + 0.7)
-            self.fig.set_dpi(72)
-            for ax, tr in zip(self.axes, self.traces):
-                for value, text in (guides or {}).get(tr.signal, []):
-                    ax.axhline(value, color="tab:red", ls=":", lw=1, label=text)
-                if (guides or {}).get(tr.signal):
-                    ax.legend(loc="upper right", fontsize=7)
+        # the tuner owns its figure: detached from pyplot (no inline copy at the cell's end),
+        # rendered by Agg into the image widget
+        plt.close(self.fig)
+        FigureCanvasAgg(self.fig)
+        # a compact, low-dpi figure: it is re-rendered as a PNG on every slider move
+        self.fig.set_size_inches(6.5, 1.45 * len(self.traces) + 0.7)
+        self.fig.set_dpi(72)
+        # the response lines, then the guides and legends over them, are drawn over a cached
+        # background (blitting), in the order a full draw would use
+        self._overlays = []
+        self._guides = {sig: [v for v, _ in g] for sig, g in (guides or {}).items()}
+        for ax, tr in zip(self.axes, self.traces):
+            over = [ax.axhline(value, color="tab:red", ls=":", lw=1, label=text)
+                    for value, text in (guides or {}).get(tr.signal, [])]
+            if over:
+                over.append(ax.legend(loc="upper right", fontsize=7))
+            self._overlays.append(over)
+        for artist in self._animated:
+            artist.set_animated(True)
+        self._background = None
+        self.redraws = 0                     # full redraws (axes rescaled), for the benchmark
         self.report = None
         self.result = None
         self.design_keys = dict(design_keys or {})
@@ -134,18 +163,47 @@ class GainTuner:
         self.update()
 
     def update(self) -> None:
-        """Simulate with the current gains, update lines in place, metrics and flags."""
+        """Simulate with the current gains, update the lines in place, metrics and flags."""
         self.result = self.simulate(**self.gains)
         self.report = self.evaluate(**self.gains)
         t = self.result.time * TIME_UNITS[self.time_unit]
+        rescale = self._background is None
         for line, ax, tr in zip(self.lines, self.axes, self.traces):
-            line.set_data(t, np.asarray(self.result[tr.signal]) * tr.scale)
-            ax.relim()
-            ax.autoscale_view()
+            y = np.asarray(self.result[tr.signal]) * tr.scale
+            line.set_data(t, y)
+            # the guides are in view too (autoscaling includes them)
+            span = [np.nanmin(y), np.nanmax(y), *self._guides.get(tr.signal, [])]
+            rescale |= not _fits(ax.get_ylim(), min(span), max(span))
+        rescale |= not _fits(self.axes[-1].get_xlim(), 0.0, t[-1])
         self.panel.value = self._panel_html()
-        with self.out:
-            self.out.clear_output(wait=True)
-            display(self.fig)
+        self.image.value = self._render(rescale)
+
+    @property
+    def _animated(self) -> list:
+        return [a for line, over in zip(self.lines, self._overlays) for a in (line, *over)]
+
+    def _render(self, rescale: bool) -> bytes:
+        """The figure as PNG bytes. The axes keep their limits while the new response fits
+        them well (so that consecutive responses compare at a glance, and only the lines are
+        redrawn over a cached background: ~5 ms instead of ~130 ms for the inline backend's
+        full redraw); they are rescaled when it does not."""
+        canvas = self.fig.canvas
+        if rescale:
+            for ax in self.axes:
+                ax.relim()
+                ax.autoscale_view()
+            canvas.draw()                    # everything except the animated lines
+            self._background = canvas.copy_from_bbox(self.fig.bbox)
+            self.redraws += 1
+        else:
+            canvas.restore_region(self._background)
+        for ax, line, over in zip(self.axes, self.lines, self._overlays):
+            for artist in (line, *over):
+                ax.draw_artist(artist)
+        buf = io.BytesIO()
+        Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba()) \
+            .save(buf, format="png", compress_level=1)
+        return buf.getvalue()
 
     def _panel_html(self) -> str:
         rows = "".join(f"<tr><td>{html.escape(k)}</td><td style='text-align:right'>"
@@ -159,7 +217,7 @@ class GainTuner:
     @property
     def widget(self):
         """The whole tuner as one widget (sliders, metrics, figure)."""
-        return W.VBox([*self.sliders.values(), W.HBox([self.out, self.panel]),
+        return W.VBox([*self.sliders.values(), W.HBox([self.image, self.panel]),
                        W.HBox([self.keep_button, self.keep_message])])
 
     def _ipython_display_(self):
@@ -204,7 +262,7 @@ def rundown_tuner(params, design_path=None) -> GainTuner:
         key = (k_p, k_i)
         if key not in cache:
             cache.clear()
-            r = rundown_run(params, PIGains(k_p, k_i))
+            r = rundown_run(params, PIGains(k_p, k_i), method="exact")
             r.result.signals["omega_ref_nut"] = r["omega_ref"] / n
             cache[key] = r
         return cache[key]
@@ -233,7 +291,7 @@ def held_tuner(params, design_path=None) -> GainTuner:
     def run(k_p, k_i):
         if (k_p, k_i) not in cache:
             cache.clear()
-            r = held_clamp_run(params, PIGains(k_p, k_i), t_max=5.0, n_out=801)
+            r = held_clamp_run(params, PIGains(k_p, k_i), t_max=5.0, method="exact")
             r.result.signals["theta_deg"] = np.degrees(r["theta"])
             cache[(k_p, k_i)] = r
         return cache[(k_p, k_i)]
@@ -262,7 +320,7 @@ def clamp_tuner(params, design_path=None) -> GainTuner:
         if (k_p, k_i) not in cache:
             cache.clear()
             cache[(k_p, k_i)] = clamp_run(params, PIGains(k_p, k_i), mu=0.0, t_max=10.0,
-                                          n_out=801)
+                                          method="exact")
         return cache[(k_p, k_i)]
 
     def evaluate(k_p, k_i):

@@ -1,5 +1,6 @@
 """The tuning component without a browser: moving a slider updates metrics and flags."""
 import matplotlib.pyplot as plt
+import numpy as np
 import pytest
 
 from nutrunner_lib import controllers as c
@@ -14,9 +15,14 @@ def test_slider_change_updates_metrics_like_a_direct_call(P):
                            P.omega_ref, P.U_max, P.I_max)
     assert tuner.report.u_max == pytest.approx(direct.u_max)
     assert tuner.report.speed.rise_time == pytest.approx(direct.speed.rise_time)
-    # the figure's line shows the new simulation (updated in place, same figure)
+    # the figure's line shows the new simulation (updated in place, same figure), and the
+    # image widget received a new PNG of it
     line = tuner.lines[0]
     assert line.get_ydata()[-1] == pytest.approx(tuner.result["omega"][-1])
+    png = tuner.image.value
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    tuner.sliders["k_p"].value = 0.5
+    assert tuner.image.value != png
     plt.close(tuner.fig)
 
 
@@ -38,7 +44,7 @@ def test_rundown_tuner_matches_direct_call(P):
     tuner = rundown_tuner(P)
     tuner.set(k_p=0.3)
     direct = tightening.rundown_report(P, tightening.rundown_run(
-        P, PIGains(tuner.gains["k_p"], tuner.gains["k_i"])))
+        P, PIGains(tuner.gains["k_p"], tuner.gains["k_i"]), method="exact"))
     assert tuner.report.u_max == pytest.approx(direct.u_max)
     assert tuner.report.max_tracking_error == pytest.approx(direct.max_tracking_error)
     assert "all limits respected" in tuner.panel.value
@@ -96,9 +102,38 @@ def test_clamp_tuner_matches_direct_call(P):
     tuner = clamp_tuner(P)
     tuner.set(k_i=0.0)                      # P control: the speed droops, which is flagged
     direct = tightening.clamp_report(P, tightening.clamp_run(
+        P, PIGains(tuner.gains["k_p"], 0.0), mu=0.0, t_max=10.0, method="exact"))
+    assert tuner.report.report.t_stop == pytest.approx(direct.t_stop, rel=1e-12)
+    # and the tuner's fast route agrees with the solver route (see also test_exact)
+    solver = tightening.clamp_report(P, tightening.clamp_run(
         P, PIGains(tuner.gains["k_p"], 0.0), mu=0.0, t_max=10.0))
-    assert tuner.report.report.t_stop == pytest.approx(direct.t_stop, rel=1e-9)
+    assert tuner.report.report.t_stop == pytest.approx(solver.t_stop, rel=1e-8)
     assert "more than 10 % low" in tuner.panel.value
+    plt.close(tuner.fig)
+
+
+def test_blitted_image_equals_a_full_redraw(P):
+    """The fast path (lines over a cached background) draws the same pixels as a full draw."""
+    import io
+
+    from PIL import Image
+    tuner = pd_tuner(P)
+    redraws = tuner.redraws
+    tuner.set(k_p=1.9)                      # a small move: the limits still suit, blitted
+    assert tuner.redraws == redraws
+    fast = np.asarray(Image.open(io.BytesIO(tuner.image.value)))
+    for artist in tuner._animated:
+        artist.set_animated(False)
+    tuner.fig.canvas.draw()
+    full = np.asarray(tuner.fig.canvas.buffer_rgba())
+    # identical but for anti-aliasing at the axes' left edge (one pixel per axis measured);
+    # a stale or missing line would differ in hundreds of pixels
+    assert fast.shape == full.shape
+    assert np.count_nonzero(np.any(fast != full, axis=-1)) <= 10
+    tuner.set(k_p=8.0)                      # the voltage leaves the axis: rescaled
+    assert tuner.redraws == redraws + 1
+    for artist in tuner._animated:
+        artist.set_animated(True)
     plt.close(tuner.fig)
 
 
