@@ -1,0 +1,128 @@
+"""The vectorised route against the exact single runs, the solver and closed forms."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from nutrunner_lib import batch
+from nutrunner_lib import bolt as boltm
+from nutrunner_lib import controllers as c
+from nutrunner_lib import exact
+from nutrunner_lib import tightening as tg
+from nutrunner_lib.checks import ParameterError
+from nutrunner_lib.simulate import simulate_until
+
+
+@pytest.fixture(scope="module")
+def fam(P):
+    return batch.tool_fixed_family(P)
+
+
+@pytest.fixture(scope="module")
+def k15(P):
+    return boltm.nut_stiffness(dataclasses.replace(P.bolt, mu=0.15))
+
+
+def _loop(P, k_p, k_i, k_nut, T_target=np.inf):
+    ref = c.SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
+    return c.make_speed_loop(P.motor, P.drivetrain, c.PIGains(k_p, k_i), ref, P.U_max,
+                             k_nut=k_nut, T_target=T_target)
+
+
+def test_torque_stops_match_exact_single_runs(P, fam, k15):
+    rng = np.random.default_rng(3)
+    kp = 0.1 * np.exp(rng.normal(0, 0.3, 4))
+    ki = 27.0 * np.exp(rng.normal(0, 0.3, 4))
+    kn = k15 * rng.uniform(0.6, 1.4, 4)
+    b = batch.run_batch(fam, kp, ki, kn, batch.Strategy("torque", T_target=15.0), coast=False)
+    assert list(b.outcome) == ["stopped"] * 4
+    for s in range(4):
+        r = exact.simulate_exact(_loop(P, kp[s], ki[s], kn[s], 15.0), 20.0)
+        assert b.t_stop[s] == pytest.approx(r.stop.t, rel=1e-10)
+        np.testing.assert_allclose(b.x_stop[s], r.stop.x, rtol=1e-8,
+                                   atol=1e-9 * np.max(np.abs(r.stop.x)))
+        assert b.T_stop[s] == pytest.approx(15.0, rel=1e-10)
+        assert b.u_max[s] == pytest.approx(np.max(np.abs(r["u"])), rel=1e-6)
+        assert b.i_max[s] == pytest.approx(np.max(np.abs(r["i"])), rel=1e-4)
+        assert b.omega_nut_max[s] == pytest.approx(np.max(r["omega_nut"]), rel=1e-6)
+
+
+def test_overrun_matches_the_solver_route(P, fam, k15):
+    g = P.clamp_final_gains
+    b = batch.run_batch(fam, g.k_p, g.k_i, k15, batch.Strategy("torque", T_target=15.0))
+    ov = tg.after_switch_off(P, tg.clamp_run(P, g, mu=0.15, T_target=15.0), 0.15)
+    assert b.angle_end[0] == pytest.approx(ov.angle_final, rel=1e-9)
+    assert b.t_end[0] - b.t_stop[0] == pytest.approx(ov.t_after, rel=1e-6)
+
+
+def test_held_tool_family_matches_exact(P):
+    famh = batch.held_family(P)
+    g = P.clamp_final_gains
+    kn = boltm.nut_stiffness(P.bolt)
+    T = P.si("task10.T_target_reduced")
+    b = batch.run_batch(famh, g.k_p, g.k_i, kn, batch.Strategy("torque", T_target=T),
+                        coast=False)
+    r = tg.held_clamp_run(P, method="exact")
+    assert b.t_stop[0] == pytest.approx(r.stop.t, rel=1e-10)
+
+
+def test_saturating_runs_are_flagged_not_continued(P, fam, k15):
+    """50 N·m at the tightening speed needs more than 24 V: the run saturates on the way."""
+    b = batch.run_batch(fam, 0.1, 27.0, k15, batch.Strategy("torque", T_target=50.0))
+    assert b.outcome[0] == "saturated" and np.isnan(b.t_stop[0])
+    r = exact.simulate_exact(_loop(P, 0.1, 27.0, k15, 50.0), 20.0)
+    assert r.result.info["switches"][0][1] == "upper limit"
+    assert b.u_max[0] == pytest.approx(P.U_max, rel=1e-9)
+
+
+def test_angle_strategy_counts_from_the_snug_torque(fam, k15):
+    st = batch.Strategy("angle", T_snug=7.0, angle=0.5)
+    b = batch.run_batch(fam, 0.1, 27.0, [k15, 1.3 * k15], st, coast=False)
+    assert list(b.outcome) == ["stopped"] * 2
+    np.testing.assert_allclose(b.angle_stop - b.angle_snug, 0.5, rtol=1e-10)
+    # a stiffer joint reaches the snug torque at a smaller angle
+    assert b.angle_snug[1] < b.angle_snug[0]
+
+
+def _bilinear_solver_state(P, k_nut, phi_y, alpha, t_end):
+    """An independent run: the solver, with the bolt's kink in the right-hand side; the loop
+    state at ``t_end``."""
+    L = _loop(P, 0.1, 27.0, k_nut)
+    J2 = P.drivetrain.J_2
+
+    def rhs(t, x, L):
+        dx = c.speed_loop_rhs(t, x, L)
+        dx[3] += (1 - alpha) * k_nut * max(x[1] - phi_y, 0.0) / J2
+        return dx
+    res = simulate_until(rhs, np.zeros(5), t_end, L, L.loop_state_names, n_out=50)[0]
+    return res.states[:, -1], L
+
+
+def test_gradient_strategy_stops_after_yield_where_the_gradient_falls(P, fam, k15):
+    phi_y, alpha, frac = 0.6, 0.05, 0.5
+    st = batch.Strategy("gradient", T_snug=7.0, gradient_fraction=frac)
+    b = batch.run_batch(fam, 0.1, 27.0, k15, st, yield_angle=phi_y, alpha=alpha, coast=False)
+    assert b.outcome[0] == "stopped" and b.yielded[0]
+    assert b.angle_stop[0] > phi_y
+    # the solver's state at the batch's stop time: the same state, and there the measured
+    # gradient (dT/dt)/omega_nut has just fallen to the fraction of the elastic one
+    x, L = _bilinear_solver_state(P, k15, phi_y, alpha, b.t_stop[0])
+    np.testing.assert_allclose(b.x_stop[0], x, rtol=1e-6, atol=1e-9 * np.max(np.abs(x)))
+    dx = c.speed_loop_rhs(b.t_stop[0], x, L)
+    dx[3] += (1 - alpha) * k15 * (x[1] - phi_y) / P.drivetrain.J_2
+    gradient = (L.torque_row @ dx[:4]) / x[3]
+    assert gradient == pytest.approx(frac * k15, rel=1e-3)
+
+
+def test_bad_input(fam):
+    st = batch.Strategy("torque", T_target=15.0)
+    with pytest.raises(ParameterError, match="kind"):
+        batch.Strategy("yield")
+    with pytest.raises(ParameterError, match="angle"):
+        batch.Strategy("angle", T_snug=4.0)
+    with pytest.raises(ParameterError, match="k_p"):
+        batch.run_batch(fam, -0.1, 27.0, 1000.0, st)
+    with pytest.raises(ParameterError, match="yield_angle"):
+        batch.run_batch(fam, 0.1, 27.0, 1000.0, st, yield_angle=0.0)
+    with pytest.raises(ParameterError, match="1 of 1 samples .* within the reference ramp"):
+        batch.run_batch(fam, 0.1, 27.0, 1000.0, batch.Strategy("torque", T_target=1.0))
