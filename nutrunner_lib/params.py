@@ -108,6 +108,11 @@ SCHEMA: dict[str, tuple[str, str, str]] = {
     "operator.d": ("N*s/m", "nonnegative", "facts"),
     "operator.k": ("N/m", "positive", "facts"),
     "task12.other_phases_share": ("", "nonnegative", "facts"),
+    "bolt.plastic_ratio": ("", "fraction", "facts"),
+    "scatter.stiffness_cov": ("", "fraction", "facts"),
+    "scatter.yield_cov": ("", "fraction", "facts"),
+    "rundown.turns_low": ("rad", "positive", "facts"),
+    "rundown.turns_high": ("rad", "positive", "facts"),
     # design choices
     "task02.u_step": ("V", "positive", "design"),
     "motor.I_max": ("A", "positive", "design"),
@@ -125,6 +130,11 @@ SCHEMA: dict[str, tuple[str, str, str]] = {
     "task10.T_target_reduced": ("N*m", "positive", "design"),
     "task10.k_p": ("V*s/rad", "positive", "design"),
     "task10.k_i": ("V/rad", "nonnegative", "design"),
+    "task13.T_snug": ("N*m", "positive", "design"),
+    "task13.gradient_fraction": ("", "fraction", "design"),
+    "task13.F_min": ("N", "positive", "design"),
+    "task13.samples": ("", "positive", "design"),
+    "task13.seed": ("", "nonnegative", "design"),
 }
 
 REQUIRED_FIELDS = {"facts": ("value", "unit", "symbol", "description", "source"),

@@ -1,4 +1,4 @@
-"""The report appendix, built into a temporary folder (slow: executes all twelve notebooks)."""
+"""The report appendix, built into a temporary folder (slow: executes every task notebook)."""
 import json
 import re
 import subprocess
@@ -36,8 +36,8 @@ def test_index_lists_all_tasks_and_matches_results(report):
     assert proc.returncode == 0, proc.stderr[-2000:]
     index = (out / "index.html").read_text(encoding="utf-8")
     toc = re.search(r"<ol id='toc'>(.*?)</ol>", index, re.S).group(1)
-    for k in range(1, 13):
-        assert f"task{k:02d}_" in toc
+    for nb in sorted(NOTEBOOKS.glob("task*.ipynb")):
+        assert nb.stem in toc
     assert "id='failures'" not in index
     shown = dict(re.findall(r"<td>results</td><td>([^<]+)</td><td class='value'>([^<]+)</td>",
                             index))
@@ -51,7 +51,7 @@ def test_index_lists_all_tasks_and_matches_results(report):
 def test_every_page_exists_with_figures(report):
     out, _, _ = report
     pages = sorted(out.glob("task*.html"))
-    assert len(pages) == 12
+    assert len(pages) == len(list(NOTEBOOKS.glob("task*.ipynb"))) >= 13
     for page in pages:
         text = page.read_text(encoding="utf-8")
         assert "data:image/png;base64" in text, page.name
@@ -66,7 +66,7 @@ def test_every_page_exists_with_figures(report):
 def test_pdf_has_pages(report):
     out, _, _ = report
     pdf = out / "appendix.pdf"
-    assert pdf.is_file() and pdf_page_count(pdf) > 12
+    assert pdf.is_file() and pdf_page_count(pdf) > len(list(out.glob("task*.html")))
 
 
 def test_notebooks_untouched_without_in_place(report):

@@ -1,0 +1,58 @@
+"""Tightening strategies under scatter: reproducibility, the design joint, the classic result."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from nutrunner_lib import strategies as S
+from nutrunner_lib import tightening as tg
+from nutrunner_lib.checks import ParameterError
+
+
+@pytest.fixture(scope="module")
+def plan(P):
+    return S.strategies(P)
+
+
+def test_joints_are_reproducible_from_the_seed(P):
+    a, b, c = S.sample_joints(P, 50, seed=1), S.sample_joints(P, 50, seed=1), \
+        S.sample_joints(P, 50, seed=2)
+    assert np.array_equal(a.mu, b.mu) and np.array_equal(a.k_ax, b.k_ax)
+    assert not np.array_equal(a.mu, c.mu)
+    assert P.si("bolt.mu_low") <= a.mu.min() and a.mu.max() <= P.si("bolt.mu_high")
+    with pytest.raises(ParameterError, match="n = 0"):
+        S.sample_joints(P, 0)
+
+
+def test_design_joint_matches_the_single_run_route(P, plan):
+    nominal = S.nominal_joint(P)
+    out = S.tighten(P, nominal, plan["torque"])
+    run = tg.clamp_run(P, P.clamp_final_gains, mu=P.bolt.mu,
+                       T_target=P.si("task10.T_target_reduced"))
+    assert out.F[0] == pytest.approx(tg.after_switch_off(P, run, P.bolt.mu).F_final, rel=1e-8)
+    angle = S.tighten(P, nominal, plan["angle"])
+    assert angle.run.angle_stop[0] == pytest.approx(out.run.angle_stop[0], rel=1e-10)
+
+
+def test_yield_point_strategy_stops_just_past_yield(P, plan):
+    joints = S.sample_joints(P, 200, seed=5)
+    out = S.tighten(P, joints, plan["gradient"])
+    assert np.all(out.plastic_angle > 0)
+    assert np.all(out.F >= out.F_y) and np.all(out.F < 1.02 * out.F_y)
+
+
+def test_torque_control_scatters_preload_most(P, plan):
+    joints = S.sample_joints(P, 2000, seed=7)
+    cov = {k: S.summary(P, S.tighten(P, joints, s))["F_cov"] for k, s in plan.items()}
+    assert cov["angle"] < cov["torque"] / 2
+    assert cov["gradient"] < cov["torque"] / 2
+    # and under torque control the preload falls with the friction
+    out = S.tighten(P, joints, plan["torque"])
+    assert np.corrcoef(joints.mu, out.F)[0, 1] < -0.9
+
+
+def test_a_stiffer_joint_gets_more_preload_from_the_same_angle(P, plan):
+    nominal = S.nominal_joint(P)
+    stiff = dataclasses.replace(nominal, k_ax=1.1 * nominal.k_ax)
+    a, b = S.tighten(P, nominal, plan["angle"]), S.tighten(P, stiff, plan["angle"])
+    assert b.F[0] > a.F[0]
