@@ -111,11 +111,13 @@ class Family:
     w_nut: int          # state index of the nut speed
     t_acc: float
     U_max: float
+    track: tuple = ()   # per phase: row of the nut's tracking error r/ratio - omega_nut
 
 
-def clamp_family(make_loop) -> Family:
+def clamp_family(make_loop, ratio: float = 1.0) -> Family:
     """Build the affine family from ``make_loop(k_p, k_i, k_nut) -> SpeedLoop`` (the clamping
-    loop with those gains and nut stiffness; the rest fixed)."""
+    loop with those gains and nut stiffness; the rest fixed). ``ratio``: the total gear ratio,
+    for the nut's tracking error (the reference is at the motor)."""
     base = (0.1, 1.0, 100.0)
     augs = [augment(make_loop(*base))]
     for j in range(3):
@@ -154,8 +156,9 @@ def clamp_family(make_loop) -> Family:
         uc.append((rows[0] - sum(t * D for t, D in zip(base, du)), du[0], du[1]))
     k = L0.output_names.index("i")
     i_row = (np.concatenate([L0.C[k], np.zeros(d - n)]), float(L0.D[k, 0]))
+    track = tuple(a0.r[phase] / ratio - np.eye(d)[w_nut] for phase in (0, 1))
     return Family(tuple(drive), tuple(coast), tuple(uc), a0.T.copy(), i_row, a0.y0.copy(), n,
-                  phi_nut, w_nut, a0.t_acc, a0.U_max)
+                  phi_nut, w_nut, a0.t_acc, a0.U_max, track)
 
 
 @dataclass(frozen=True)
@@ -174,6 +177,7 @@ class Batch:
     omega_nut_max: np.ndarray  # largest nut speed before the stop [rad/s]
     u_max: np.ndarray        # largest |commanded voltage| before the stop [V]
     i_max: np.ndarray        # largest |current| before the stop [A]
+    track_max: np.ndarray    # largest |nut tracking error| before the stop [rad/s]
     steps: int               # loop iterations (all samples advance together)
 
     def __len__(self):
@@ -258,11 +262,12 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
     k_p, k_i, k_nut = np.broadcast_arrays(*(np.asarray(v, float) for v in (k_p, k_i, k_nut)))
     N = k_p.size
     k_p, k_i, k_nut = k_p.ravel(), k_i.ravel(), k_nut.ravel()
-    for name, v in (("k_p", k_p), ("k_nut", k_nut)):
-        if not np.all(np.isfinite(v) & (v > 0)):
-            raise ParameterError(f"run_batch: {name} must be finite and > 0 for every sample")
-    if not np.all(np.isfinite(k_i) & (k_i >= 0)):
-        raise ParameterError("run_batch: k_i must be finite and >= 0 for every sample")
+    if not np.all(np.isfinite(k_p) & (k_p > 0)):
+        raise ParameterError("run_batch: k_p must be finite and > 0 [V·s/rad] for every sample")
+    for name, v in (("k_i", k_i), ("k_nut", k_nut)):
+        if not np.all(np.isfinite(v) & (v >= 0)):
+            raise ParameterError(f"run_batch: {name} must be finite and >= 0 for every sample "
+                                 f"(k_nut = 0: the run-down)")
     if not (np.isfinite(t_max) and t_max > fam.t_acc):
         raise ParameterError(f"run_batch: t_max = {t_max!r}: expected a time [s] longer than "
                              f"the reference ramp ({fam.t_acc} s)")
@@ -272,21 +277,21 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
         raise ParameterError("run_batch: yield_angle must be > 0 [rad] for every sample")
     if not 0 <= alpha < 1:
         raise ParameterError(f"run_batch: alpha = {alpha!r}: expected 0 <= alpha < 1")
+    has_yield = np.isfinite(phi_y)
+    phi_y_row = np.where(has_yield, phi_y, 0.0)          # finite stand-in where no yield
     n, ic = fam.n, fam.n + 1
 
     def drive_A(phase, idx, plastic):
         c0, cp, ci, cn, cT = fam.drive[phase]
         kn = np.where(plastic, alpha * k_nut[idx], k_nut[idx])
-        T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y[idx], 0.0)
-        T0 = np.where(np.isfinite(T0), T0, 0.0)
+        T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y_row[idx], 0.0)
         return (c0 + k_p[idx, None, None] * cp + k_i[idx, None, None] * ci
                 + kn[:, None, None] * cn + T0[:, None, None] * cT)
 
     def coast_A(idx, plastic):
         c0, cn, cT = fam.coast[1]
         kn = np.where(plastic, alpha * k_nut[idx], k_nut[idx])
-        T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y[idx], 0.0)
-        T0 = np.where(np.isfinite(T0), T0, 0.0)
+        T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y_row[idx], 0.0)
         return c0 + kn[:, None, None] * cn + T0[:, None, None] * cT
 
     def uc_row(phase, idx):
@@ -305,12 +310,14 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
     u_max = np.zeros(N)
     i_max = np.zeros(N)
     w_max = np.zeros(N)
+    e_max = np.zeros(N)
     for _ in range(m0):
         Y = np.einsum("nij,nj->ni", Phi0, Y)
         uc = np.einsum("ni,ni->n", u_row0, Y)
         u_max = np.maximum(u_max, np.abs(uc))
         i_max = np.maximum(i_max, np.abs(Y[:, :n] @ fam.i_row[0][:n] + fam.i_row[1] * uc))
         w_max = np.maximum(w_max, Y[:, fam.w_nut])
+        e_max = np.maximum(e_max, np.abs(Y @ fam.track[0]))
     T_now = Y @ fam.T
     first = {"torque": strategy.T_target, "angle": strategy.T_snug,
              "gradient": strategy.T_snug}[strategy.kind]
@@ -334,6 +341,7 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
     Phi = expm(A_cur * step)
     u_row = uc_row(1, all_idx)[:, :d]
     i_row = fam.i_row[0][:d]
+    track_row = fam.track[1][:d]
     T_row = fam.T[:d]
     e_c = np.zeros(d)
     e_c[ic] = 1.0
@@ -342,8 +350,6 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
     e_phi, e_w = np.eye(d)[fam.phi_nut], np.eye(d)[fam.w_nut]
     U = fam.U_max * e_c
     snug = np.full(N, np.nan)
-    has_yield = np.isfinite(phi_y)
-    phi_y_row = np.where(has_yield, phi_y, 0.0)
 
     def yield_row(idx):
         off = (plastic[idx] | ~has_yield[idx])[:, None]
@@ -386,6 +392,9 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
            "T_stop": np.full(N, np.nan), "angle_stop": np.full(N, np.nan),
            "t_end": np.full(N, np.nan), "angle_end": np.full(N, np.nan)}
     steps = 0
+    ids = np.arange(N)                    # the samples the working arrays hold
+    full = {"snug": snug, "plastic": plastic, "u_max": u_max, "i_max": i_max, "w_max": w_max,
+            "e_max": e_max}
 
     def record(mask, X):
         """Extremes of the drive stage over the states ``X`` of the samples in ``mask``."""
@@ -394,6 +403,7 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
         np.maximum(u_max, np.where(mask, np.abs(uc), 0.0), out=u_max)
         np.maximum(i_max, np.where(mask, ii, 0.0), out=i_max)
         np.maximum(w_max, np.where(mask, X[:, fam.w_nut], 0.0), out=w_max)
+        np.maximum(e_max, np.where(mask, np.abs(X @ track_row), 0.0), out=e_max)
 
     while True:
         over = (stage == _DRIVE) & (t >= t_max)
@@ -402,6 +412,21 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
         live = stage != _DONE
         if not np.any(live):
             break
+        if live.size > 256 and np.count_nonzero(live) < live.size // 2:
+            # compact: drop the finished samples from the working arrays (their results are
+            # already written through ids; the per-sample logic arrays are flushed first)
+            for name, arr in (("snug", snug), ("plastic", plastic), ("u_max", u_max),
+                              ("i_max", i_max), ("w_max", w_max), ("e_max", e_max)):
+                full[name][ids] = arr
+            keep = np.flatnonzero(live)
+            ids, Y, t, stage, plastic, snug = ids[keep], Y[keep], t[keep], stage[keep], \
+                plastic[keep], snug[keep]
+            A_cur, h_cur, Phi, u_row, R, RA, g0 = A_cur[keep], h_cur[keep], Phi[keep], \
+                u_row[keep], R[keep], RA[keep], g0[keep]
+            k_p, k_i, k_nut, phi_y, phi_y_row, has_yield = k_p[keep], k_i[keep], \
+                k_nut[keep], phi_y[keep], phi_y_row[keep], has_yield[keep]
+            u_max, i_max, w_max, e_max = u_max[keep], i_max[keep], w_max[keep], e_max[keep]
+            live = live[keep]
         steps += 1
         Yn = np.einsum("nij,nj->ni", Phi, Y)
         g1 = np.einsum("nej,nj->ne", R, Yn)
@@ -433,7 +458,7 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
         tk, Ys = _newton_on_exact(Aj, Yo[j], rows, tk, hj)
         Y[j] = Ys
         t[j] += tk
-        mask = np.zeros(N, bool)
+        mask = np.zeros(stage.size, bool)
         mask[j[stage[j] == _DRIVE]] = True
         record(mask, Y)
         changed = []
@@ -442,11 +467,11 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
             if not js.size:
                 continue
             if name == "stop":
-                out["t_stop"][js] = t[js]
-                out["x_stop"][js] = Y[js, :n + 1]
-                out["T_stop"][js] = Y[js] @ T_row
-                out["angle_stop"][js] = Y[js, fam.phi_nut]
-                outcome[js] = "stopped"
+                out["t_stop"][ids[js]] = t[js]
+                out["x_stop"][ids[js]] = Y[js, :n + 1]
+                out["T_stop"][ids[js]] = Y[js] @ T_row
+                out["angle_stop"][ids[js]] = Y[js, fam.phi_nut]
+                outcome[ids[js]] = "stopped"
                 if coast:
                     stage[js] = _COAST
                     h_cur[js] = coast_step
@@ -454,11 +479,11 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
                 else:
                     finish(js)
             elif name in ("upper limit", "lower limit"):
-                outcome[js] = "saturated"
+                outcome[ids[js]] = "saturated"
                 finish(js)
             elif name == "nut stops":
-                out["t_end"][js] = t[js]
-                out["angle_end"][js] = Y[js, fam.phi_nut]
+                out["t_end"][ids[js]] = t[js]
+                out["angle_end"][ids[js]] = Y[js, fam.phi_nut]
                 finish(js)
             elif name == "yield":
                 plastic[js] = True
@@ -480,8 +505,12 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
             Phi[js] = expm(A_cur[js] * h_cur[js, None, None])
             RA[js] = np.einsum("nej,njk->nek", R[js], A_cur[js])
         g0[j] = np.einsum("nej,nj->ne", R[j], Y[j])
+    for name, arr in (("snug", snug), ("plastic", plastic), ("u_max", u_max),
+                      ("i_max", i_max), ("w_max", w_max), ("e_max", e_max)):
+        full[name][ids] = arr
     return Batch(outcome, out["t_stop"], out["x_stop"], out["T_stop"], out["angle_stop"],
-                 out["t_end"], out["angle_end"], snug, plastic, w_max, u_max, i_max, steps)
+                 out["t_end"], out["angle_end"], full["snug"], full["plastic"], full["w_max"],
+                 full["u_max"], full["i_max"], full["e_max"], steps)
 
 
 def tool_fixed_family(P) -> Family:
@@ -490,7 +519,7 @@ def tool_fixed_family(P) -> Family:
 
     ref = SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
     return clamp_family(lambda k_p, k_i, k_nut: make_speed_loop(
-        P.motor, P.drivetrain, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut))
+        P.motor, P.drivetrain, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut), P.drivetrain.n)
 
 
 def held_family(P) -> Family:
@@ -500,4 +529,5 @@ def held_family(P) -> Family:
 
     ref = SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
     return clamp_family(lambda k_p, k_i, k_nut: human.make_speed_loop(
-        P.motor, P.drivetrain, P.hold, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut))
+        P.motor, P.drivetrain, P.hold, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut),
+        P.drivetrain.n)

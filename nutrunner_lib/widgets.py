@@ -86,10 +86,13 @@ class GainTuner:
         writes the current values there (atomically, keeping the previous ones).
     design_path : path, optional
         The design file to write (default ``data/design.toml``).
+    suggestion : dict, optional
+        ``{slider name: value}``, e.g. from :mod:`nutrunner_lib.autotune`: enables the
+        "Suggest" button, which moves the sliders there as a starting point.
     """
 
     def __init__(self, sliders, simulate, evaluate, traces, time_unit="ms", title="",
-                 guides=None, design_keys=None, design_path=None):
+                 guides=None, design_keys=None, design_path=None, suggestion=None):
         self.specs = list(sliders)
         self.simulate, self.evaluate = simulate, evaluate
         self.traces, self.time_unit = list(traces), time_unit
@@ -129,6 +132,14 @@ class GainTuner:
                                     disabled=not self.design_keys)
         self.keep_message = W.HTML()
         self.keep_button.on_click(lambda _b: self.keep())
+        self.suggestion = dict(suggestion or {})
+        unknown = set(self.suggestion) - set(self.sliders)
+        if unknown:
+            raise KeyError(f"suggestion for unknown sliders {sorted(unknown)}; sliders: "
+                           f"{list(self.sliders)}")
+        self.suggest_button = W.Button(description="Suggest (auto-tuned)", icon="magic",
+                                       disabled=not self.suggestion)
+        self.suggest_button.on_click(lambda _b: self.suggest())
         for s in self.sliders.values():
             s.observe(self._on_change, names="value")
         self.update()
@@ -146,6 +157,15 @@ class GainTuner:
                                    html.escape("; ".join(written)) +
                                    " — re-run the notebook to use them</p>")
         return written
+
+    def suggest(self) -> dict:
+        """Move the sliders to the suggested gains (clipped to the slider ranges)."""
+        if not self.suggestion:
+            raise RuntimeError("this tuner has no suggestion")
+        self.set(**self.suggestion)
+        self.keep_message.value = ("<p>sliders at the suggested gains: " + html.escape(
+            ", ".join(f"{k} = {v:.4g}" for k, v in self.gains.items())) + "</p>")
+        return self.gains
 
     @property
     def gains(self) -> dict:
@@ -218,13 +238,13 @@ class GainTuner:
     def widget(self):
         """The whole tuner as one widget (sliders, metrics, figure)."""
         return W.VBox([*self.sliders.values(), W.HBox([self.image, self.panel]),
-                       W.HBox([self.keep_button, self.keep_message])])
+                       W.HBox([self.suggest_button, self.keep_button, self.keep_message])])
 
     def _ipython_display_(self):
         display(self.widget)
 
 
-def pd_tuner(params, k_p=None, k_d=None, design_path=None) -> GainTuner:
+def pd_tuner(params, k_p=None, k_d=None, design_path=None, suggestion=None) -> GainTuner:
     """The task 3 tuner: k_p and k_d of the PD speed loop on the full motor model."""
     g0 = params.pd_gains
     m, ref = params.motor, params.omega_ref
@@ -245,10 +265,10 @@ def pd_tuner(params, k_p=None, k_d=None, design_path=None) -> GainTuner:
               "i": [(params.I_max, "current limit")]}
     return GainTuner(sliders, simulate, evaluate, traces, "ms",
                      f"PD speed loop, {ref:g} rad/s step", guides,
-                     {"k_p": "task03.k_p", "k_d": "task03.k_d"}, design_path)
+                     {"k_p": "task03.k_p", "k_d": "task03.k_d"}, design_path, suggestion)
 
 
-def rundown_tuner(params, design_path=None) -> GainTuner:
+def rundown_tuner(params, design_path=None, suggestion=None) -> GainTuner:
     """The task 7 tuner: k_p and k_i of the rundown PI loop (saturation and anti-windup on)."""
     from .controllers import PIGains
     from .tightening import rundown_report, rundown_reference, rundown_run
@@ -276,7 +296,7 @@ def rundown_tuner(params, design_path=None) -> GainTuner:
     return GainTuner(sliders, lambda k_p, k_i: run(k_p, k_i).result,
                      lambda k_p, k_i: rundown_report(params, run(k_p, k_i)), traces, "ms",
                      "Rundown PI loop", guides, {"k_p": "task07.k_p", "k_i": "task07.k_i"},
-                     design_path)
+                     design_path, suggestion)
 
 
 def held_tuner(params, design_path=None) -> GainTuner:
@@ -307,7 +327,7 @@ def held_tuner(params, design_path=None) -> GainTuner:
                      {"k_p": "task10.k_p", "k_i": "task10.k_i"}, design_path)
 
 
-def clamp_tuner(params, design_path=None) -> GainTuner:
+def clamp_tuner(params, design_path=None, suggestion=None) -> GainTuner:
     """The task 9 tuner: the clamping PI loop with the tool fixed (k_i = 0 gives P control),
     switching off at the task 9 torque target."""
     from .controllers import PIGains
@@ -337,7 +357,8 @@ def clamp_tuner(params, design_path=None) -> GainTuner:
               "u": [(params.U_max, "voltage limit")]}
     return GainTuner(sliders, lambda k_p, k_i: run(k_p, k_i).result, evaluate, traces, "s",
                      "Clamping, tool fixed: torque switch-off", guides,
-                     {"k_p": "task09.pi.k_p", "k_i": "task09.pi.k_i"}, design_path)
+                     {"k_p": "task09.pi.k_p", "k_i": "task09.pi.k_i"}, design_path,
+                     suggestion)
 
 
 @dataclass(frozen=True)

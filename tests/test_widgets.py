@@ -141,3 +141,19 @@ def test_bench_reports_every_tuner():
     from nutrunner_lib.bench import tuner_latency
     rows = tuner_latency(moves=2)
     assert len(rows) == 4 and all(r["p50_ms"] > 0 for r in rows)
+
+
+def test_suggest_moves_the_sliders_to_the_auto_tuned_gains(P):
+    from nutrunner_lib import autotune
+    tuned = autotune.tune_pd(P, n=(30, 30))
+    tuner = pd_tuner(P, suggestion=tuned.best)
+    assert not tuner.suggest_button.disabled
+    tuner.suggest()
+    assert tuner.gains["k_p"] == pytest.approx(tuned.best["k_p"], rel=0.02)   # slider step
+    # the suggestion respects the limits (up to the sliders' snapping of the values)
+    assert tuner.report.u_max <= P.U_max * 1.01
+    assert tuner.report.speed.overshoot_pct < 1e-3
+    assert "suggested gains" in tuner.keep_message.value
+    with pytest.raises(KeyError, match="unknown sliders"):
+        pd_tuner(P, suggestion={"k_i": 1.0})
+    plt.close(tuner.fig)
