@@ -1,0 +1,31 @@
+"""The gear-ratio explorer: the design ratio reproduces the workbook, the physics trends hold."""
+import numpy as np
+import pytest
+
+from nutrunner_lib import explorer, gearbox
+from nutrunner_lib.checks import ParameterError
+
+
+def test_design_ratio_reproduces_the_workbooks_drive_train(P):
+    Q = explorer.gear_variant(P, P.gear.n_stage)
+    assert Q.drivetrain == P.drivetrain and Q.gear.n_total == P.gear.n_total
+    with pytest.raises(ParameterError, match="n_stage = 12"):
+        explorer.gear_variant(P, 12.0)
+
+
+def test_each_ratio_gets_its_own_rule_gains_and_the_trends_hold(P):
+    pts = explorer.explore(P, [6.0, 9.0])
+    lo, design = pts
+    # the task 7 rule at the design ratio gives the design gains before rounding
+    assert design.k_p == pytest.approx(P.rundown_gains.k_p, rel=0.05)
+    assert design.k_i == pytest.approx(P.rundown_gains.k_i, rel=0.05)
+    assert design.T_capacity == pytest.approx(gearbox.torque_capacity(81.0, P.ratings.M_H))
+    assert lo.reached and design.reached
+    # a lower ratio: faster free speed, more current, more copper loss, fewer tightenings
+    assert lo.omega_free_nut == pytest.approx(design.omega_free_nut * 81 / 36)
+    assert lo.i_max > design.i_max and lo.E_clamp > design.E_clamp
+    assert lo.tightenings < design.tightenings
+    assert lo.t_rundown < design.t_rundown
+    # the tool angle is set by the reaction torque, not the ratio
+    assert lo.tool_angle_max == pytest.approx(design.tool_angle_max, rel=0.05)
+    assert np.isfinite(design.t_total)
