@@ -67,29 +67,31 @@ def _axis(lo, hi, n, log):
     return np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
 
 
-def _pick(A, B, vals, tie):
-    """Index of the choice: the smallest first gain (then second) among the feasible points
-    within ``tie`` (relative) of the best objective — where the objective is flat, the gentlest
-    gains that are as fast."""
+def _pick(A, B, vals, tie, prefer=None):
+    """Index of the choice: the best objective, or with ``tie > 0`` — where the objective is
+    flat — the point with the largest ``prefer`` (the best-damped) among the feasible points
+    within ``tie`` (relative) of the best."""
     best = np.nanmin(vals)
+    if tie == 0 or prefer is None:
+        return np.unravel_index(np.nanargmin(vals), vals.shape)
     near = np.isfinite(vals) & (vals <= best * (1 + tie) + 1e-300)
-    order = np.lexsort((np.where(near, B, np.inf).ravel(), np.where(near, A, np.inf).ravel()))
-    return np.unravel_index(order[0], vals.shape)
+    return np.unravel_index(np.argmax(np.where(near, prefer, -np.inf)), vals.shape)
 
 
 def refine(evaluate, names, bounds, logs, n=(100, 100), zoom=(40, 40), tie=0.0):
-    """Two-stage grid search: ``evaluate(a, b) -> (objective, feasible)`` on arrays; a coarse
-    grid over ``bounds``, then a finer one two coarse steps either side of the choice. The
-    choice is the fastest, or with ``tie > 0`` the gentlest within ``tie`` of the fastest."""
+    """Two-stage grid search: ``evaluate(a, b) -> (objective, feasible, prefer)`` on arrays; a
+    coarse grid over ``bounds``, then a finer one two coarse steps either side of the choice.
+    The choice is the fastest, or with ``tie > 0`` the one with the largest ``prefer`` within
+    ``tie`` of the fastest."""
     a = _axis(*bounds[0], n[0], logs[0])
     b = _axis(*bounds[1], n[1], logs[1])
     A, B = np.meshgrid(a, b, indexing="ij")
-    obj, ok = evaluate(A.ravel(), B.ravel())
-    obj, ok = obj.reshape(A.shape), ok.reshape(A.shape)
+    obj, ok, pref = evaluate(A.ravel(), B.ravel())
+    obj, ok, pref = obj.reshape(A.shape), ok.reshape(A.shape), pref.reshape(A.shape)
     if not ok.any():
         raise ParameterError(f"refine: no feasible {names} in {bounds}")
     vals = np.where(ok, obj, np.nan)
-    i, j = _pick(A, B, vals, tie)
+    i, j = _pick(A, B, vals, tie, pref)
     coarse = ({names[0]: A, names[1]: B}, vals, ok)
     new_bounds = []
     for c, (lo, hi), log, axis in zip((A[i, j], B[i, j]), bounds, logs, (a, b)):
@@ -101,14 +103,14 @@ def refine(evaluate, names, bounds, logs, n=(100, 100), zoom=(40, 40), tie=0.0):
     a2 = _axis(*new_bounds[0], zoom[0], logs[0])
     b2 = _axis(*new_bounds[1], zoom[1], logs[1])
     A2, B2 = np.meshgrid(a2, b2, indexing="ij")
-    obj2, ok2 = evaluate(A2.ravel(), B2.ravel())
-    obj2, ok2 = obj2.reshape(A2.shape), ok2.reshape(A2.shape)
+    obj2, ok2, pref2 = evaluate(A2.ravel(), B2.ravel())
+    obj2, ok2, pref2 = obj2.reshape(A2.shape), ok2.reshape(A2.shape), pref2.reshape(A2.shape)
     vals2 = np.where(ok2, obj2, np.nan)
-    # the fine grid's choice, judged against the coarse grid's best objective
-    if ok2.any():
-        merged = np.where(vals2 <= np.nanmin(vals) * (1 + tie), vals2, np.nan)
-    if ok2.any() and np.isfinite(merged).any():
-        i2, j2 = _pick(A2, B2, vals2, tie)
+    # the fine grid's choice, within the tie of the best objective over both grids
+    best_all = min(np.nanmin(vals), np.nanmin(vals2)) if ok2.any() else np.nanmin(vals)
+    vals2 = np.where(vals2 <= best_all * (1 + tie), vals2, np.nan)
+    if np.isfinite(vals2).any():
+        i2, j2 = _pick(A2, B2, vals2, tie, pref2)
         best = {names[0]: float(A2[i2, j2]), names[1]: float(B2[i2, j2])}, float(vals2[i2, j2])
     else:
         best = {names[0]: float(A[i, j]), names[1]: float(B[i, j])}, float(vals[i, j])
@@ -180,7 +182,7 @@ def tune_pd(P, overshoot_pct=0.0, n=(100, 100)) -> Tuned:
         shape = ~s["complex"] if overshoot_pct == 0 else s["overshoot"] <= overshoot_pct
         ok = shape & (s["u_max"] <= P.U_max * (1 + 1e-12)) & (s["i_max"] <= P.I_max) & \
             np.isfinite(s["rise"])
-        return s["rise"], ok
+        return s["rise"], ok, np.zeros_like(s["rise"])
     best, (grid, vals, ok), count, coarse = refine(evaluate, ("k_p", "k_d"),
                                                    ((0.05, 5.0), (0.0, 1e-3)), (True, False), n)
     return Tuned("task 3", ("k_p", "k_d"), best[0], best[1], "rise time 10-90 % [s]", grid,
@@ -192,8 +194,8 @@ def tune_pd(P, overshoot_pct=0.0, n=(100, 100)) -> Tuned:
 def tune_rundown(P, overshoot_pct=0.0, n=(100, 100), tie=0.01, zeta_min=ZETA_MIN) -> Tuned:
     """Task 7: the PI gains whose nut speed follows the ramp most closely (largest tracking
     error), with no overshoot, no voltage saturation, i <= I_max and every closed-loop pole
-    damped by at least ``zeta_min``. The error levels off at high gains (the flexible
-    transmission sets a floor), so the choice is the gentlest pair within ``tie`` (1 %)."""
+    damped by at least ``zeta_min``. The error levels off at high gains, so the choice is the
+    best-damped pair within ``tie`` (1 %) of the smallest error."""
     fam = batch.tool_fixed_family(P)
     target = P.si("task07.omega_nut_ref")
     never = batch.Strategy("torque", T_target=1e9)
@@ -201,10 +203,10 @@ def tune_rundown(P, overshoot_pct=0.0, n=(100, 100), tie=0.01, zeta_min=ZETA_MIN
     def evaluate(kp, ki):
         b = batch.run_batch(fam, kp, ki, 0.0, never, t_max=3 * P.si("task07.t_acc"),
                             coast=False)
+        zeta = min_damping(fam, kp, ki, 0.0)
         ok = (b.outcome == "not reached") & (b.u_max < P.U_max) & (b.i_max <= P.I_max) & \
-            (b.omega_nut_max <= target * (1 + overshoot_pct / 100) + 1e-9) & \
-            (min_damping(fam, kp, ki, 0.0) >= zeta_min)
-        return b.track_max, ok
+            (b.omega_nut_max <= target * (1 + overshoot_pct / 100) + 1e-9) & (zeta >= zeta_min)
+        return b.track_max, ok, zeta
     best, (grid, vals, ok), count, coarse = refine(evaluate, ("k_p", "k_i"),
                                                    ((1e-3, 2.0), (1e-2, 1e4)), (True, True), n,
                                                    tie=tie)
@@ -216,8 +218,8 @@ def tune_clamp(P, overshoot_pct=0.0, n=(100, 100), tie=1e-3, zeta_min=ZETA_MIN) 
     """Task 9: the PI gains that reach the torque target soonest, with no overshoot of the nut
     speed, no voltage saturation, i <= I_max and the nut speed at switch-off within 10 % of its
     target (the slider's limits), every closed-loop pole damped by at least ``zeta_min``. The
-    time hardly depends on the gains once the speed holds, so the choice is the gentlest pair
-    within ``tie`` (0.1 %) of the soonest."""
+    time hardly depends on the gains once the speed holds, so the choice is the best-damped
+    pair within ``tie`` (0.1 %) of the soonest."""
     fam = batch.tool_fixed_family(P)
     target = P.si("task09.omega_nut_ref")
     k_nut = boltm.nut_stiffness(dataclasses.replace(P.bolt, mu=0.0))
@@ -226,10 +228,11 @@ def tune_clamp(P, overshoot_pct=0.0, n=(100, 100), tie=1e-3, zeta_min=ZETA_MIN) 
     def evaluate(kp, ki):
         b = batch.run_batch(fam, kp, ki, k_nut, stop, t_max=10.0, coast=False)
         w_stop = np.where(b.outcome == "stopped", b.x_stop[:, fam.w_nut], 0.0)
+        zeta = min_damping(fam, kp, ki, k_nut)
         ok = (b.outcome == "stopped") & (b.u_max < P.U_max) & (b.i_max <= P.I_max) & \
             (b.omega_nut_max <= target * (1 + overshoot_pct / 100) + 1e-9) & \
-            (w_stop >= 0.9 * target) & (min_damping(fam, kp, ki, k_nut) >= zeta_min)
-        return b.t_stop, ok
+            (w_stop >= 0.9 * target) & (zeta >= zeta_min)
+        return b.t_stop, ok, zeta
     best, (grid, vals, ok), count, coarse = refine(evaluate, ("k_p", "k_i"),
                                                    ((1e-3, 5.0), (0.0, 200.0)), (True, False), n,
                                                    tie=tie)

@@ -2,7 +2,8 @@
 
     python -m nutrunner_lib report [--out DIR]     execute the workbook, write HTML + PDF
     python -m nutrunner_lib results [--json]       the key-results table
-    python -m nutrunner_lib bench [--json]         benchmarks (slider latency)
+    python -m nutrunner_lib bench [--json] [--quick]  benchmarks (simulation routes, sliders,
+                                                   sweeps, import, the workbook under nbval)
     python -m nutrunner_lib refresh [NOTEBOOK ...]  re-execute notebooks in place (fresh kernel)
 """
 from __future__ import annotations
@@ -80,8 +81,12 @@ def main(argv=None) -> int:
                        help="with --in-place: overwrite notebooks with uncommitted edits")
     p_rep.add_argument("--no-pdf", action="store_true", help="skip the PDF")
     p_rep.add_argument("notebooks", nargs="*", help="notebooks (default: all task notebooks)")
-    p_bench = sub.add_parser("bench", help="benchmarks: slider latency of the tuners")
+    p_bench = sub.add_parser("bench", help="benchmarks: simulation routes against "
+                             "python-control, slider latency, sweep throughput, import time, "
+                             "the workbook under nbval")
     p_bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p_bench.add_argument("--quick", action="store_true",
+                         help="skip the workbook under nbval (the slow part, ~2 min)")
     p_bench.add_argument("--moves", type=int, default=25, help="slider moves per tuner")
     args = parser.parse_args(argv)
     if args.command == "bench":

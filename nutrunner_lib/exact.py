@@ -32,10 +32,11 @@ import numpy as np
 from .checks import ParameterError, check_kwargs
 from .simulate import SimResult, Stop
 
-__all__ = ["Augmented", "augment", "simulate_exact", "expm", "STEP", "MAX_SWITCHES"]
+__all__ = ["Augmented", "augment", "simulate_exact", "expm", "balancing", "STEP",
+           "MAX_SWITCHES"]
 
 #: Sample step [s] at which the event functions are watched (the solution itself is exact).
-STEP = 1e-3
+STEP = 2e-3
 #: Mode changes after which a run is declared chattering (a guard against hangs).
 MAX_SWITCHES = 200
 
@@ -125,7 +126,16 @@ _PADE13 = (64764752532480000., 32382376266240000., 7771770303897600., 1187353796
 _THETA13 = 5.371920351148152
 
 
-def expm(A):
+def balancing(A) -> np.ndarray:
+    """The diagonal balancing scale of ``A`` (or of a stack's entrywise largest magnitudes)."""
+    import scipy.linalg as sl
+
+    A = np.asarray(A, float)
+    pattern = A if A.ndim == 2 else np.max(np.abs(A.reshape(-1, *A.shape[-2:])), axis=0)
+    return sl.matrix_balance(pattern, permute=False, separate=True)[1][0]
+
+
+def expm(A, scale=None):
     """Matrix exponential by scaling and squaring with a Padé(13) approximant (Higham 2005),
     after a diagonal balancing similarity (LAPACK ``gebal``).
 
@@ -137,15 +147,13 @@ def expm(A):
     slider and a sluggish one. numpy's ``matmul`` and ``solve`` used here do not have that
     problem. The loop matrices are badly scaled (entries from 1 to 1e8 per second): balancing
     cuts their norm ~250-fold and with it the squarings, which keeps the exponential accurate to
-    ~1e-14 relative, as scipy's is. Agreement with scipy is a unit test.
+    ~1e-14 relative, as scipy's is. Agreement with scipy is a unit test. ``scale``: a
+    balancing from :func:`balancing`, for repeated exponentials of multiples of one matrix.
     """
-    import scipy.linalg as sl
-
     A = np.asarray(A, float)
     if not np.all(np.isfinite(A)):
         raise ParameterError("expm: the matrix has a NaN or infinite entry")
-    pattern = A if A.ndim == 2 else np.max(np.abs(A.reshape(-1, *A.shape[-2:])), axis=0)
-    scale = sl.matrix_balance(pattern, permute=False, separate=True)[1][0]
+    scale = balancing(A) if scale is None else scale
     A = A * (1.0 / scale)[:, None] * scale[None, :]
     norm = np.max(np.sum(np.abs(A), axis=-2)) if A.size else 0.0
     s = max(0, int(np.ceil(np.log2(norm / _THETA13)))) if norm > _THETA13 else 0
@@ -165,11 +173,14 @@ def expm(A):
     return E * scale[:, None] * (1.0 / scale)[None, :]
 
 
-def _rows_times(Y, M):
-    """``Y @ M.T`` for a tall ``Y`` without BLAS: OpenBLAS runs a product of this size on two
-    threads and, with the other core busy, waits milliseconds for the second one (measured);
-    einsum's plain loop takes a steady ~50 µs per thousand rows."""
-    return np.einsum("kj,ij->ki", Y, M)
+def _rows_times(Y, M, chunk=2048):
+    """``Y @ M.T`` for a tall ``Y``, in blocks of at most ``chunk`` rows. OpenBLAS runs a
+    product on one thread while ``rows x cols x inner`` stays below ~262 000, and on two above;
+    with the other core busy (a browser, a notebook server) the second thread can wait a
+    scheduling slice. Blocks of 2048 rows of a 9-state loop stay on one thread."""
+    if Y.shape[0] <= chunk:
+        return Y @ M.T
+    return np.concatenate([Y[k:k + chunk] @ M.T for k in range(0, Y.shape[0], chunk)])
 
 
 def _propagate(A, y, h, m):
@@ -213,8 +224,9 @@ def _locate(A, y, row, h, guess=None):
     lo, hi = 0.0, h
     tau = h / 2 if guess is None else guess
     absrow = np.abs(row)
+    scale = balancing(A)
     for _ in range(60):
-        Y = expm(A * tau) @ y
+        Y = expm(A * tau, scale) @ y
         val, slope = row @ Y, row @ (A @ Y)
         if val >= 0:
             hi = tau
@@ -251,7 +263,7 @@ def simulate_exact(L, t_max: float, step: float = STEP, **kwargs):
         Longest simulated time [s].
     step : float
         Sample step [s] of the event watch and of the returned signals (the acceleration
-        phase of the reference is sampled 10 times finer, at most its duration / 50).
+        phase of the reference is sampled 4 times finer, at most its duration / 100).
     **kwargs
         ``n_out`` is accepted for compatibility with the solver route and ignored (the samples
         are the exact ones, plus each event); anything else raises TypeError.
@@ -283,7 +295,7 @@ def simulate_exact(L, t_max: float, step: float = STEP, **kwargs):
     while t < t_max * (1 - 1e-15):
         phase = 0 if t < aug.t_acc * (1 - 1e-12) else 1
         t_end = min(aug.t_acc, t_max) if phase == 0 else t_max
-        h = min(step / 10, aug.t_acc / 50) if phase == 0 else step
+        h = min(step / 4, aug.t_acc / 100) if phase == 0 else step
         m = max(1, int(np.ceil((t_end - t) / h - 1e-9)))
         h = (t_end - t) / m
         # once the reference holds, only the exosystem's constant c = 1 still matters: drop
@@ -307,13 +319,19 @@ def simulate_exact(L, t_max: float, step: float = STEP, **kwargs):
         else:
             rows["linear"] = U + uc
         best = None
-        for name, row in rows.items():
-            g, dg = _rows_times(Y, np.vstack([row, row @ A])).T
+        names = list(rows)
+        W = np.vstack([np.vstack(list(rows.values())), np.vstack(list(rows.values())) @ A])
+        G = _rows_times(Y, W)                # every event function and its slope, at once
+        for e, name in enumerate(names):
+            row = rows[name]
+            g, dg = G[:, e].copy(), G[:, len(names) + e]
             if name != "stop":
                 g[0] = min(g[0], -1e-300)    # a mode just entered starts on its boundary
             k, guess = _bracket(g, dg, h)
             if k is None:
                 continue
+            if guess is None:                # a sign change: start from the secant's root
+                guess = h * g[k] / (g[k] - g[k + 1])
             tau, Ystar = _locate(A, Y[k], row, h, guess)
             tk = t + k * h + tau
             if best is None or tk < best[0]:

@@ -6,13 +6,17 @@ the total ratio — and the PI gains are re-derived by the task 7 rule (pole-zer
 the rundown model's mechanical pole, the same closed-loop time constant), so every ratio is
 judged with a controller designed for it, not with the gains of n = 81. Then:
 
-* torque capacity at the nut (rated motor torque x n) and free speed at the nut (24 V);
-* one tightening with the operator holding the tool (task 11's model, the reduced target, the
-  design friction): clamping time, energy per clamping phase (the ledger, task 12), tightenings
-  per battery charge, and the largest tool angle the operator feels (overrun and rebound
-  included);
-* the whole tightening time: the run-down at 80 % of the nut's free speed over the mean number of
-  free turns, plus the clamping phase.
+* torque capacity at the nut (the motor's stall torque at 24 V, ``M_H``, times n — lossless, as
+  in task 5) and the no-load speed at the nut;
+* one clamping phase with the operator holding the tool (task 11's model, the reduced target,
+  the design friction): its time, its electrical energy (the ledger, task 12) and the largest
+  tool angle the operator feels (overrun and rebound included);
+* the run-down, in steady state: at 80 % of the highest nut speed the drive reaches at 24 V *with
+  its dampers* (motor friction, transmission and nut damping — the nut damping alone takes
+  ``d_j omega`` at the nut), over the mean number of free turns: its time and its electrical
+  energy ``u i t`` (the acceleration's share is neglected);
+* tightenings per battery charge with both energies — computed, instead of the assignment's
+  rule of thumb (run-down and alignment = the clamping energy again) that task 12 uses.
 """
 from __future__ import annotations
 
@@ -30,7 +34,8 @@ __all__ = ["gear_variant", "RatioPoint", "explore", "TAU_CL", "RUNDOWN_FRACTION"
 
 #: Closed-loop time constant of the PI rule [s] (task 7's choice).
 TAU_CL = 2e-3
-#: Run-down speed as a fraction of the nut's free speed at 24 V (a margin for load and control).
+#: Run-down voltage as a fraction of 24 V: the speed 80 % of the damped maximum (a margin for
+#: load and control).
 RUNDOWN_FRACTION = 0.8
 
 
@@ -54,12 +59,15 @@ class RatioPoint:
     n_total: float
     k_p: float
     k_i: float
-    T_capacity: float        # rated motor torque x n [N·m]
-    omega_free_nut: float    # no-load nut speed at 24 V [rad/s]
+    T_capacity: float        # stall torque M_H x n, lossless [N·m]
+    omega_free_nut: float    # no-load nut speed at 24 V (motor without load) [rad/s]
+    omega_rundown: float     # run-down nut speed: 80 % of the damped maximum at 24 V [rad/s]
     t_clamp: float           # clamping phase to the switch-off [s]
     t_rundown: float         # run-down over the mean free turns [s]
     E_clamp: float           # electrical energy of the clamping phase [J]
-    tightenings: float       # per battery charge
+    E_rundown: float         # electrical energy of the run-down [J]
+    tightenings: float       # per battery charge (run-down + clamping, both computed)
+    tightenings_rule: float  # per charge by task 12's rule (run-down = clamping energy)
     tool_angle_max: float    # largest |tool angle| felt by the operator [rad]
     u_max: float             # [V]
     i_max: float             # [A]
@@ -86,10 +94,17 @@ def explore(P, n_stages) -> list[RatioPoint]:
         if after is not None:
             theta = max(theta, float(np.max(np.abs(after["theta"]))))
         w_free_nut = float(gearbox.free_speed(Q.gear.n_total, omega_free))
+        # the run-down in steady state at RUNDOWN_FRACTION of 24 V (speeds are linear in u)
+        u_rd = RUNDOWN_FRACTION * P.U_max
+        w1, w2 = dtm.steady_speeds(Q.motor, Q.drivetrain, u_rd)
+        i_rd = (u_rd - Q.motor.k_E * w1) / Q.motor.R
+        t_rd = turns / w2
+        E_rd = u_rd * i_rd * t_rd
         out.append(RatioPoint(
             n_s, Q.gear.n_total, gains.k_p, gains.k_i,
             float(gearbox.torque_capacity(Q.gear.n_total, Q.ratings.M_H)), w_free_nut,
-            run.stop.t, turns / (RUNDOWN_FRACTION * w_free_nut), led.E_el,
+            float(w2), run.stop.t, t_rd, led.E_el, float(E_rd),
+            float(energy.tightenings_per_charge(Q.battery, led.E_el + E_rd, 0.0)),
             float(energy.tightenings_per_charge(Q.battery, led.E_el,
                                                 Q.si("task12.other_phases_share"))),
             float(theta), float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),

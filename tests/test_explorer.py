@@ -29,3 +29,16 @@ def test_each_ratio_gets_its_own_rule_gains_and_the_trends_hold(P):
     # the tool angle is set by the reaction torque, not the ratio
     assert lo.tool_angle_max == pytest.approx(design.tool_angle_max, rel=0.05)
     assert np.isfinite(design.t_total)
+
+
+def test_rundown_energy_balances_the_dampers(P):
+    """Steady run-down: the electrical power u i equals the copper loss plus every damper's."""
+    from nutrunner_lib import drivetrain as dtm
+    p = explorer.explore(P, [P.gear.n_stage])[0]
+    m, d = P.motor, P.drivetrain
+    u = explorer.RUNDOWN_FRACTION * P.U_max
+    w1, w2 = dtm.steady_speeds(m, d, u)
+    i = (u - m.k_E * w1) / m.R
+    losses = m.R * i ** 2 + m.b * w1 ** 2 + d.d_j * w2 ** 2 + (m.k_E - m.k_M) * i * w1
+    assert p.E_rundown / p.t_rundown == pytest.approx(losses, rel=1e-9)
+    assert p.omega_rundown == pytest.approx(w2)
