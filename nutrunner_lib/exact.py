@@ -292,10 +292,17 @@ def simulate_exact(L, t_max: float, step: float = STEP, **kwargs):
     keep = aug.n + 1                     # stored: plant states and z
     times, states, switches, reversals = [np.zeros(1)], [y[None, :keep]], [], []
     reached = False
+    window = 0.5                         # [s] propagated at a time after the ramp, doubling
     while t < t_max * (1 - 1e-15):
         phase = 0 if t < aug.t_acc * (1 - 1e-12) else 1
-        t_end = min(aug.t_acc, t_max) if phase == 0 else t_max
-        h = min(step / 4, aug.t_acc / 100) if phase == 0 else step
+        if phase == 0:
+            t_end = min(aug.t_acc, t_max)
+            h = min(step / 4, aug.t_acc / 100)
+        else:
+            # in windows: a run that stops early does not pay for t_max
+            t_end = min(t_max, t + window)
+            window *= 2
+            h = step
         m = max(1, int(np.ceil((t_end - t) / h - 1e-9)))
         h = (t_end - t) / m
         # once the reference holds, only the exosystem's constant c = 1 still matters: drop
@@ -322,8 +329,8 @@ def simulate_exact(L, t_max: float, step: float = STEP, **kwargs):
         names = list(rows)
         W = np.vstack([np.vstack(list(rows.values())), np.vstack(list(rows.values())) @ A])
         G = _rows_times(Y, W)                # every event function and its slope, at once
+        found = []
         for e, name in enumerate(names):
-            row = rows[name]
             g, dg = G[:, e].copy(), G[:, len(names) + e]
             if name != "stop":
                 g[0] = min(g[0], -1e-300)    # a mode just entered starts on its boundary
@@ -332,7 +339,13 @@ def simulate_exact(L, t_max: float, step: float = STEP, **kwargs):
                 continue
             if guess is None:                # a sign change: start from the secant's root
                 guess = h * g[k] / (g[k] - g[k + 1])
-            tau, Ystar = _locate(A, Y[k], row, h, guess)
+            found.append((k, guess, name))
+        # locate only the events of the earliest bracketed interval (later ones cannot win)
+        first_k = min((f[0] for f in found), default=None)
+        for k, guess, name in found:
+            if k != first_k:
+                continue
+            tau, Ystar = _locate(A, Y[k], rows[name], h, guess)
             tk = t + k * h + tau
             if best is None or tk < best[0]:
                 best = (tk, k, Ystar, name)
