@@ -53,6 +53,10 @@ UNITS = {
     "task11.tool_angle_at_switch_off": "rad",
     "task11.twist_load_tool_fixed": "rad", "task11.t_stop": "s", "task12.E_tightening": "J",
     "task12.n_tightenings": "-", "task12.ledger_residual_rel": "-",
+    "task13.F_mean_torque": "N", "task13.F_mean_angle": "N", "task13.F_mean_gradient": "N",
+    "task13.F_cov_torque_pct": "%", "task13.F_cov_angle_pct": "%",
+    "task13.F_cov_gradient_pct": "%", "task13.below_F_min_torque_pct": "%",
+    "task13.below_F_min_angle_pct": "%", "task13.below_F_min_gradient_pct": "%",
 }
 TASK = {"motor": "-", "gear": "5", "battery": "-", "drivetrain": "6", "bolt": "8",
         "operator": "11", "tool": "11"}
@@ -65,8 +69,12 @@ def task02_step(P: Parameters, t=None):
     return simulate_lti(motor.state_space(P.motor), t, P.u_step)
 
 
-def compute(P: Parameters | None = None) -> dict:
-    """All key results: ``{"parameters": {...}, "results": {...}}``, SI floats."""
+def compute(P: Parameters | None = None, studies: bool = True) -> dict:
+    """All key results: ``{"parameters": {...}, "results": {...}}``, SI floats.
+
+    ``studies=False`` leaves out the keys of the studies beyond the exercise (task 13's Monte
+    Carlo takes a few seconds), for the tables of tasks 2-12.
+    """
     P = P or load()
     m = P.motor
     params = {
@@ -100,7 +108,21 @@ def compute(P: Parameters | None = None) -> dict:
     res["task05.T_capacity"] = float(gearbox.torque_capacity(P.gear.n_total, P.ratings.M_H))
     res["task05.n_free_nut"] = float(gearbox.free_speed(P.gear.n_total, omega_ss))
     _drivetrain_results(P, params, res)
+    if studies:
+        _strategy_results(P, res)
     return {"parameters": params, "results": res}
+
+
+def _strategy_results(P: Parameters, res: dict) -> None:
+    """Keys of task 13 (beyond the exercise): the Monte Carlo of the tightening strategies."""
+    from . import strategies
+
+    joints = strategies.sample_joints(P)
+    for name, plan in strategies.strategies(P).items():
+        stats = strategies.summary(P, strategies.tighten(P, joints, plan))
+        res[f"task13.F_mean_{name}"] = stats["F_mean"]
+        res[f"task13.F_cov_{name}_pct"] = stats["F_cov"] * 100
+        res[f"task13.below_F_min_{name}_pct"] = stats["below_F_min"] * 100
 
 
 def _drivetrain_results(P: Parameters, params: dict, res: dict) -> None:
@@ -206,7 +228,8 @@ def key_table(prefix: str, P: Parameters | None = None):
     """The key results whose names start with ``prefix`` (e.g. 'task03'), as a notebook table."""
     from .tables import Table, fmt
 
-    data = compute(P)["results"]
+    # the task 13 Monte Carlo (seconds) only where its keys are asked for
+    data = compute(P, studies=prefix.startswith("task13"))["results"]
 
     def show(v):   # round-off-level results (a zero error) shown as a bound, not as noise
         return f"< {TINY:g}" if isinstance(v, float) and 0 < abs(v) < TINY else fmt(v, 5)

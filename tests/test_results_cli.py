@@ -89,3 +89,13 @@ def test_part2_values_follow_closed_forms(data, P):
     assert r["task10.stress_no_friction"] > p["bolt.R_p02"] > r["task10.stress_reduced"]
     assert r["task09.pi.t_stop"] < r["task09.p.t_stop"]
     assert r["task06.f_osc"] == [] and len(r["task06.f_damped_pairs"]) == 1
+
+
+def test_study_keys_follow_the_strategy_runs(data, P):
+    """Task 13's keys are the strategies' Monte Carlo, the classic ordering included; the tables
+    of tasks 2-12 leave them out (they cost seconds)."""
+    r = data["results"]
+    assert r["task13.F_cov_angle_pct"] < r["task13.F_cov_torque_pct"] / 2
+    assert r["task13.below_F_min_gradient_pct"] <= r["task13.below_F_min_torque_pct"]
+    assert r["task13.F_mean_gradient"] > r["task13.F_mean_torque"]
+    assert all(not k.startswith("task13") for k in results.compute(P, studies=False)["results"])
