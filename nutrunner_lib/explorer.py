@@ -87,7 +87,7 @@ def explore(P, n_stages) -> list[RatioPoint]:
         Q = gear_variant(P, n_s)
         K = dtm.steady_speeds(Q.motor, Q.drivetrain, 1.0)[0]
         gains = pi_by_cancellation(K, tightening.rundown_time_constant(Q), TAU_CL)
-        run = tightening.held_clamp_run(Q, gains, t_max=5.0, energy=True)
+        run = tightening.held_clamp_run(Q, gains, t_max=2.0, energy=True)
         after = tightening.rebound(Q, run) if run.stop.reached else None
         led = energy.ledger(run)
         theta = np.max(np.abs(run["theta"]))

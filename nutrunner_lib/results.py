@@ -69,11 +69,12 @@ def task02_step(P: Parameters, t=None):
     return simulate_lti(motor.state_space(P.motor), t, P.u_step)
 
 
-def compute(P: Parameters | None = None, studies: bool = True) -> dict:
+def compute(P: Parameters | None = None, studies: bool = True, drivetrain: bool = True) -> dict:
     """All key results: ``{"parameters": {...}, "results": {...}}``, SI floats.
 
     ``studies=False`` leaves out the keys of the studies beyond the exercise (task 13's Monte
-    Carlo takes a few seconds), for the tables of tasks 2-12.
+    Carlo takes a few seconds); ``drivetrain=False`` also those of tasks 6-13 (simulations), for
+    the tables of tasks 2-5.
     """
     P = P or load()
     m = P.motor
@@ -107,6 +108,8 @@ def compute(P: Parameters | None = None, studies: bool = True) -> dict:
     res["task05.n_total_for_speed"] = sel.n_total_for_speed
     res["task05.T_capacity"] = float(gearbox.torque_capacity(P.gear.n_total, P.ratings.M_H))
     res["task05.n_free_nut"] = float(gearbox.free_speed(P.gear.n_total, omega_ss))
+    if not drivetrain:
+        return {"parameters": params, "results": res}
     _drivetrain_results(P, params, res)
     if studies:
         _strategy_results(P, res)
@@ -229,7 +232,8 @@ def key_table(prefix: str, P: Parameters | None = None):
     from .tables import Table, fmt
 
     # the task 13 Monte Carlo (seconds) only where its keys are asked for
-    data = compute(P, studies=prefix.startswith("task13"))["results"]
+    data = compute(P, studies=prefix >= "task13",
+                   drivetrain=prefix >= "task06")["results"]
 
     def show(v):   # round-off-level results (a zero error) shown as a bound, not as noise
         return f"< {TINY:g}" if isinstance(v, float) and 0 < abs(v) < TINY else fmt(v, 5)

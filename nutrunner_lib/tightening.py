@@ -374,7 +374,8 @@ def held_report(P, run: LoopRun) -> HeldReport:
 def held_final_equivalent_stress(P, T_target: float, mu: float) -> float:
     """Von Mises stress [Pa] of the bolt after the overrun, with the operator holding the tool."""
     b = dataclasses.replace(P.bolt, mu=mu)
-    run = held_clamp_run(P, mu=mu, T_target=T_target)
+    # the exact route: the same stop state to ~1e-8, 30x faster inside the bisection below
+    run = held_clamp_run(P, mu=mu, T_target=T_target, method="exact")
     if not run.stop.reached:
         raise ValueError(f"held_final_equivalent_stress: target {T_target} N·m not reached")
     after = rebound(P, run, mu=mu)
