@@ -46,7 +46,7 @@ __all__ = ["Strategy", "Batch", "Family", "clamp_family", "tool_fixed_family", "
            "run_batch", "STEP", "COAST_STEP"]
 
 #: Sample step [s] of the drive stage (the solution is exact; this is the event watch).
-STEP = 5e-3
+STEP = 1e-2
 #: Sample step [s] of the coast stage (the overrun lasts ~8 ms; the torsional mode rings at
 #: ~1.7 kHz, and 1e-4 s reproduces the solver route's overrun to 1e-11 rad).
 COAST_STEP = 1e-4
