@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-import control as ct
+from ._lazy import ct
 import numpy as np
 
 from .checks import ParameterError

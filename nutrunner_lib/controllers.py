@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control as ct
+from ._lazy import ct
 import numpy as np
 
 from .blockdiagram import BlockDiagram, gain, summer

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control as ct
+from ._lazy import ct
 import numpy as np
 
 from .checks import ParameterError, check_dataclass, require

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import control as ct
+from ._lazy import ct
 import numpy as np
 from scipy.integrate import solve_ivp
 
