@@ -2,11 +2,14 @@
 
 Each property is an invariant of the physics that must hold for any valid data, not only for the
 data sheet's: the model forms agree, the mass/damping/stiffness matrices have their structure,
-passive models are stable, the energy ledger closes, the 6th-order model contains the 4th.
+passive models are stable, the energy ledger closes, the 6th-order model contains the 4th, and
+the three simulation routes of a clamping loop (solver, exact, vectorised) agree — reached,
+saturated on the way, or not reached.
 """
 import dataclasses
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -90,3 +93,34 @@ def test_energy_ledger_closes(m, d, k_store, k_fric):
     assert led.relative_residual < 1e-6
     rows = dict(led.rows)
     assert rows["copper"] >= 0 and rows["thread friction"] >= -1e-12
+
+
+@settings(max_examples=15, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(motors, trains, log_uniform(1, 50), log_uniform(0.02, 1.0), log_uniform(1, 300),
+       st.floats(0.2, 0.8))
+def test_exact_and_batch_routes_agree_with_the_solver(m, d, k_nut, k_p, k_i, share):
+    """Three simulation routes of one clamping loop, for any valid data: the solver (LSODA with
+    the stop as an event), the piecewise-exact route and the vectorised route stop at the same
+    time and state. The target is a share of what 24 V can hold, so the run reaches it unless
+    the voltage saturates; both routes must then agree on that too."""
+    from nutrunner_lib import batch, exact
+
+    w_free = m.k_M * 24 / m.R / (m.b + m.k_M * m.k_E / m.R + d.d_j / d.n ** 2)
+    ref = SmoothRamp(0.3 * w_free, 0.02)
+    T_hold = d.n * m.k_M * 24 / m.R            # the steady clamping torque at 24 V
+    T_target = max(share * T_hold, 1.5 * d.d_j * ref.final / d.n + 1e-3)
+    loop = make_speed_loop(m, d, PIGains(k_p, k_i), ref, 24.0, k_nut=k_nut, T_target=T_target)
+    solver = simulate_speed_loop(loop, 5.0, n_out=50)
+    fast = exact.simulate_exact(loop, 5.0)
+    assert fast.stop.reason == solver.stop.reason
+    assert fast.stop.t == pytest.approx(solver.stop.t, rel=1e-6, abs=1e-9)
+    scale = np.max(np.abs(solver.stop.x))
+    assert np.max(np.abs(fast.stop.x - solver.stop.x)) <= 1e-5 * scale
+    if fast.stop.reached and not fast.result.info["switches"] and solver.stop.t > 0.03:
+        fam = batch.clamp_family(lambda kp, ki, kn: make_speed_loop(
+            m, d, PIGains(kp, ki), ref, 24.0, k_nut=kn), d.n)
+        b = batch.run_batch(fam, k_p, k_i, k_nut, batch.Strategy("torque", T_target=T_target),
+                            t_max=5.0, coast=False)
+        assert b.outcome[0] == "stopped"
+        assert b.t_stop[0] == pytest.approx(fast.stop.t, rel=1e-8)
