@@ -26,7 +26,7 @@ from .checks import ParameterError
 from .exact import expm
 
 __all__ = ["Tuned", "pd_sweep", "tune_pd", "tune_rundown", "tune_clamp", "refine",
-           "min_damping", "ZETA_MIN"]
+           "min_damping", "damping_ratio", "ZETA_MIN"]
 
 #: Smallest damping ratio of any closed-loop pole pair the PI designs may have: the robustness
 #: requirement (MATLAB's pidtune aims at a 60° phase margin, about zeta = 0.6 for a dominant
@@ -41,10 +41,16 @@ def min_damping(fam, k_p, k_i, k_nut):
     d = fam.n + 1
     A = (c0 + k_p[:, None, None] * cp + k_i[:, None, None] * ci
          + np.asarray(k_nut, float).reshape(-1, 1, 1) * cn)[:, :d, :d]
-    lam = np.linalg.eigvals(A)
-    big = np.abs(lam) > 1e-6 * np.max(np.abs(lam), axis=1, keepdims=True)
+    return damping_ratio(np.linalg.eigvals(A))
+
+
+def damping_ratio(poles):
+    """Smallest damping ratio ``-Re(s)/|s|`` of poles (last axis), leaving out those at the
+    origin (below 1e-6 of the largest)."""
+    lam = np.asarray(poles)
+    big = np.abs(lam) > 1e-6 * np.max(np.abs(lam), axis=-1, keepdims=True)
     zeta = np.where(big, -lam.real / np.maximum(np.abs(lam), 1e-300), np.inf)
-    return zeta.min(axis=1)
+    return zeta.min(axis=-1)
 
 
 @dataclass(frozen=True)

@@ -101,7 +101,7 @@ class Family:
     phases, plus the rows of the signals the events use."""
 
     drive: tuple        # per phase: (intercept, d/dk_p, d/dk_i, d/dk_nut, d/dT_0), each (d, d)
-    coast: tuple        # per phase: (intercept, d/dk_nut, d/dT_0)
+    coast: tuple        # after the ramp: (intercept, d/dk_nut, d/dT_0)
     u_c: tuple          # per phase: (intercept, d/dk_p, d/dk_i) rows
     T: np.ndarray       # sensed torque row
     i_row: tuple        # current: (row on x, per volt)
@@ -130,7 +130,7 @@ def clamp_family(make_loop, ratio: float = 1.0) -> Family:
     w_nut = L0.nut_speed_index
     phi_nut = w_nut - n // 2
     ic = n + 1
-    drive, coast, uc = [], [], []
+    drive, uc = [], []
     for phase in (0, 1):
         M = [a.A["linear", phase] for a in augs]
         dirs = [M[j + 1] - M[0] for j in range(3)]
@@ -148,16 +148,17 @@ def clamp_family(make_loop, ratio: float = 1.0) -> Family:
         # coast: the plant alone (u = 0), the integral state frozen, the exosystem unchanged.
         # At k_p = k_i = 0 the control terms vanish, so the intercept's plant rows are the
         # plant at k_nut = 0; only the integral state's row (the speed error) must go.
-        C = intercept.copy()
-        C[n] = 0.0
-        coast.append((C, dirs[2], dT0))
+        if phase == 1:                   # the overrun starts after the ramp
+            C = intercept.copy()
+            C[n] = 0.0
+            coast = (C, dirs[2], dT0)
         rows = [a.u_c[phase] for a in augs]
         du = [rows[j + 1] - rows[0] for j in range(3)]
         uc.append((rows[0] - sum(t * D for t, D in zip(base, du)), du[0], du[1]))
     k = L0.output_names.index("i")
     i_row = (np.concatenate([L0.C[k], np.zeros(d - n)]), float(L0.D[k, 0]))
     track = tuple(a0.r[phase] / ratio - np.eye(d)[w_nut] for phase in (0, 1))
-    return Family(tuple(drive), tuple(coast), tuple(uc), a0.T.copy(), i_row, a0.y0.copy(), n,
+    return Family(tuple(drive), coast, tuple(uc), a0.T.copy(), i_row, a0.y0.copy(), n,
                   phi_nut, w_nut, a0.t_acc, a0.U_max, track)
 
 
@@ -281,18 +282,21 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
     phi_y_row = np.where(has_yield, phi_y, 0.0)          # finite stand-in where no yield
     n, ic = fam.n, fam.n + 1
 
+    def nut_terms(idx, plastic, cn, cT):
+        """The bolt's part of the matrices: elastic, or bilinear past the yield angle
+        (stiffness alpha k_nut plus the constant torque (1 - alpha) k_nut phi_y)."""
+        kn = np.where(plastic, alpha * k_nut[idx], k_nut[idx])
+        T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y_row[idx], 0.0)
+        return kn[:, None, None] * cn + T0[:, None, None] * cT
+
     def drive_A(phase, idx, plastic):
         c0, cp, ci, cn, cT = fam.drive[phase]
-        kn = np.where(plastic, alpha * k_nut[idx], k_nut[idx])
-        T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y_row[idx], 0.0)
         return (c0 + k_p[idx, None, None] * cp + k_i[idx, None, None] * ci
-                + kn[:, None, None] * cn + T0[:, None, None] * cT)
+                + nut_terms(idx, plastic, cn, cT))
 
     def coast_A(idx, plastic):
-        c0, cn, cT = fam.coast[1]
-        kn = np.where(plastic, alpha * k_nut[idx], k_nut[idx])
-        T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y_row[idx], 0.0)
-        return c0 + kn[:, None, None] * cn + T0[:, None, None] * cT
+        c0, cn, cT = fam.coast
+        return c0 + nut_terms(idx, plastic, cn, cT)
 
     def uc_row(phase, idx):
         r0, rp, ri = fam.u_c[phase]

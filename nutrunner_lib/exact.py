@@ -49,14 +49,13 @@ class Augmented:
     """The loop as autonomous linear systems ``Y' = A[mode, phase] Y``, ``Y = (x, z, exo)``.
 
     ``rows`` hold linear functions of ``Y`` (each a row vector): ``u_c`` (commanded voltage),
-    ``r`` (reference) per phase, ``T`` (sensed torque) and ``w_nut`` (nut speed).
+    ``r`` (reference) per phase and ``T`` (sensed torque).
     """
 
     A: dict                  # (mode, phase) -> (d x d)
     u_c: tuple               # per phase: row of the commanded voltage
     r: tuple                 # per phase: row of the reference
     T: np.ndarray            # sensed torque row (the plant's D has no voltage term for it)
-    w_nut: np.ndarray
     y0: np.ndarray           # initial state: plant and z at rest, exosystem started
     n: int                   # plant order
     t_acc: float
@@ -111,11 +110,9 @@ def augment(L) -> Augmented:
             A[mode, phase] = M
     T = np.zeros(d)
     T[:n] = L.torque_row
-    w_nut = np.zeros(d)
-    w_nut[L.nut_speed_index] = 1.0
     y0 = np.zeros(d)
     y0[ic], y0[ico] = 1.0, 1.0
-    return Augmented(A, tuple(u_rows), tuple(r_rows), T, w_nut, y0, n, t_acc, float(L.U_max))
+    return Augmented(A, tuple(u_rows), tuple(r_rows), T, y0, n, t_acc, float(L.U_max))
 
 
 # Padé(13) coefficients of Higham (2005), "The scaling and squaring method for the matrix

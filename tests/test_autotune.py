@@ -57,3 +57,11 @@ def test_damping_of_the_hand_tuned_rundown(P):
     lam = np.linalg.eigvals(A)
     lam = lam[np.abs(lam) > 1e-6 * np.abs(lam).max()]
     assert zeta == pytest.approx(np.min(-lam.real / np.abs(lam)), rel=1e-9)
+
+
+def test_damping_ratio_of_a_known_pair_and_an_integrator():
+    z, w = 0.3, 50.0
+    pair = np.roots([1.0, 2 * z * w, w ** 2])
+    assert at.damping_ratio(np.append(pair, [0.0, -1e3])) == pytest.approx(z)
+    assert at.damping_ratio(np.array([[-1.0, -2.0], [-1 + 1j, -1 - 1j]])) == \
+        pytest.approx([1.0, np.sqrt(0.5)])
