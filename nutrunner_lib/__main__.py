@@ -1,4 +1,4 @@
-"""Command line: ``python -m nutrunner_lib {results,refresh} ...``."""
-from .cli import main
+"""Command line: ``python -m nutrunner_lib {results,report,refresh,bench} ...``."""
+from .workbook.cli import main
 
 raise SystemExit(main())

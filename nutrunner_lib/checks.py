@@ -10,12 +10,17 @@ import dataclasses
 import math
 import numbers
 
-__all__ = ["ParameterError", "require", "check_dataclass", "check_ranges", "check_kwargs"]
+__all__ = ["ParameterError", "CONDITIONS", "require", "checked", "field_condition",
+           "check_dataclass", "check_kwargs"]
 
 
 class ParameterError(ValueError):
     """A parameter or design value is missing, malformed or physically impossible."""
 
+
+#: Largest sample count (Monte Carlo draws, joints) a study may ask for: 10 000 runs take about
+#: a second; this bound keeps a mistyped count from allocating memory for hours of work.
+MAX_COUNT = 200_000
 
 #: The conditions a value can be checked against, with the words used in error messages.
 CONDITIONS = {
@@ -24,7 +29,13 @@ CONDITIONS = {
     "finite": ("a finite number", lambda v: True),
     "fraction": ("a finite number in (0, 1]", lambda v: 0 < v <= 1),
     "above_one": ("a finite number > 1", lambda v: v > 1),
+    "friction": ("a friction coefficient in [0, 1)", lambda v: 0 <= v < 1),
+    "count": (f"a whole number in [1, {MAX_COUNT:,}]",
+              lambda v: v == int(v) and 1 <= v <= MAX_COUNT),
+    "seed": ("a whole number in [0, 2**63)", lambda v: v == int(v) and 0 <= v < 2 ** 63),
 }
+#: Conditions whose values are whole numbers: checked fields with them hold ints.
+INTEGER_CONDITIONS = ("count", "seed")
 
 
 def require(name: str, value, condition: str = "positive", where: str = "") -> float:
@@ -36,7 +47,7 @@ def require(name: str, value, condition: str = "positive", where: str = "") -> f
         Name of the parameter, used in the message.
     value : object
         The value to check. Booleans are rejected: ``True`` is not a resistance.
-    condition : {'positive', 'nonnegative', 'finite', 'fraction', 'above_one'}
+    condition : {'positive', 'nonnegative', 'finite', 'fraction', 'above_one', 'friction'}
         What the value must satisfy.
     where : str, optional
         Context prefix for the message (a file name, a function name).
@@ -48,37 +59,66 @@ def require(name: str, value, condition: str = "positive", where: str = "") -> f
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ParameterError(f"{prefix}{name} = {value!r}: expected {expected}, got a "
                              f"{type(value).__name__}")
-    value = float(value)
-    if not math.isfinite(value) or not test(value):
+    try:
+        ok = math.isfinite(value) and test(value)
+    except OverflowError:          # an integer too large for a float
+        ok = False
+    if not ok:
         raise ParameterError(f"{prefix}{name} = {value!r}: expected {expected}")
+    return int(value) if condition in INTEGER_CONDITIONS else float(value)
+
+
+def checked(condition: str, *, default=dataclasses.MISSING, sane: tuple | None = None):
+    """A dataclass field whose value must satisfy ``condition`` (one of :data:`CONDITIONS`).
+
+    The condition is written here, once, next to the field: :func:`check_dataclass` applies it
+    when the dataclass is built, and the data loader applies the same condition to the entry of
+    ``data/`` that feeds the field (naming the file and the key). ``sane`` is a range
+    ``(lo, hi)`` outside which a value is almost surely a unit mistake (controller gains).
+    """
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; expected one of {sorted(CONDITIONS)}")
+    metadata = {"condition": condition}
+    if sane is not None:
+        metadata["sane"] = tuple(sane)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def field_condition(cls, name: str) -> tuple[str, tuple | None]:
+    """The condition and sane range of the field ``name`` of the dataclass ``cls``."""
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            if "condition" not in f.metadata:
+                raise ValueError(f"{cls.__name__}.{name} has no condition (use checks.checked)")
+            return f.metadata["condition"], f.metadata.get("sane")
+    raise ValueError(f"{cls.__name__} has no field {name!r}")
+
+
+def check_value(name: str, value, condition: str, sane: tuple | None, where: str) -> float:
+    """:func:`require` plus the sane range: the whole check of one field's value."""
+    value = require(name, value, condition, where)
+    if sane is not None and not sane[0] <= value <= sane[1]:
+        prefix = f"{where}: " if where else ""
+        raise ParameterError(f"{prefix}{name} = {value!r} is outside the sane range "
+                             f"[{sane[0]:g}, {sane[1]:g}]; check its unit")
     return value
 
 
-def check_dataclass(obj, conditions: dict[str, str]) -> None:
-    """Check every field of a (frozen) dataclass instance against its condition.
+def check_dataclass(obj) -> None:
+    """Check every field of a (frozen) dataclass instance against the condition it was declared
+    with (:func:`checked`).
 
-    Meant to be called from ``__post_init__``; fields are converted to float in place, so
-    ``MotorParams(R=1, ...)`` stores ``1.0``.
+    Meant to be called from ``__post_init__``; checked fields are converted to float in place,
+    so ``MotorParams(R=1, ...)`` stores ``1.0``.
     """
     where = type(obj).__name__
-    for field in dataclasses.fields(obj):
-        condition = conditions.get(field.name)
+    for f in dataclasses.fields(obj):
+        condition = f.metadata.get("condition")
         if condition is None:
             continue
-        value = require(field.name, getattr(obj, field.name), condition, where)
-        object.__setattr__(obj, field.name, value)
-
-
-def check_ranges(obj, ranges: dict[str, tuple[float, float]]) -> None:
-    """Raise ValueError if a field of ``obj`` lies outside its sane range ``(lo, hi)``.
-
-    A gain far outside the range that makes sense is almost surely a unit mistake.
-    """
-    for name, (lo, hi) in ranges.items():
-        value = getattr(obj, name)
-        if not lo <= value <= hi:
-            raise ValueError(f"{type(obj).__name__}: {name} = {value!r} is outside the sane "
-                             f"range [{lo}, {hi}]; check its unit")
+        value = check_value(f.name, getattr(obj, f.name), condition, f.metadata.get("sane"),
+                            where)
+        object.__setattr__(obj, f.name, value)
 
 
 def check_kwargs(function: str, given: dict, allowed) -> None:

@@ -3,12 +3,18 @@
 ``data/parameters.toml`` holds what the sources give (data sheets, the assignment, labelled
 assumptions); ``data/design.toml`` holds what the workbook decides (chosen ratio, gains, limits).
 Each entry keeps its value and unit as printed in the source; :func:`load` converts them with
-pint, checks each against :data:`SCHEMA` (dimension, angle units, physical range) and builds
-the frozen dataclasses the models take. Every problem raises :class:`ParameterError` naming the
-file, the key, the value and what was expected.
+pint, checks each against :data:`SCHEMA` (dimension, angle units) and against the condition of
+the dataclass field it feeds (declared once, with :func:`~nutrunner_lib.checks.checked`), and
+builds the frozen dataclasses the models take, plus the typed design specification of each task
+(``P.design.task09.omega_ref``). Every problem raises :class:`ParameterError` naming the file,
+the key, the value and what was expected.
+
+The loader sits above the models and controllers in the package's layers: it builds their
+parameter dataclasses, so it imports them; nothing below it imports the loader.
 """
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import functools
 import math
@@ -19,17 +25,20 @@ from pathlib import Path
 
 import pint
 
-from .checks import CONDITIONS, ParameterError
-from .bolt import BoltParams
-from .controllers import PDGains, PIGains
-from .drivetrain import DrivetrainParams, OutputGeometry, inertia_budget, total_inertias
-from .energy import Battery
-from .gearbox import GearDesign, StageGeometry, ToolSpec
-from .human import HoldParams, Operator, hold_params
-from .motor import MotorParams, MotorRatings
+from .checks import CONDITIONS, ParameterError, check_dataclass, checked, field_condition
+from .controllers.pd import PDGains
+from .controllers.pi import PIGains, SmoothRamp
+from .models.bolt import BoltParams
+from .models.drivetrain import DrivetrainParams, OutputGeometry, inertia_budget, total_inertias
+from .models.energy import Battery
+from .models.gearbox import GearDesign, StageGeometry, ToolSpec
+from .models.human import HoldParams, Operator, ToolBody, hold_params
+from .models.motor import MotorParams, MotorRatings
 
-__all__ = ["ParameterError", "Entry", "Parameters", "SCHEMA", "load", "load_entries",
-           "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "write_design_values"]
+__all__ = ["ParameterError", "Entry", "Parameters", "Design", "SCHEMA", "load", "load_entries",
+           "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "write_design_values", "Task02Spec",
+           "Task03Spec", "Task07Spec", "Task09Spec", "Task10Spec", "Task12Spec", "Task13Spec",
+           "FrictionRange"]
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 FACTS_FILE = DATA_DIR / "parameters.toml"
@@ -38,103 +47,228 @@ DESIGN_FILE = DATA_DIR / "design.toml"
 _UREG = pint.UnitRegistry()
 _UREG.define("Nm = newton * meter")        # data sheets print "mNm" and "Nm"
 
-#: key -> (SI unit it is converted to, condition, which file it belongs in)
-SCHEMA: dict[str, tuple[str, str, str]] = {
+# --- typed design specifications: what each task asks and what the workbook chose -------------
+
+@dataclass(frozen=True)
+class Task02Spec:
+    """Task 2: the voltage step that verifies the motor model."""
+
+    u_step: float = checked("positive")          # [V]
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+@dataclass(frozen=True)
+class Task03Spec:
+    """Task 3: the speed step and the chosen PD gains."""
+
+    omega_ref: float = checked("positive")       # reference step [rad/s]
+    gains: PDGains = None
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+@dataclass(frozen=True)
+class Task07Spec:
+    """Task 7: the rundown speed target at the nut, its acceleration time and the PI gains."""
+
+    omega_ref: float = checked("positive")       # nut speed target [rad/s]
+    t_acc: float = checked("positive")           # duration of the smooth acceleration [s]
+    gains: PIGains = None
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+@dataclass(frozen=True)
+class Task09Spec:
+    """Task 9: the torque target, the tightening speed at the nut, the P and PI gains."""
+
+    T_target: float = checked("positive")        # [N·m]
+    omega_ref: float = checked("positive")       # tightening speed at the nut [rad/s]
+    p: PIGains = None                            # the P controller (k_i = 0)
+    pi: PIGains = None
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+@dataclass(frozen=True)
+class Task10Spec:
+    """Task 10: the yield fraction, the reduced torque target and the PI gains with friction."""
+
+    yield_fraction: float = checked("fraction")  # largest stress / R_p0.2 [-]
+    T_target_reduced: float = checked("positive")  # [N·m]
+    gains: PIGains = None
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+@dataclass(frozen=True)
+class Task12Spec:
+    """Task 12: the energy of run-down and alignment relative to the clamping phase."""
+
+    other_phases_share: float = checked("nonnegative")  # [-]
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+@dataclass(frozen=True)
+class Task13Spec:
+    """Task 13 (beyond the exercise): the strategies' settings and the joints' scatter."""
+
+    T_snug: float = checked("positive")           # [N·m]
+    gradient_fraction: float = checked("fraction")  # yield-point stop [-]
+    F_min: float = checked("positive")            # smallest preload the joint needs [N]
+    samples: int = checked("count")               # Monte Carlo sample size
+    seed: int = checked("seed")                   # of numpy's default_rng
+    plastic_ratio: float = checked("fraction")    # bolt stiffness beyond yield / elastic [-]
+    stiffness_cov: float = checked("fraction")    # coefficient of variation, axial stiffness
+    yield_cov: float = checked("fraction")        # coefficient of variation, proof strength
+    turns_low: float = checked("positive")        # run-down angle, fewest turns [rad]
+    turns_high: float = checked("positive")       # run-down angle, most turns [rad]
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+@dataclass(frozen=True)
+class FrictionRange:
+    """The typical range of the thread friction coefficient."""
+
+    low: float = checked("fraction")
+    high: float = checked("fraction")
+
+    def __post_init__(self):
+        check_dataclass(self)
+        if not self.low < self.high:
+            raise ParameterError(f"FrictionRange: low = {self.low} must be below high = "
+                                 f"{self.high}")
+
+
+@dataclass(frozen=True)
+class Design:
+    """The typed design specification: per task, what it asks and what the workbook chose."""
+
+    I_max: float = checked("positive")            # current limit respected in tuning [A]
+    task02: Task02Spec = None
+    task03: Task03Spec = None
+    task07: Task07Spec = None
+    task09: Task09Spec = None
+    task10: Task10Spec = None
+    task12: Task12Spec = None
+    task13: Task13Spec = None
+    friction: FrictionRange = None
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+
+_F, _D = "facts", "design"
+
+#: key -> (SI unit it is converted to, which file it belongs in, the dataclass field it feeds).
+#: The condition a value must satisfy is the field's (declared once, with checks.checked).
+SCHEMA: dict[str, tuple[str, str, tuple[type, str]]] = {
     # facts: motor data sheet
-    "motor.U_N": ("V", "positive", "facts"),
-    "motor.R": ("ohm", "positive", "facts"),
-    "motor.P2_max": ("W", "positive", "facts"),
-    "motor.eta_max": ("", "fraction", "facts"),
-    "motor.n_0": ("rad/s", "positive", "facts"),
-    "motor.I_0": ("A", "positive", "facts"),
-    "motor.M_H": ("N*m", "positive", "facts"),
-    "motor.C_0": ("N*m", "nonnegative", "facts"),
-    "motor.C_v": ("N*m*s/rad", "nonnegative", "facts"),
-    "motor.k_n": ("rad/s/V", "positive", "facts"),
-    "motor.k_E": ("V*s/rad", "positive", "facts"),
-    "motor.k_M": ("N*m/A", "positive", "facts"),
-    "motor.k_I": ("A/(N*m)", "positive", "facts"),
-    "motor.slope": ("rad/s/(N*m)", "positive", "facts"),
-    "motor.L": ("H", "positive", "facts"),
-    "motor.tau_m": ("s", "positive", "facts"),
-    "motor.J": ("kg*m**2", "positive", "facts"),
-    "motor.alpha_max": ("rad/s**2", "positive", "facts"),
-    "motor.M_cont": ("N*m", "positive", "facts"),
-    "motor.M_cont_cooled": ("N*m", "positive", "facts"),
-    "motor.I_cont": ("A", "positive", "facts"),
-    "motor.I_cont_cooled": ("A", "positive", "facts"),
-    "motor.tau_w1": ("s", "positive", "facts"),
-    "motor.R_th1": ("K/W", "positive", "facts"),
+    "motor.U_N": ("V", _F, (MotorRatings, "U_N")),
+    "motor.R": ("ohm", _F, (MotorParams, "R")),
+    "motor.P2_max": ("W", _F, (MotorRatings, "P2_max")),
+    "motor.eta_max": ("", _F, (MotorRatings, "eta_max")),
+    "motor.n_0": ("rad/s", _F, (MotorRatings, "n_0")),
+    "motor.I_0": ("A", _F, (MotorRatings, "I_0")),
+    "motor.M_H": ("N*m", _F, (MotorRatings, "M_H")),
+    "motor.C_0": ("N*m", _F, (MotorRatings, "C_0")),
+    "motor.C_v": ("N*m*s/rad", _F, (MotorParams, "b")),
+    "motor.k_n": ("rad/s/V", _F, (MotorRatings, "k_n")),
+    "motor.k_E": ("V*s/rad", _F, (MotorParams, "k_E")),
+    "motor.k_M": ("N*m/A", _F, (MotorParams, "k_M")),
+    "motor.k_I": ("A/(N*m)", _F, (MotorRatings, "k_I")),
+    "motor.slope": ("rad/s/(N*m)", _F, (MotorRatings, "slope")),
+    "motor.L": ("H", _F, (MotorParams, "L")),
+    "motor.tau_m": ("s", _F, (MotorRatings, "tau_m")),
+    "motor.J": ("kg*m**2", _F, (MotorParams, "J")),
+    "motor.alpha_max": ("rad/s**2", _F, (MotorRatings, "alpha_max")),
+    "motor.M_cont": ("N*m", _F, (MotorRatings, "M_cont")),
+    "motor.M_cont_cooled": ("N*m", _F, (MotorRatings, "M_cont_cooled")),
+    "motor.I_cont": ("A", _F, (MotorRatings, "I_cont")),
+    "motor.I_cont_cooled": ("A", _F, (MotorRatings, "I_cont_cooled")),
+    "motor.tau_w1": ("s", _F, (MotorRatings, "tau_w1")),
+    "motor.R_th1": ("K/W", _F, (MotorRatings, "R_th1")),
     # facts: tool, battery, gear, targets
-    "tool.T_min": ("N*m", "positive", "facts"),
-    "tool.T_max": ("N*m", "positive", "facts"),
-    "tool.n_free": ("rad/s", "positive", "facts"),
-    "battery.V": ("V", "positive", "facts"),
-    "battery.Q": ("A*s", "positive", "facts"),
-    "gear.n_stage_max": ("", "above_one", "facts"),
-    "task03.omega_ref": ("rad/s", "positive", "facts"),
-    "gear.rho": ("kg/m**3", "positive", "facts"),
-    "gear.r_g": ("m", "positive", "facts"),
-    "gear.C_gr": ("", "above_one", "facts"),
-    "gear.b": ("m", "positive", "facts"),
-    "gear.b_c": ("m", "positive", "facts"),
-    "drivetrain.k_t": ("N*m/rad", "positive", "facts"),
-    "drivetrain.d_t": ("N*m*s/rad", "nonnegative", "facts"),
-    "drivetrain.d_j": ("N*m*s/rad", "nonnegative", "facts"),
-    "shaft.d": ("m", "positive", "facts"),
-    "shaft.L": ("m", "positive", "facts"),
-    "socket.d_out": ("m", "positive", "facts"),
-    "socket.d_in": ("m", "positive", "facts"),
-    "socket.L": ("m", "positive", "facts"),
-    "bolt.d": ("m", "positive", "facts"),
-    "bolt.pitch": ("m", "positive", "facts"),
-    "bolt.L": ("m", "positive", "facts"),
-    "bolt.A_s": ("m**2", "positive", "facts"),
-    "bolt.E": ("Pa", "positive", "facts"),
-    "bolt.R_p02": ("Pa", "positive", "facts"),
-    "bolt.R_m": ("Pa", "positive", "facts"),
-    "bolt.mu_low": ("", "fraction", "facts"),
-    "bolt.mu_high": ("", "fraction", "facts"),
-    "bolt.r_s": ("m", "positive", "facts"),
-    "task07.omega_nut_ref": ("rad/s", "positive", "facts"),
-    "task09.T_target": ("N*m", "positive", "facts"),
-    "task09.omega_nut_ref": ("rad/s", "positive", "facts"),
-    "tool.mass": ("kg", "positive", "facts"),
-    "tool.r_cm": ("m", "positive", "facts"),
-    "battery.mass": ("kg", "positive", "facts"),
-    "battery.r_cm": ("m", "positive", "facts"),
-    "operator.r": ("m", "positive", "facts"),
-    "operator.m": ("kg", "positive", "facts"),
-    "operator.d": ("N*s/m", "nonnegative", "facts"),
-    "operator.k": ("N/m", "positive", "facts"),
-    "task12.other_phases_share": ("", "nonnegative", "facts"),
-    "bolt.plastic_ratio": ("", "fraction", "facts"),
-    "scatter.stiffness_cov": ("", "fraction", "facts"),
-    "scatter.yield_cov": ("", "fraction", "facts"),
-    "rundown.turns_low": ("rad", "positive", "facts"),
-    "rundown.turns_high": ("rad", "positive", "facts"),
+    "tool.T_min": ("N*m", _F, (ToolSpec, "T_min")),
+    "tool.T_max": ("N*m", _F, (ToolSpec, "T_max")),
+    "tool.n_free": ("rad/s", _F, (ToolSpec, "n_free")),
+    "battery.V": ("V", _F, (Battery, "V")),
+    "battery.Q": ("A*s", _F, (Battery, "Q")),
+    "gear.n_stage_max": ("", _F, (GearDesign, "n_stage_max")),
+    "task03.omega_ref": ("rad/s", _F, (Task03Spec, "omega_ref")),
+    "gear.rho": ("kg/m**3", _F, (StageGeometry, "rho")),
+    "gear.r_g": ("m", _F, (StageGeometry, "r_g")),
+    "gear.C_gr": ("", _F, (StageGeometry, "C_gr")),
+    "gear.b": ("m", _F, (StageGeometry, "b")),
+    "gear.b_c": ("m", _F, (StageGeometry, "b_c")),
+    "drivetrain.k_t": ("N*m/rad", _F, (DrivetrainParams, "k_t")),
+    "drivetrain.d_t": ("N*m*s/rad", _F, (DrivetrainParams, "d_t")),
+    "drivetrain.d_j": ("N*m*s/rad", _F, (DrivetrainParams, "d_j")),
+    "shaft.d": ("m", _F, (OutputGeometry, "shaft_d")),
+    "shaft.L": ("m", _F, (OutputGeometry, "shaft_L")),
+    "socket.d_out": ("m", _F, (OutputGeometry, "socket_d_out")),
+    "socket.d_in": ("m", _F, (OutputGeometry, "socket_d_in")),
+    "socket.L": ("m", _F, (OutputGeometry, "socket_L")),
+    "bolt.d": ("m", _F, (BoltParams, "d")),
+    "bolt.pitch": ("m", _F, (BoltParams, "pitch")),
+    "bolt.L": ("m", _F, (BoltParams, "L")),
+    "bolt.A_s": ("m**2", _F, (BoltParams, "A_s")),
+    "bolt.E": ("Pa", _F, (BoltParams, "E")),
+    "bolt.R_p02": ("Pa", _F, (BoltParams, "R_p02")),
+    "bolt.R_m": ("Pa", _F, (BoltParams, "R_m")),
+    "bolt.mu_low": ("", _F, (FrictionRange, "low")),
+    "bolt.mu_high": ("", _F, (FrictionRange, "high")),
+    "bolt.r_s": ("m", _F, (BoltParams, "r_s")),
+    "task07.omega_nut_ref": ("rad/s", _F, (Task07Spec, "omega_ref")),
+    "task09.T_target": ("N*m", _F, (Task09Spec, "T_target")),
+    "task09.omega_nut_ref": ("rad/s", _F, (Task09Spec, "omega_ref")),
+    "tool.mass": ("kg", _F, (ToolBody, "m_tool")),
+    "tool.r_cm": ("m", _F, (ToolBody, "r_tool")),
+    "battery.mass": ("kg", _F, (ToolBody, "m_battery")),
+    "battery.r_cm": ("m", _F, (ToolBody, "r_battery")),
+    "operator.r": ("m", _F, (Operator, "r")),
+    "operator.m": ("kg", _F, (Operator, "m")),
+    "operator.d": ("N*s/m", _F, (Operator, "d")),
+    "operator.k": ("N/m", _F, (Operator, "k")),
+    "task12.other_phases_share": ("", _F, (Task12Spec, "other_phases_share")),
+    "bolt.plastic_ratio": ("", _F, (Task13Spec, "plastic_ratio")),
+    "scatter.stiffness_cov": ("", _F, (Task13Spec, "stiffness_cov")),
+    "scatter.yield_cov": ("", _F, (Task13Spec, "yield_cov")),
+    "rundown.turns_low": ("rad", _F, (Task13Spec, "turns_low")),
+    "rundown.turns_high": ("rad", _F, (Task13Spec, "turns_high")),
     # design choices
-    "task02.u_step": ("V", "positive", "design"),
-    "motor.I_max": ("A", "positive", "design"),
-    "gear.n_stage": ("", "above_one", "design"),
-    "task03.k_p": ("V*s/rad", "positive", "design"),
-    "task03.k_d": ("V*s**2/rad", "nonnegative", "design"),
-    "bolt.mu": ("", "fraction", "design"),
-    "task07.t_acc": ("s", "positive", "design"),
-    "task07.k_p": ("V*s/rad", "positive", "design"),
-    "task07.k_i": ("V/rad", "nonnegative", "design"),
-    "task09.p.k_p": ("V*s/rad", "positive", "design"),
-    "task09.pi.k_p": ("V*s/rad", "positive", "design"),
-    "task09.pi.k_i": ("V/rad", "nonnegative", "design"),
-    "task10.yield_fraction": ("", "fraction", "design"),
-    "task10.T_target_reduced": ("N*m", "positive", "design"),
-    "task10.k_p": ("V*s/rad", "positive", "design"),
-    "task10.k_i": ("V/rad", "nonnegative", "design"),
-    "task13.T_snug": ("N*m", "positive", "design"),
-    "task13.gradient_fraction": ("", "fraction", "design"),
-    "task13.F_min": ("N", "positive", "design"),
-    "task13.samples": ("", "positive", "design"),
-    "task13.seed": ("", "nonnegative", "design"),
+    "task02.u_step": ("V", _D, (Task02Spec, "u_step")),
+    "motor.I_max": ("A", _D, (Design, "I_max")),
+    "gear.n_stage": ("", _D, (GearDesign, "n_stage")),
+    "task03.k_p": ("V*s/rad", _D, (PDGains, "k_p")),
+    "task03.k_d": ("V*s**2/rad", _D, (PDGains, "k_d")),
+    "bolt.mu": ("", _D, (BoltParams, "mu")),
+    "task07.t_acc": ("s", _D, (Task07Spec, "t_acc")),
+    "task07.k_p": ("V*s/rad", _D, (PIGains, "k_p")),
+    "task07.k_i": ("V/rad", _D, (PIGains, "k_i")),
+    "task09.p.k_p": ("V*s/rad", _D, (PIGains, "k_p")),
+    "task09.pi.k_p": ("V*s/rad", _D, (PIGains, "k_p")),
+    "task09.pi.k_i": ("V/rad", _D, (PIGains, "k_i")),
+    "task10.yield_fraction": ("", _D, (Task10Spec, "yield_fraction")),
+    "task10.T_target_reduced": ("N*m", _D, (Task10Spec, "T_target_reduced")),
+    "task10.k_p": ("V*s/rad", _D, (PIGains, "k_p")),
+    "task10.k_i": ("V/rad", _D, (PIGains, "k_i")),
+    "task13.T_snug": ("N*m", _D, (Task13Spec, "T_snug")),
+    "task13.gradient_fraction": ("", _D, (Task13Spec, "gradient_fraction")),
+    "task13.F_min": ("N", _D, (Task13Spec, "F_min")),
+    "task13.samples": ("", _D, (Task13Spec, "samples")),
+    "task13.seed": ("", _D, (Task13Spec, "seed")),
 }
 
 REQUIRED_FIELDS = {"facts": ("value", "unit", "symbol", "description", "source"),
@@ -172,20 +306,14 @@ class Parameters:
     tool: ToolSpec
     battery: Battery
     gear: GearDesign
-    I_max: float              # current limit respected in tuning [A]
-    u_step: float             # task 2 voltage step [V]
-    omega_ref: float          # task 3 reference step [rad/s]
-    pd_gains: PDGains         # task 3 chosen gains
     stage: StageGeometry      # planetary stage geometry (Roos)
     output: OutputGeometry    # load-side geometry
     drivetrain: DrivetrainParams
     bolt: BoltParams          # with the thread friction chosen in design.toml
-    rundown_gains: PIGains    # task 7
-    clamp_p_gains: PIGains    # task 9, P controller (k_i = 0)
-    clamp_pi_gains: PIGains   # task 9, PI controller
-    clamp_final_gains: PIGains  # task 10, with thread friction and the reduced target
     operator: Operator        # translational hand-arm model at the handle
+    body: ToolBody            # the tool's mass centres
     hold: HoldParams          # tool + operator, rotational about the nut axis
+    design: Design            # per task: what it asks and what the workbook chose
     entries: tuple[Entry, ...]
 
     def entry(self, key: str) -> Entry:
@@ -196,13 +324,67 @@ class Parameters:
         raise KeyError(_unknown_key_message(key, [e.key for e in self.entries]))
 
     def si(self, key: str) -> float:
-        """SI value of ``key``."""
+        """SI value of ``key`` as loaded (the library reads the typed fields instead)."""
         return self.entry(key).si_value
 
     @property
     def U_max(self) -> float:
         """Voltage limit respected in tuning [V]: the nominal voltage."""
         return self.ratings.U_N
+
+    @property
+    def I_max(self) -> float:
+        """Current limit respected in tuning [A]."""
+        return self.design.I_max
+
+    @property
+    def u_step(self) -> float:
+        """Task 2 voltage step [V]."""
+        return self.design.task02.u_step
+
+    @property
+    def omega_ref(self) -> float:
+        """Task 3 reference step [rad/s]."""
+        return self.design.task03.omega_ref
+
+    @property
+    def pd_gains(self) -> PDGains:
+        """Task 3: the chosen PD gains."""
+        return self.design.task03.gains
+
+    @property
+    def rundown_gains(self) -> PIGains:
+        """Task 7: the rundown PI gains."""
+        return self.design.task07.gains
+
+    @property
+    def clamp_p_gains(self) -> PIGains:
+        """Task 9: the P controller (k_i = 0)."""
+        return self.design.task09.p
+
+    @property
+    def clamp_pi_gains(self) -> PIGains:
+        """Task 9: the PI controller."""
+        return self.design.task09.pi
+
+    @property
+    def clamp_final_gains(self) -> PIGains:
+        """Task 10 (and 11): the PI gains with thread friction and the reduced target."""
+        return self.design.task10.gains
+
+    @property
+    def rundown_reference(self) -> SmoothRamp:
+        """Task 7 reference at the motor: the nut speed target times the total ratio, reached
+        smoothly in ``t_acc``."""
+        return SmoothRamp(self.design.task07.omega_ref * self.drivetrain.n,
+                          self.design.task07.t_acc)
+
+    @property
+    def clamp_reference(self) -> SmoothRamp:
+        """Tasks 9-11 reference at the motor: the tightening speed times the total ratio, with
+        the rundown's smooth acceleration."""
+        return SmoothRamp(self.design.task09.omega_ref * self.drivetrain.n,
+                          self.design.task07.t_acc)
 
 
 def _unknown_key_message(key, known):
@@ -268,13 +450,13 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{where_file}: not valid TOML: {exc}") from None
     entries = []
-    expected_keys = [k for k, spec in SCHEMA.items() if spec[2] == kind]
+    expected_keys = [k for k, spec in SCHEMA.items() if spec[1] == kind]
     for key, item in _flatten(raw):
         where = f"{where_file}: {key}"
         if key not in SCHEMA:
             raise ParameterError(f"{where_file}: {_unknown_key_message(key, list(SCHEMA))} "
                                  f"(expected one of the keys in nutrunner_lib.params.SCHEMA)")
-        si_unit, condition, belongs = SCHEMA[key]
+        si_unit, belongs, _target = SCHEMA[key]
         if belongs != kind:
             other = "design.toml" if belongs == "design" else "parameters.toml"
             raise ParameterError(f"{where}: this key is a "
@@ -299,10 +481,7 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
             raise ParameterError(f"{where}: an assumption needs a 'reasoning' field saying why "
                                  f"the value is reasonable")
         si_value = convert(value, str(item["unit"]), si_unit, where)
-        expected, test = CONDITIONS[condition]
-        if not test(si_value):
-            raise ParameterError(f"{where}: value = {value!r} {item['unit']}: expected "
-                                 f"{expected} (in {si_unit or '1'})")
+        check_entry(key, value, item["unit"], si_value, where)
         entries.append(Entry(key, float(value), str(item["unit"]), si_value, si_unit or "1",
                              str(item["symbol"]), str(item["description"]), source,
                              " ".join(reasoning.split()), where_file, kind))
@@ -313,16 +492,34 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
     return entries
 
 
-@functools.lru_cache(maxsize=8)
-def _load_cached(facts: Path, design: Path, _stamp) -> Parameters:
-    entries = load_entries(facts, "facts") + load_entries(design, "design")
-    v = {e.key: e.si_value for e in entries}
+def condition_of(key: str) -> tuple[str, tuple | None]:
+    """The condition (and sane range) that the value of ``key`` must satisfy: that of the
+    dataclass field it feeds."""
+    return field_condition(*SCHEMA[key][2])
+
+
+def check_entry(key: str, value, unit: str, si_value: float, where: str) -> None:
+    """Check the SI value of ``key`` against its field's condition and sane range."""
+    condition, sane = condition_of(key)
+    expected, test = CONDITIONS[condition]
+    si_unit = SCHEMA[key][0] or "1"
+    if not test(si_value):
+        raise ParameterError(f"{where}: value = {value!r} {unit}: expected {expected} "
+                             f"(in {si_unit})")
+    if sane is not None and not sane[0] <= si_value <= sane[1]:
+        raise ParameterError(f"{where}: value = {value!r} {unit} is outside the sane range "
+                             f"[{sane[0]:g}, {sane[1]:g}] {si_unit}; check its unit")
+
+
+def _build(v: dict, facts_name: str, design_name: str, entries) -> Parameters:
+    """The typed parameters from the SI values ``v`` (key -> value), already checked entry by
+    entry; what is left to check here relates several entries."""
     motor = MotorParams(R=v["motor.R"], L=v["motor.L"], k_M=v["motor.k_M"],
                         k_E=v["motor.k_E"], J=v["motor.J"], b=v["motor.C_v"])
     ratings = MotorRatings(**{f: v[f"motor.{f}"] for f in MotorRatings.__dataclass_fields__})
     tool = ToolSpec(T_min=v["tool.T_min"], T_max=v["tool.T_max"], n_free=v["tool.n_free"])
     if tool.T_min >= tool.T_max:
-        raise ParameterError(f"{facts.name}: tool.T_min = {tool.T_min} N·m must be below "
+        raise ParameterError(f"{facts_name}: tool.T_min = {tool.T_min} N·m must be below "
                              f"tool.T_max = {tool.T_max} N·m")
     gear = GearDesign(n_stage=v["gear.n_stage"], n_stage_max=v["gear.n_stage_max"])
     stage = StageGeometry(rho=v["gear.rho"], r_g=v["gear.r_g"], C_gr=v["gear.C_gr"],
@@ -337,24 +534,53 @@ def _load_cached(facts: Path, design: Path, _stamp) -> Parameters:
     bolt = BoltParams(d=v["bolt.d"], pitch=v["bolt.pitch"], L=v["bolt.L"], A_s=v["bolt.A_s"],
                       E=v["bolt.E"], R_p02=v["bolt.R_p02"], R_m=v["bolt.R_m"],
                       r_s=v["bolt.r_s"], mu=v["bolt.mu"])
-    if not v["bolt.mu_low"] <= v["bolt.mu"] <= v["bolt.mu_high"]:
-        raise ParameterError(f"{design.name}: bolt.mu = {v['bolt.mu']}: expected a value within "
-                             f"the typical range [{v['bolt.mu_low']}, {v['bolt.mu_high']}] of "
-                             f"{facts.name}")
+    friction = FrictionRange(v["bolt.mu_low"], v["bolt.mu_high"])
+    if not friction.low <= bolt.mu <= friction.high:
+        raise ParameterError(f"{design_name}: bolt.mu = {bolt.mu}: expected a value within "
+                             f"the typical range [{friction.low}, {friction.high}] of "
+                             f"{facts_name}")
     operator = Operator(m=v["operator.m"], d=v["operator.d"], k=v["operator.k"],
                         r=v["operator.r"])
-    return Parameters(
-        motor=motor, ratings=ratings, tool=tool,
-        battery=Battery(V=v["battery.V"], Q=v["battery.Q"]), gear=gear,
-        I_max=v["motor.I_max"], u_step=v["task02.u_step"], omega_ref=v["task03.omega_ref"],
-        pd_gains=PDGains(k_p=v["task03.k_p"], k_d=v["task03.k_d"]), stage=stage,
-        output=output, drivetrain=drivetrain, bolt=bolt,
-        rundown_gains=PIGains(v["task07.k_p"], v["task07.k_i"]),
-        clamp_p_gains=PIGains(v["task09.p.k_p"], 0.0),
-        clamp_pi_gains=PIGains(v["task09.pi.k_p"], v["task09.pi.k_i"]),
-        clamp_final_gains=PIGains(v["task10.k_p"], v["task10.k_i"]), operator=operator,
-        hold=hold_params(operator, v["tool.mass"], v["tool.r_cm"], v["battery.mass"],
-                         v["battery.r_cm"]), entries=tuple(entries))
+    body = ToolBody(v["tool.mass"], v["tool.r_cm"], v["battery.mass"], v["battery.r_cm"])
+    design = Design(
+        I_max=v["motor.I_max"],
+        task02=Task02Spec(v["task02.u_step"]),
+        task03=Task03Spec(v["task03.omega_ref"], PDGains(v["task03.k_p"], v["task03.k_d"])),
+        task07=Task07Spec(v["task07.omega_nut_ref"], v["task07.t_acc"],
+                          PIGains(v["task07.k_p"], v["task07.k_i"])),
+        task09=Task09Spec(v["task09.T_target"], v["task09.omega_nut_ref"],
+                          PIGains(v["task09.p.k_p"], 0.0),
+                          PIGains(v["task09.pi.k_p"], v["task09.pi.k_i"])),
+        task10=Task10Spec(v["task10.yield_fraction"], v["task10.T_target_reduced"],
+                          PIGains(v["task10.k_p"], v["task10.k_i"])),
+        task12=Task12Spec(v["task12.other_phases_share"]),
+        task13=Task13Spec(v["task13.T_snug"], v["task13.gradient_fraction"], v["task13.F_min"],
+                          v["task13.samples"], v["task13.seed"], v["bolt.plastic_ratio"],
+                          v["scatter.stiffness_cov"], v["scatter.yield_cov"],
+                          v["rundown.turns_low"], v["rundown.turns_high"]),
+        friction=friction)
+    if not design.task13.turns_low <= design.task13.turns_high:
+        raise ParameterError(f"{facts_name}: rundown.turns_low = {design.task13.turns_low} rad "
+                             f"must not exceed rundown.turns_high = "
+                             f"{design.task13.turns_high} rad")
+    return Parameters(motor=motor, ratings=ratings, tool=tool,
+                      battery=Battery(V=v["battery.V"], Q=v["battery.Q"]), gear=gear,
+                      stage=stage, output=output, drivetrain=drivetrain, bolt=bolt,
+                      operator=operator, body=body, hold=hold_params(operator, body),
+                      design=design, entries=tuple(entries))
+
+
+@functools.lru_cache(maxsize=8)
+def _load_cached(facts: Path, design: Path, _stamp) -> Parameters:
+    entries = load_entries(facts, "facts") + load_entries(design, "design")
+    v = {e.key: e.si_value for e in entries}
+    try:
+        return _build(v, facts.name, design.name, entries)
+    except ParameterError as exc:
+        text = str(exc)
+        if facts.name in text or design.name in text:
+            raise
+        raise ParameterError(f"{facts.name} / {design.name}: {text}") from None
 
 
 def load(facts: str | Path | None = None, design: str | Path | None = None) -> Parameters:
@@ -409,11 +635,13 @@ def write_design_values(updates: dict, path: str | Path | None = None) -> list[s
     entries = dict(_flatten(raw))
     report = []
     for key, si_value in updates.items():
-        if key not in SCHEMA or SCHEMA[key][2] != "design":
+        if key not in SCHEMA or SCHEMA[key][1] != "design":
             raise ParameterError(f"write_design_values: {key!r} is not a design choice; "
-                                 f"expected one of {[k for k, v in SCHEMA.items() if v[2] == 'design']}")
+                                 f"expected one of "
+                                 f"{[k for k, v in SCHEMA.items() if v[1] == 'design']}")
         item = entries[key]
-        si_unit, condition, _ = SCHEMA[key]
+        si_unit = SCHEMA[key][0]
+        condition, _ = condition_of(key)
         per_unit = convert(1.0, str(item["unit"]), si_unit, f"{path.name}: {key}")
         value = float(si_value) / per_unit
         expected, test = CONDITIONS[condition]

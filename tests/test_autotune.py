@@ -2,24 +2,26 @@
 import numpy as np
 import pytest
 
-from nutrunner_lib import autotune as at
-from nutrunner_lib import batch
-from nutrunner_lib import controllers as c
-from nutrunner_lib import tightening as tg
+from nutrunner_lib.studies import autotune as at
+from nutrunner_lib.sim import batch
+from nutrunner_lib.studies import tightening as tg
+from nutrunner_lib.controllers.pd import PDGains, kd_critical, kp_voltage_limit, pd_steady_state
+from nutrunner_lib.controllers.pi import PIGains, make_speed_loop
+from nutrunner_lib.studies.pd_loop import evaluate_pd
 
 
 def test_pd_sweep_matches_single_runs_and_closed_forms(P):
     kp, kd = np.array([0.5, 2.0, 2.0]), np.array([1e-4, 1.6e-4, 1e-5])
     s = at.pd_sweep(P, kp, kd)
     for k in range(3):
-        rep = c.evaluate_pd(P.motor, c.PDGains(kp[k], kd[k]), P.omega_ref, P.U_max, P.I_max)
+        rep = evaluate_pd(P.motor, PDGains(kp[k], kd[k]), P.omega_ref, P.U_max, P.I_max)
         assert s["u_max"][k] == pytest.approx(rep.u_max, rel=1e-6)
         assert s["i_max"][k] == pytest.approx(rep.i_max, rel=1e-3)
         assert s["rise"][k] == pytest.approx(rep.speed.rise_time, rel=1e-2)
-        assert s["final"][k] == pytest.approx(c.pd_steady_state(P.motor, c.PDGains(kp[k], kd[k]),
+        assert s["final"][k] == pytest.approx(pd_steady_state(P.motor, PDGains(kp[k], kd[k]),
                                                                 P.omega_ref))
         # complex poles (theory) <=> kd below the critical value
-        assert s["complex"][k] == (kd[k] < c.kd_critical(P.motor, kp[k]))
+        assert s["complex"][k] == (kd[k] < kd_critical(P.motor, kp[k]))
     assert s["overshoot"][2] > 1.0          # far below critical damping: it overshoots
 
 
@@ -27,20 +29,20 @@ def test_tuned_pd_is_the_closed_form_design(P):
     """The fastest PD loop within 24 V and without overshoot is the task 3 closed form: k_p at
     the voltage limit, k_d just critical."""
     t = at.tune_pd(P)
-    kp_limit = c.kp_voltage_limit(P.U_max, P.omega_ref)
+    kp_limit = kp_voltage_limit(P.U_max, P.omega_ref)
     assert t.best["k_p"] == pytest.approx(kp_limit, rel=0.01) and t.best["k_p"] <= kp_limit
-    assert t.best["k_d"] >= c.kd_critical(P.motor, t.best["k_p"])
-    assert t.best["k_d"] == pytest.approx(c.kd_critical(P.motor, t.best["k_p"]), rel=0.02)
+    assert t.best["k_d"] >= kd_critical(P.motor, t.best["k_p"])
+    assert t.best["k_d"] == pytest.approx(kd_critical(P.motor, t.best["k_p"]), rel=0.02)
 
 
 def test_tuned_pi_loops_respect_every_limit_in_single_runs(P):
     r = at.tune_rundown(P, n=(40, 40))
-    rep = tg.rundown_report(P, tg.rundown_run(P, c.PIGains(**r.best), method="exact"))
+    rep = tg.rundown_report(P, tg.rundown_run(P, PIGains(**r.best), method="exact"))
     assert rep.violations == [] and rep.max_tracking_error == pytest.approx(r.objective, rel=1e-3)
     hand = tg.rundown_report(P, tg.rundown_run(P, P.rundown_gains, method="exact"))
     assert rep.max_tracking_error < hand.max_tracking_error
     k = at.tune_clamp(P, n=(40, 40))
-    run = tg.clamp_run(P, c.PIGains(**k.best), mu=0.0, t_max=10.0, method="exact")
+    run = tg.clamp_run(P, PIGains(**k.best), mu=0.0, t_max=10.0, method="exact")
     rep = tg.clamp_report(P, run)
     assert rep.reached and rep.u_max < P.U_max and rep.i_max <= P.I_max
     assert rep.t_stop == pytest.approx(k.objective, rel=1e-9)
@@ -51,7 +53,7 @@ def test_damping_of_the_hand_tuned_rundown(P):
     fam = batch.tool_fixed_family(P)
     g = P.rundown_gains
     zeta = at.min_damping(fam, np.array([g.k_p]), np.array([g.k_i]), 0.0)[0]
-    loop = c.make_speed_loop(P.motor, P.drivetrain, g, tg.rundown_reference(P), P.U_max)
+    loop = make_speed_loop(P.motor, P.drivetrain, g, tg.rundown_reference(P), P.U_max)
     A = np.block([[loop.A - np.outer(loop.B[:, 0], g.k_p * np.eye(4)[2]),
                    (loop.B[:, 0] * g.k_i)[:, None]], [-np.eye(4)[2][None, :], np.zeros((1, 1))]])
     lam = np.linalg.eigvals(A)

@@ -4,13 +4,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nutrunner_lib import batch
-from nutrunner_lib import bolt as boltm
-from nutrunner_lib import controllers as c
-from nutrunner_lib import exact
-from nutrunner_lib import tightening as tg
+from nutrunner_lib.sim import batch
+from nutrunner_lib.models import bolt as boltm
+from nutrunner_lib.sim import exact
+from nutrunner_lib.studies import tightening as tg
 from nutrunner_lib.checks import ParameterError
-from nutrunner_lib.simulate import simulate_until
+from nutrunner_lib.sim.solver import simulate_until
+from nutrunner_lib.controllers.pi import PIGains, SmoothRamp, make_speed_loop, speed_loop_rhs
 
 
 @pytest.fixture(scope="module")
@@ -24,8 +24,8 @@ def k15(P):
 
 
 def _loop(P, k_p, k_i, k_nut, T_target=np.inf):
-    ref = c.SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
-    return c.make_speed_loop(P.motor, P.drivetrain, c.PIGains(k_p, k_i), ref, P.U_max,
+    ref = SmoothRamp(P.si("task09.omega_nut_ref") * P.drivetrain.n, P.si("task07.t_acc"))
+    return make_speed_loop(P.motor, P.drivetrain, PIGains(k_p, k_i), ref, P.U_max,
                              k_nut=k_nut, T_target=T_target)
 
 
@@ -91,7 +91,7 @@ def _bilinear_solver_state(P, k_nut, phi_y, alpha, t_end):
     J2 = P.drivetrain.J_2
 
     def rhs(t, x, L):
-        dx = c.speed_loop_rhs(t, x, L)
+        dx = speed_loop_rhs(t, x, L)
         dx[3] += (1 - alpha) * k_nut * max(x[1] - phi_y, 0.0) / J2
         return dx
     res = simulate_until(rhs, np.zeros(5), t_end, L, L.loop_state_names, n_out=50)[0]
@@ -108,7 +108,7 @@ def test_gradient_strategy_stops_after_yield_where_the_gradient_falls(P, fam, k1
     # gradient (dT/dt)/omega_nut has just fallen to the fraction of the elastic one
     x, L = _bilinear_solver_state(P, k15, phi_y, alpha, b.t_stop[0])
     np.testing.assert_allclose(b.x_stop[0], x, rtol=1e-6, atol=1e-9 * np.max(np.abs(x)))
-    dx = c.speed_loop_rhs(b.t_stop[0], x, L)
+    dx = speed_loop_rhs(b.t_stop[0], x, L)
     dx[3] += (1 - alpha) * k15 * (x[1] - phi_y) / P.drivetrain.J_2
     gradient = (L.torque_row @ dx[:4]) / x[3]
     assert gradient == pytest.approx(frac * k15, rel=1e-3)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from nutrunner_lib import ParameterError
-from nutrunner_lib import bolt as boltm
-from nutrunner_lib import drivetrain as dt
-from nutrunner_lib import symbolic
-from nutrunner_lib.gearbox import StageGeometry, planetary_stage_inertia
-from nutrunner_lib.simulate import simulate_lti, simulate_ode, time_grid
+from nutrunner_lib.models import bolt as boltm
+from nutrunner_lib.models import drivetrain as dt
+from nutrunner_lib.models import symbolic
+from nutrunner_lib.models.gearbox import StageGeometry, planetary_stage_inertia
+from nutrunner_lib.sim.solver import SOLVER, simulate_lti, simulate_ode, time_grid
 
 
 @pytest.mark.parametrize("n", [3.0, 4.0, 6.5, 9.0])
@@ -86,7 +86,7 @@ def test_state_space_equals_ode(P):
     t = time_grid(0.02, 401)
     ode = simulate_ode(lambda tt, x, u, p: A @ x + B[:, 0] * u, np.zeros(4), t, 1.0, None,
                        dt.STATES, settings=dataclasses.replace(
-                           __import__("nutrunner_lib.simulate", fromlist=["SOLVER"]).SOLVER,
+                           SOLVER,
                            method="Radau"))
     ss = simulate_lti(dt.state_space(m, d), t, 1.0)
     np.testing.assert_allclose(ode["omega_1"], ss["omega_1"], atol=1e-6 * ss["omega_1"].max())

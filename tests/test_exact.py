@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 
-from nutrunner_lib import controllers as c
-from nutrunner_lib import exact
-from nutrunner_lib import tightening as tg
+from nutrunner_lib.sim import exact
+from nutrunner_lib.studies import tightening as tg
 from nutrunner_lib.checks import ParameterError
+from nutrunner_lib.controllers.pi import SmoothRamp
+from nutrunner_lib.sim.loop import simulate_speed_loop
 
 
 @pytest.mark.parametrize("scale", [1e-4, 1.0, 30.0])
@@ -66,7 +67,7 @@ def test_rundown_and_held_tool_agree_with_the_solver(P):
 def test_saturation_switches_agree_with_the_solver(P, anti_windup):
     """A near-step reference drives the voltage into its limit: the mode changes are located
     exactly, with and without back-calculation."""
-    steep = c.SmoothRamp(tg.rundown_reference(P).final, 1e-4)
+    steep = SmoothRamp(tg.rundown_reference(P).final, 1e-4)
     a, b = _both(lambda **kw: tg.rundown_run(P, reference=steep, anti_windup=anti_windup,
                                              t_end=0.05, **kw))
     switches = b.result.info["switches"]
@@ -101,6 +102,6 @@ def test_bad_input(P):
     with pytest.raises(TypeError, match="rtol"):
         exact.simulate_exact(loop, 1.0, rtol=1e-3)
     with pytest.raises(ParameterError, match="method"):
-        c.simulate_speed_loop(loop, 1.0, method="fast")
+        simulate_speed_loop(loop, 1.0, method="fast")
     with pytest.raises(ParameterError, match="energy"):
         tg.clamp_run(P, P.clamp_pi_gains, energy=True, method="exact")

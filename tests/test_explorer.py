@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from nutrunner_lib import explorer, gearbox
+from nutrunner_lib.studies import explorer
+from nutrunner_lib.models import gearbox
 from nutrunner_lib.checks import ParameterError
 
 
@@ -33,7 +34,7 @@ def test_each_ratio_gets_its_own_rule_gains_and_the_trends_hold(P):
 
 def test_rundown_energy_balances_the_dampers(P):
     """Steady run-down: the electrical power u i equals the copper loss plus every damper's."""
-    from nutrunner_lib import drivetrain as dtm
+    from nutrunner_lib.models import drivetrain as dtm
     p = explorer.explore(P, [P.gear.n_stage])[0]
     m, d = P.motor, P.drivetrain
     u = explorer.RUNDOWN_FRACTION * P.U_max

@@ -5,9 +5,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from nutrunner_lib import ParameterError, gearbox, motor
-from nutrunner_lib.blockdiagram import BlockDiagram, gain, integrator, summer
-from nutrunner_lib.metrics import step_metrics
+from nutrunner_lib import ParameterError
+from nutrunner_lib.models import gearbox
+from nutrunner_lib.models import motor
+from nutrunner_lib.models.blockdiagram import BlockDiagram, gain, integrator, summer
+from nutrunner_lib.display.diagrams import draw
+from nutrunner_lib.sim.metrics import step_metrics
 
 
 def test_gear_selection_criterion(P):
@@ -81,7 +84,7 @@ def test_diagram_is_wired_by_name():
 
 def test_picture_has_one_arrow_per_connection(P):
     d = motor.block_diagram(P.motor)
-    ax = d.draw()
+    ax = draw(d)
     arrows = [a for a in ax.texts if getattr(a, "arrow_patch", None) is not None]
     connections = sum(len(b.inputs) for b in d.blocks)
     outputs_drawn = 1     # omega leaves the diagram on the right; i and alpha are tapped inside

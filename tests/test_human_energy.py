@@ -4,10 +4,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nutrunner_lib import bolt as boltm
-from nutrunner_lib import drivetrain as dt
-from nutrunner_lib import energy, human, symbolic, tightening
-from nutrunner_lib.simulate import simulate_lti, time_grid
+from nutrunner_lib.models import bolt as boltm
+from nutrunner_lib.models import drivetrain as dt
+from nutrunner_lib.models import energy
+from nutrunner_lib.models import human
+from nutrunner_lib.models import symbolic
+from nutrunner_lib.studies import tightening
+from nutrunner_lib.sim.solver import simulate_lti, time_grid
 
 
 @pytest.fixture(scope="module")
@@ -64,14 +67,14 @@ def test_motor_acts_and_sensor_measures_relative(P, held):
 
 
 def test_ledger_closes(P, held):
-    led = energy.ledger(held)
+    led = held.ledger()
     assert led.relative_residual < 1e-6
-    fixed = energy.ledger(tightening.final_clamp_run(P, energy=True))
+    fixed = tightening.final_clamp_run(P, energy=True).ledger()
     assert fixed.relative_residual < 1e-6
 
 
 def test_energy_against_independent_figures(P, held):
-    led = energy.ledger(held)
+    led = held.ledger()
     rows = dict(led.rows)
     b = P.bolt
     F = boltm.force_from_angle(b, held.stop.x[2])
@@ -84,7 +87,7 @@ def test_energy_against_independent_figures(P, held):
 
 
 def test_tightenings_per_charge_closed_form(P, held):
-    E = energy.ledger(held).E_el
+    E = held.ledger().E_el
     n = energy.tightenings_per_charge(P.battery, E, 1.0)
     assert n == pytest.approx(30 * 2.6 * 3600 / (2 * E))
     with pytest.raises(Exception, match="E_clamp = -1.0"):
@@ -93,7 +96,7 @@ def test_tightenings_per_charge_closed_form(P, held):
 
 def test_ledger_needs_an_energy_model(P):
     with pytest.raises(ValueError, match="without an energy model"):
-        energy.ledger(tightening.final_clamp_run(P))
+        tightening.final_clamp_run(P).ledger()
 
 
 def test_rebound_returns_the_tool(P, held):

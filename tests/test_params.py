@@ -4,7 +4,7 @@ import math
 import pytest
 
 from nutrunner_lib import ParameterError, load
-from nutrunner_lib.motor import MotorParams
+from nutrunner_lib.models.motor import MotorParams
 
 RPM = 2 * math.pi / 60      # rad/s per rpm, written out independently of pint
 

@@ -13,13 +13,16 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nutrunner_lib import drivetrain as dt
-from nutrunner_lib import energy, human, motor
-from nutrunner_lib.controllers import PIGains, SmoothRamp, make_speed_loop, simulate_speed_loop
-from nutrunner_lib.drivetrain import DrivetrainParams
-from nutrunner_lib.human import HoldParams
-from nutrunner_lib.motor import MotorParams
-from nutrunner_lib.simulate import simulate_lti, simulate_ode, step_by_partial_fractions, time_grid
+from nutrunner_lib.models import drivetrain as dt
+from nutrunner_lib.models import energy
+from nutrunner_lib.models import human
+from nutrunner_lib.models import motor
+from nutrunner_lib.controllers.pi import PIGains, SmoothRamp, make_speed_loop
+from nutrunner_lib.sim.loop import simulate_speed_loop
+from nutrunner_lib.models.drivetrain import DrivetrainParams
+from nutrunner_lib.models.human import HoldParams
+from nutrunner_lib.models.motor import MotorParams
+from nutrunner_lib.sim.solver import simulate_lti, simulate_ode, step_by_partial_fractions, time_grid
 
 
 def log_uniform(lo, hi):
@@ -89,7 +92,7 @@ def test_energy_ledger_closes(m, d, k_store, k_fric):
     loop = make_speed_loop(m, d, PIGains(0.1, 10.0), ref, 24.0, k_nut=k_store + k_fric,
                            energy=True, k_fric=k_fric)
     run = simulate_speed_loop(loop, 0.05, n_out=50)
-    led = energy.ledger(run)
+    led = run.ledger()
     assert led.relative_residual < 1e-6
     rows = dict(led.rows)
     assert rows["copper"] >= 0 and rows["thread friction"] >= -1e-12
@@ -104,7 +107,8 @@ def test_exact_and_batch_routes_agree_with_the_solver(m, d, k_nut, k_p, k_i, sha
     the stop as an event), the piecewise-exact route and the vectorised route stop at the same
     time and state. The target is a share of what 24 V can hold, so the run reaches it unless
     the voltage saturates; both routes must then agree on that too."""
-    from nutrunner_lib import batch, exact
+    from nutrunner_lib.sim import batch
+    from nutrunner_lib.sim import exact
 
     w_free = m.k_M * 24 / m.R / (m.b + m.k_M * m.k_E / m.R + d.d_j / d.n ** 2)
     ref = SmoothRamp(0.3 * w_free, 0.02)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from nutrunner_lib.report import find_chromium, pdf_page_count
-from nutrunner_lib.results import compute
+from nutrunner_lib.workbook.report import find_chromium, pdf_page_count
+from nutrunner_lib.studies.results import compute
 
 pytestmark = pytest.mark.slow
 
@@ -78,7 +78,7 @@ def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
     import nbformat
     from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
-    from nutrunner_lib.report import build_report
+    from nutrunner_lib.workbook.report import build_report
     good, bad = tmp_path / "task01_good.ipynb", tmp_path / "task02_bad.ipynb"
     for path, src in ((good, "print('fine')"), (bad, "raise ValueError('broken on purpose')")):
         nb = new_notebook(cells=[new_markdown_cell(f"# {path.stem}"), new_code_cell(src)])
@@ -97,7 +97,7 @@ def test_same_inputs_give_identical_pages(tmp_path):
     import nbformat
     from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
-    from nutrunner_lib.report import build_report
+    from nutrunner_lib.workbook.report import build_report
     nbp = tmp_path / "task01_tiny.ipynb"
     nb = new_notebook(cells=[new_markdown_cell("# Tiny, with $\\omega_1$"),
                              new_code_cell("import numpy as np\nprint(np.arange(3) / 7)")])
@@ -114,7 +114,7 @@ def test_same_inputs_give_identical_pages(tmp_path):
 
 
 def test_in_place_refuses_uncommitted_edits(monkeypatch, tmp_path):
-    from nutrunner_lib import report
+    from nutrunner_lib.workbook import report
     monkeypatch.setattr(report, "_dirty", lambda path: True)
     with pytest.raises(SystemExit, match="uncommitted edits"):
         report.build_report(tmp_path, in_place=True, pdf=False)

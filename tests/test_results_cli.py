@@ -6,7 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-from nutrunner_lib import controllers, motor, results
+from nutrunner_lib import controllers
+from nutrunner_lib.models import motor
+from nutrunner_lib.studies import pd_loop, results
 
 CONTRACT_PARAMETERS = ["motor.U_N", "motor.R", "motor.L", "motor.k_M", "motor.k_E", "motor.J",
                        "motor.b", "motor.I_max", "gear.n_stage", "gear.n_total", "battery.V",
@@ -58,7 +60,7 @@ def test_values_follow_the_models(data, P):
     assert sorted(r["task04.poles"]) == pytest.approx(sorted(motor.poles(P.motor).real))
     assert data["parameters"]["battery.Q"] == pytest.approx(2.6)
     assert data["parameters"]["gear.n_total"] == data["parameters"]["gear.n_stage"] ** 2
-    rep = controllers.evaluate_pd(P.motor, P.pd_gains, 12.0, 24.0, P.I_max)
+    rep = pd_loop.evaluate_pd(P.motor, P.pd_gains, 12.0, 24.0, P.I_max)
     assert r["task03.i_max"] == pytest.approx(rep.i_max)
 
 
@@ -80,7 +82,9 @@ def test_cli_rejects_unknown_command():
 
 def test_part2_values_follow_closed_forms(data, P):
     r, p = data["results"], data["parameters"]
-    from nutrunner_lib import bolt as boltm, drivetrain, tightening
+    from nutrunner_lib.models import bolt as boltm
+    from nutrunner_lib.models import drivetrain
+    from nutrunner_lib.studies import tightening
     assert r["task06.omega_motor_1V"] == pytest.approx(P.drivetrain.n * r["task06.omega_nut_1V"])
     assert r["task08.T_nut_24V"] == pytest.approx(81 * P.motor.k_M * 24 / P.motor.R)
     assert r["task08.angle_nut_24V"] == pytest.approx(r["task08.T_nut_24V"] / r["task08.k_rot"])

@@ -4,8 +4,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nutrunner_lib import strategies as S
-from nutrunner_lib import tightening as tg
+from nutrunner_lib.studies import strategies as S
+from nutrunner_lib.studies import tightening as tg
 from nutrunner_lib.checks import ParameterError
 
 

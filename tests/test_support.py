@@ -9,12 +9,14 @@ import numpy as np
 import pytest
 from nbformat.v4 import new_code_cell, new_notebook
 
-from nutrunner_lib import ParameterError, motor
+from nutrunner_lib import ParameterError
+from nutrunner_lib.models import motor
+from nutrunner_lib.sim import compare
 from nutrunner_lib.checks import check_kwargs, require
-from nutrunner_lib.energy import Battery
-from nutrunner_lib.plotting import Trace, overlay, plot_signals
-from nutrunner_lib.simulate import simulate_lti, simulate_ode, step_by_partial_fractions, time_grid
-from nutrunner_lib.tables import Table, parameter_table
+from nutrunner_lib.models.energy import Battery
+from nutrunner_lib.display.plotting import Trace, overlay, plot_signals
+from nutrunner_lib.sim.solver import simulate_lti, simulate_ode, step_by_partial_fractions, time_grid
+from nutrunner_lib.display.tables import Table, parameter_table
 
 
 def test_parameter_table_is_generated_from_data(P):
@@ -82,8 +84,8 @@ def test_partial_fractions_refuses_improper_or_repeated():
 
 
 def test_datasheet_checks_name_every_compared_figure(P):
-    from nutrunner_lib import results
-    checks = motor.datasheet_checks(P.motor, P.ratings, results.task02_step(P))
+    from nutrunner_lib.studies import results
+    checks = compare.datasheet_checks(P.motor, P.ratings, results.task02_step(P))
     names = {c.quantity.split(" (")[0] for c in checks}
     assert {"stall torque", "no-load speed", "mechanical time constant",
             "max. angular acceleration"} <= names

@@ -4,9 +4,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nutrunner_lib import bolt as boltm
-from nutrunner_lib import controllers as c
-from nutrunner_lib import tightening as tg
+from nutrunner_lib.models import bolt as boltm
+from nutrunner_lib.studies import tightening as tg
+from nutrunner_lib.controllers.pi import PIGains, SmoothRamp, make_speed_loop, pi_by_cancellation
+from nutrunner_lib.sim.loop import simulate_speed_loop
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def test_torque_stop_is_exact(P, clamp_pi):
 def test_torque_stop_not_missed_by_a_dense_rerun(P, clamp_pi):
     """A dense re-simulation without the event crosses the target at the same time."""
     loop = dataclasses.replace(clamp_pi.loop, T_target=np.inf)
-    dense = c.simulate_speed_loop(loop, 1.01 * clamp_pi.stop.t, n_out=200001)
+    dense = simulate_speed_loop(loop, 1.01 * clamp_pi.stop.t, n_out=200001)
     k = np.argmax(dense["T_sensed"] >= 25.0)
     assert dense.result.time[k - 1] <= clamp_pi.stop.t <= dense.result.time[k]
 
@@ -82,8 +83,8 @@ def test_rundown_steady_voltage_closed_form(P):
 def test_anti_windup_prevents_overshoot(P):
     """A step-like reference saturates the voltage; without anti-windup the integrator winds up
     and the speed overshoots, with back-calculation it does not."""
-    steep = c.SmoothRamp(P.si("task07.omega_nut_ref") * P.drivetrain.n, 1e-4)
-    gains = c.PIGains(0.1, 270.0)
+    steep = SmoothRamp(P.si("task07.omega_nut_ref") * P.drivetrain.n, 1e-4)
+    gains = PIGains(0.1, 270.0)
     with_aw = tg.rundown_report(P, tg.rundown_run(P, gains, 0.2, True, steep))
     without = tg.rundown_report(P, tg.rundown_run(P, gains, 0.2, False, steep))
     assert with_aw.saturated and without.saturated
@@ -115,14 +116,14 @@ def test_friction_and_reduced_target(P):
 
 def test_speed_loop_rejects_bad_input(P):
     with pytest.raises(ValueError, match="T_target = -5"):
-        c.make_speed_loop(P.motor, P.drivetrain, P.clamp_pi_gains, tg.rundown_reference(P),
+        make_speed_loop(P.motor, P.drivetrain, P.clamp_pi_gains, tg.rundown_reference(P),
                           24.0, T_target=-5)
     with pytest.raises(ValueError, match="k_i = 1000000.0 is outside"):
-        c.PIGains(0.1, 1e6)
+        PIGains(0.1, 1e6)
 
 
 def test_pi_by_cancellation_closed_loop():
-    g = c.pi_by_cancellation(K=20.0, tau=4e-3, tau_cl=2e-3)
+    g = pi_by_cancellation(K=20.0, tau=4e-3, tau_cl=2e-3)
     assert g.k_p == pytest.approx(0.1) and g.k_i == pytest.approx(25.0)
 
 

@@ -3,15 +3,16 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from nutrunner_lib import controllers as c
-from nutrunner_lib.widgets import pd_tuner
+from nutrunner_lib.display.widgets import pd_tuner
+from nutrunner_lib.controllers.pd import PDGains
+from nutrunner_lib.studies.pd_loop import evaluate_pd
 
 
 def test_slider_change_updates_metrics_like_a_direct_call(P):
     tuner = pd_tuner(P)
     assert tuner.report.violations == []
     tuner.sliders["k_p"].value = 1.0
-    direct = c.evaluate_pd(P.motor, c.PDGains(tuner.gains["k_p"], tuner.gains["k_d"]),
+    direct = evaluate_pd(P.motor, PDGains(tuner.gains["k_p"], tuner.gains["k_d"]),
                            P.omega_ref, P.U_max, P.I_max)
     assert tuner.report.u_max == pytest.approx(direct.u_max)
     assert tuner.report.speed.rise_time == pytest.approx(direct.speed.rise_time)
@@ -38,9 +39,9 @@ def test_violation_is_flagged_in_the_panel(P):
 
 
 def test_rundown_tuner_matches_direct_call(P):
-    from nutrunner_lib import tightening
-    from nutrunner_lib.controllers import PIGains
-    from nutrunner_lib.widgets import rundown_tuner
+    from nutrunner_lib.studies import tightening
+    from nutrunner_lib.controllers.pi import PIGains
+    from nutrunner_lib.display.widgets import rundown_tuner
     tuner = rundown_tuner(P)
     tuner.set(k_p=0.3)
     direct = tightening.rundown_report(P, tightening.rundown_run(
@@ -52,8 +53,8 @@ def test_rundown_tuner_matches_direct_call(P):
 
 
 def test_rundown_report_flags_saturation_and_overshoot(P):
-    from nutrunner_lib import tightening
-    from nutrunner_lib.controllers import PIGains, SmoothRamp
+    from nutrunner_lib.studies import tightening
+    from nutrunner_lib.controllers.pi import PIGains, SmoothRamp
     steep = SmoothRamp(tightening.rundown_reference(P).final, 1e-4)
     rep = tightening.rundown_report(P, tightening.rundown_run(P, PIGains(0.1, 270.0), 0.2, False,
                                                               steep))
@@ -96,9 +97,9 @@ def test_keep_writes_design_atomically_and_keeps_previous(P, data_copy, monkeypa
 
 
 def test_clamp_tuner_matches_direct_call(P):
-    from nutrunner_lib import tightening
-    from nutrunner_lib.controllers import PIGains
-    from nutrunner_lib.widgets import clamp_tuner
+    from nutrunner_lib.studies import tightening
+    from nutrunner_lib.controllers.pi import PIGains
+    from nutrunner_lib.display.widgets import clamp_tuner
     tuner = clamp_tuner(P)
     tuner.set(k_i=0.0)                      # P control: the speed droops, which is flagged
     direct = tightening.clamp_report(P, tightening.clamp_run(
@@ -138,13 +139,13 @@ def test_blitted_image_equals_a_full_redraw(P):
 
 
 def test_bench_reports_every_tuner():
-    from nutrunner_lib.bench import tuner_latency
+    from nutrunner_lib.workbook.bench import tuner_latency
     rows = tuner_latency(moves=2)
     assert len(rows) == 4 and all(r["p50_ms"] > 0 for r in rows)
 
 
 def test_suggest_moves_the_sliders_to_the_auto_tuned_gains(P):
-    from nutrunner_lib import autotune
+    from nutrunner_lib.studies import autotune
     tuned = autotune.tune_pd(P, n=(30, 30))
     tuner = pd_tuner(P, suggestion=tuned.best)
     assert not tuner.suggest_button.disabled

@@ -1,0 +1,145 @@
+"""Pictures of block diagrams, drawn from the same wiring that builds the model.
+
+:func:`draw` derives every arrow from the signal names of a
+:class:`~nutrunner_lib.models.blockdiagram.BlockDiagram` (the one description that
+``BlockDiagram.system`` turns into a python-control model), so the picture cannot drift from the
+model; the only extra information is where each block sits.
+"""
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Circle, FancyBboxPatch
+
+from ..models.blockdiagram import BlockDiagram
+
+__all__ = ["draw"]
+
+
+def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
+    """Draw the diagram; every arrow comes from the wiring. Returns the axes.
+
+    Blocks with ``flip=True`` point right-to-left (feedback paths). A feedback arrow runs at
+    the y-level given in ``lanes`` for ``(signal, consumer)``, else at the consumer's level.
+    """
+    if ax is None:
+        xs = [b.pos[0] for b in diagram.blocks] + [p[0] for p in diagram.input_pos.values()]
+        ys = [b.pos[1] for b in diagram.blocks] + list(diagram.lanes.values())
+        _, ax = plt.subplots(figsize=(1.0 * (max(xs) - min(xs) + 2.5),
+                                      1.0 * (max(ys) - min(ys) + 1.6)))
+    producers = {b.output: b for b in diagram.blocks}
+
+    def half(b):
+        return radius if b.kind == "sum" else width / 2
+
+    def out_port(b):
+        d = -1.0 if b.flip else 1.0
+        return (b.pos[0] + d * half(b), b.pos[1]), d
+
+    for b in diagram.blocks:
+        x, y = b.pos
+        if b.kind == "sum":
+            ax.add_patch(Circle((x, y), radius, fill=False, lw=1.2))
+        else:
+            ax.add_patch(FancyBboxPatch((x - width / 2, y - height / 2), width, height,
+                                        boxstyle="round,pad=0.02", fill=False, lw=1.2))
+            ax.text(x, y, b.label, ha="center", va="center", fontsize=10)
+        if b.kind == "sum":     # name above: feedback arrows and signs come from below
+            ax.text(x - radius * 0.9, y + radius + 0.02, b.name, ha="right", va="bottom",
+                    fontsize=6, color="0.5")
+        else:
+            ax.text(x, y - height / 2 - 0.06, b.name, ha="center", va="top", fontsize=6,
+                    color="0.5")
+
+    def arrow(points):
+        pts = [tuple(points[0])]
+        for q in points[1:]:
+            if np.hypot(q[0] - pts[-1][0], q[1] - pts[-1][1]) > 1e-9:
+                pts.append(tuple(q))
+        pts = np.asarray(pts, float)
+        ax.plot(pts[:-1, 0], pts[:-1, 1], color="k", lw=1.0)
+        ax.annotate("", xy=pts[-1], xytext=pts[-2],
+                    arrowprops=dict(arrowstyle="-|>", color="k", lw=1.0,
+                                    shrinkA=0, shrinkB=0))
+
+    taps = {}
+    for consumer in diagram.blocks:
+        cx0, cy = consumer.pos
+        n_side = max(len(consumer.inputs) - 1, 1)
+        for k, (signed, sig) in enumerate(zip(consumer.inputs, consumer.signals_in)):
+            # several inputs entering a sum from below/above are spread over its rim
+            dx = (k - 1 - (n_side - 1) / 2) * 1.1 * radius / max(n_side, 2) * 2 \
+                if consumer.kind == "sum" and k > 0 and n_side > 1 else 0.0
+            cx = cx0 + dx
+            src = producers.get(sig)
+            if src is not None:
+                start, d = out_port(src)
+            else:
+                start, d = diagram.input_pos.get(sig, (cx - 1.5, cy)), 1.0
+            lane = diagram.lanes.get((sig, consumer.name))
+            minus = "\u2212" if signed.startswith("-") else "+"
+            if consumer.kind == "sum" and k > 0:
+                level = start[1] if lane is None else lane
+                below = level < cy
+                rim = np.sqrt(max(radius ** 2 - dx ** 2, 0.0))
+                end = (cx, cy - rim if below else cy + rim)
+                if (cx - start[0]) * d > 0 and lane is None:
+                    pts = [start, (cx, start[1]), end]
+                else:
+                    xo = start[0] + 0.3 * d
+                    pts = [start, (xo, start[1]), (xo, level), (cx, level), end]
+                ax.text(cx + (0.07 if dx >= 0 else -0.07), end[1] + (-0.05 if below else 0.05),
+                        minus, ha="left" if dx >= 0 else "right",
+                        va="top" if below else "bottom", fontsize=10, color="tab:red"
+                        if signed.startswith("-") else "k")
+            else:
+                e = -1.0 if consumer.flip else 1.0
+                end = (cx0 - e * half(consumer), cy)
+                if d == e and (end[0] - start[0]) * e > 0 and lane is None:
+                    xm = end[0] - e * 0.3 if abs(start[1] - cy) > 1e-9 else end[0]
+                    pts = [start, (xm, start[1]), (xm, cy), end]
+                else:
+                    level = cy if lane is None else lane
+                    xo = start[0] + 0.3 * d
+                    xi = end[0] - 0.3 * e
+                    pts = [start, (xo, start[1]), (xo, level), (xi, level), (xi, cy), end]
+                if consumer.kind == "sum":
+                    ax.text(end[0] - 0.03 * e, cy + 0.05, minus, ha="right" if e > 0
+                            else "left", va="bottom", fontsize=10, color="tab:red"
+                            if signed.startswith("-") else "k")
+            arrow(pts)
+            taps.setdefault(sig, set()).add((round(pts[1][0], 6), round(pts[1][1], 6)))
+    for sig in diagram.outputs:
+        src = producers.get(sig)
+        if src is None:
+            continue
+        start, d = out_port(src)
+        if not any(sig in b.signals_in and abs(b.pos[1] - src.pos[1]) < 1e-9 and
+                   (b.pos[0] - src.pos[0]) * d > 0 for b in diagram.blocks):
+            arrow([start, (start[0] + 0.7 * d, start[1])])
+            taps.setdefault(sig, set()).add("out")
+    for b in diagram.blocks:
+        (x, y), d = out_port(b)
+        ax.text(x + 0.06 * d, y + 0.05, _signal_label(b.output), fontsize=8,
+                color="tab:blue", ha="left" if d > 0 else "right", va="bottom")
+        if len(taps.get(b.output, ())) > 1:
+            ax.plot([x + 0.3 * d], [y], "o", color="k", ms=3)
+    for sig in diagram.inputs:
+        x, y = diagram.input_pos.get(sig, (0, 0))
+        ax.text(x, y + 0.05, _signal_label(sig), fontsize=8, color="tab:blue",
+                ha="left", va="bottom")
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.margins(0.03)
+    ax.axis("off")
+    ax.set_title(diagram.name, fontsize=10)
+    return ax
+
+
+
+
+def _signal_label(name: str) -> str:
+    greek = {"omega": r"\omega", "alpha": r"\alpha", "tau": r"\tau"}
+    base, _, sub = name.partition("_")
+    base = greek.get(base, base)
+    return f"${base}_{{{sub}}}$" if sub else f"${base}$"

@@ -1,0 +1,110 @@
+"""Plot helpers: every figure of the workbook gets labelled axes with units and the same look."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+__all__ = ["Trace", "apply_style", "plot_signals", "overlay", "TIME_UNITS"]
+
+TIME_UNITS = {"s": 1.0, "ms": 1e3, "µs": 1e6}
+
+STYLE = {
+    "figure.figsize": (8.0, 5.0),
+    "figure.dpi": 90,
+    "axes.grid": True,
+    "grid.alpha": 0.35,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.titlesize": 10,
+    "axes.labelsize": 9,
+    "legend.fontsize": 8,
+    "xtick.labelsize": 8,
+    "ytick.labelsize": 8,
+    "lines.linewidth": 1.6,
+}
+
+
+def apply_style() -> None:
+    """Set the workbook's matplotlib style (call once at the top of a notebook)."""
+    plt.rcParams.update(STYLE)
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One signal to plot: its name in a SimResult, axis label, unit and a display scale."""
+
+    signal: str
+    label: str
+    unit: str
+    scale: float = 1.0
+
+
+def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=None,
+                 style=None, t_max=None):
+    """Plot signals of a :class:`~nutrunner_lib.sim.results.SimResult`, one axis per trace.
+
+    Parameters
+    ----------
+    result : SimResult
+        The simulation.
+    traces : sequence of Trace
+        What to plot; each axis is labelled ``label [unit]``.
+    time_unit : {'s', 'ms', 'µs'}
+        Unit of the time axis.
+    axes : sequence of Axes, optional
+        Draw into these (to overlay several results); a new figure otherwise.
+    label : str, optional
+        Legend label for this result.
+    style : dict, optional
+        Line keyword arguments (colour, linestyle, ...).
+    t_max : float, optional
+        Right end of the time axis [s]; only the data up to it is drawn, so the y-axes scale
+        to what is shown.
+
+    Returns
+    -------
+    (Figure, list of Axes, list of Line2D)
+    """
+    if time_unit not in TIME_UNITS:
+        raise ValueError(f"plot_signals: time_unit = {time_unit!r}: expected one of "
+                         f"{list(TIME_UNITS)}")
+    traces = list(traces)
+    if axes is None:
+        fig, axes = plt.subplots(len(traces), 1, sharex=True, squeeze=False,
+                                 figsize=(8.0, 1.9 * len(traces) + 0.6))
+        axes = list(axes[:, 0])
+    else:
+        axes = list(axes)
+        fig = axes[0].figure
+    keep = slice(None) if t_max is None else result.time <= t_max * (1 + 1e-12)
+    t = result.time[keep] * TIME_UNITS[time_unit]
+    lines = []
+    for ax, tr in zip(axes, traces):
+        (line,) = ax.plot(t, np.asarray(result[tr.signal])[keep] * tr.scale, label=label,
+                          **(style or {}))
+        lines.append(line)
+        ax.set_ylabel(f"{tr.label} [{tr.unit}]")
+    axes[-1].set_xlabel(f"time [{time_unit}]")
+    if t_max is not None:
+        axes[-1].set_xlim(0, t_max * TIME_UNITS[time_unit])
+    if title:
+        axes[0].set_title(title)
+    if label:
+        axes[0].legend(loc="best")
+    fig.align_ylabels(axes)
+    return fig, axes, lines
+
+
+def overlay(results: dict, traces, time_unit="ms", title=None, t_max=None, styles=None):
+    """Overlay several results (``{legend label: SimResult}``) on shared axes."""
+    axes = None
+    fig = None
+    styles = styles or {}
+    for k, (name, res) in enumerate(results.items()):
+        fig, axes, _ = plot_signals(res, traces, time_unit, title if k == 0 else None, axes,
+                                    label=name, style=styles.get(name), t_max=t_max)
+    for ax in axes:
+        ax.legend(loc="best")
+    return fig, axes

@@ -1,0 +1,387 @@
+"""Piecewise-exact simulation of the PI speed loop (the fast route, for sliders and sweeps).
+
+The closed loop of :class:`~nutrunner_lib.controllers.pi.SpeedLoop` is linear in each of three
+*modes* — the controller output inside its limits, saturated at ``+U_max``, saturated at
+``-U_max`` — and the reference (:class:`~nutrunner_lib.controllers.pi.SmoothRamp`) is the output of
+a small linear *exosystem*: ``r = F (t/t_acc - sin(w t)/(2 pi))`` while it accelerates, ``r = F``
+after, with the states ``c = 1``, ``p = t``, ``s = sin w t``, ``co = cos w t``. Stacking plant,
+integral state ``z`` and exosystem gives an autonomous linear system ``Y' = A_m Y`` per mode and
+reference phase, which is advanced *exactly* by its matrix exponential: there is no truncation
+error at any step size. The step only sets how finely the event functions are watched between
+exact samples.
+
+The events are linear functions of ``Y``: the sensed torque reaching its target (the stop), the
+commanded voltage reaching or leaving a limit (a mode change), the nut speed changing sign (a
+watch, recorded). Each is bracketed on the sample grid — a sign change, or a cubic-Hermite
+interpolant through the samples and their exact slopes that dips across zero between them — and
+then located by a safeguarded Newton iteration on the exact solution ``expm(A tau) Y_k``. The
+sensed torque at the stop therefore equals the target to rounding error, as with the solver
+events of :func:`~nutrunner_lib.sim.solver.simulate_until`; the two routes are checked against
+each other in the tests.
+
+A run costs a handful of matrix exponentials and a few matrix products per reference phase
+(the samples of a phase come from repeated squaring, ``Y_{2m} = Phi^m Y_m``), not thousands of
+right-hand-side calls: about a millisecond for a clamping run (``python -m nutrunner_lib bench``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..checks import ParameterError, check_kwargs
+from ..controllers.pi import SpeedLoop
+from .results import LoopRun, Stop
+
+__all__ = ["Augmented", "augment", "simulate_exact", "expm", "balancing", "STEP",
+           "MAX_SWITCHES"]
+
+#: Sample step [s] at which the event functions are watched (the solution itself is exact).
+STEP = 2e-3
+#: Mode changes after which a run is declared chattering (a guard against hangs).
+MAX_SWITCHES = 200
+
+_EXO = ("c", "p", "s", "co")
+_MODES = ("linear", "upper limit", "lower limit")
+
+
+@dataclass(frozen=True)
+class Augmented:
+    """The loop as autonomous linear systems ``Y' = A[mode, phase] Y``, ``Y = (x, z, exo)``.
+
+    ``rows`` hold linear functions of ``Y`` (each a row vector): ``u_c`` (commanded voltage),
+    ``r`` (reference) per phase and ``T`` (sensed torque).
+    """
+
+    A: dict                  # (mode, phase) -> (d x d)
+    u_c: tuple               # per phase: row of the commanded voltage
+    r: tuple                 # per phase: row of the reference
+    T: np.ndarray            # sensed torque row (the plant's D has no voltage term for it)
+    y0: np.ndarray           # initial state: plant and z at rest, exosystem started
+    n: int                   # plant order
+    t_acc: float
+    U_max: float
+
+
+def augment(L: SpeedLoop) -> Augmented:
+    """Build the mode/phase matrices of a :class:`~nutrunner_lib.controllers.pi.SpeedLoop`."""
+    n = L.n_plant
+    d = n + 1 + len(_EXO)
+    iz, ic, ip, is_, ico = n, n + 1, n + 2, n + 3, n + 4
+    F, t_acc = float(L.reference.final), float(L.reference.t_acc)
+    w = 2 * np.pi / t_acc
+    k_p, k_i = L.gains.k_p, L.gains.k_i
+    B = L.B[:, 0]
+    s_row = np.zeros(d)
+    s_row[L.speed_index] = 1.0
+    r_rows = []
+    for phase in (0, 1):
+        r = np.zeros(d)
+        if phase == 0:
+            r[ip], r[is_] = F / t_acc, -F / (2 * np.pi)
+        else:
+            r[ic] = F
+        r_rows.append(r)
+    u_rows = []
+    for r in r_rows:
+        u = k_p * (r - s_row)
+        u[iz] += k_i
+        u_rows.append(u)
+    exo = np.zeros((d, d))
+    exo[ip, ic] = 1.0
+    exo[is_, ico], exo[ico, is_] = w, -w
+    A = {}
+    for phase, (r, u) in enumerate(zip(r_rows, u_rows)):
+        for mode in _MODES:
+            M = exo.copy()
+            M[:n, :n] = L.A
+            e_row = r - s_row
+            if mode == "linear":
+                M[:n] += np.outer(B, u)
+                M[iz] = e_row
+            else:
+                sigma = 1.0 if mode == "upper limit" else -1.0
+                M[:n, ic] += B * sigma * L.U_max
+                if L.anti_windup:
+                    # z' = e + (u - u_c)/k_p = sigma U/k_p - (k_i/k_p) z
+                    M[iz, ic] = sigma * L.U_max / k_p
+                    M[iz, iz] = -k_i / k_p
+                else:
+                    M[iz] = e_row
+            A[mode, phase] = M
+    T = np.zeros(d)
+    T[:n] = L.torque_row
+    y0 = np.zeros(d)
+    y0[ic], y0[ico] = 1.0, 1.0
+    return Augmented(A, tuple(u_rows), tuple(r_rows), T, y0, n, t_acc, float(L.U_max))
+
+
+# Padé(13) coefficients of Higham (2005), "The scaling and squaring method for the matrix
+# exponential revisited", SIAM J. Matrix Anal. Appl. 26(4), 1179-1193, with theta_13.
+_PADE13 = (64764752532480000., 32382376266240000., 7771770303897600., 1187353796428800.,
+           129060195264000., 10559470521600., 670442572800., 33522128640., 1323241920.,
+           40840800., 960960., 16380., 182., 1.)
+_THETA13 = 5.371920351148152
+
+
+def balancing(A) -> np.ndarray:
+    """The diagonal balancing scale of ``A`` (or of a stack's entrywise largest magnitudes)."""
+    import scipy.linalg as sl
+
+    A = np.asarray(A, float)
+    pattern = A if A.ndim == 2 else np.max(np.abs(A.reshape(-1, *A.shape[-2:])), axis=0)
+    return sl.matrix_balance(pattern, permute=False, separate=True)[1][0]
+
+
+def expm(A, scale=None):
+    """Matrix exponential by scaling and squaring with a Padé(13) approximant (Higham 2005),
+    after a diagonal balancing similarity (LAPACK ``gebal``).
+
+    Works on one matrix or a stack (``(..., d, d)``; a stack shares one balancing, taken from
+    the entrywise largest magnitudes, and one scaling). Written here rather than calling
+    ``scipy.linalg.expm`` because the latter's compiled kernel calls a multi-threaded BLAS even
+    for a 9 x 9 matrix: measured on this 2-core machine with the other core busy (a browser, a
+    notebook server), it takes a median 6 ms instead of 25 µs — the difference between a live
+    slider and a sluggish one. numpy's ``matmul`` and ``solve`` used here do not have that
+    problem. The loop matrices are badly scaled (entries from 1 to 1e8 per second): balancing
+    cuts their norm ~250-fold and with it the squarings, which keeps the exponential accurate to
+    ~1e-14 relative, as scipy's is. Agreement with scipy is a unit test. ``scale``: a
+    balancing from :func:`balancing`, for repeated exponentials of multiples of one matrix.
+    """
+    A = np.asarray(A, float)
+    if not np.all(np.isfinite(A)):
+        raise ParameterError("expm: the matrix has a NaN or infinite entry")
+    scale = balancing(A) if scale is None else scale
+    A = A * (1.0 / scale)[:, None] * scale[None, :]
+    norm = np.max(np.sum(np.abs(A), axis=-2)) if A.size else 0.0
+    s = max(0, int(np.ceil(np.log2(norm / _THETA13)))) if norm > _THETA13 else 0
+    A = A / 2.0 ** s
+    b = _PADE13
+    eye = np.broadcast_to(np.eye(A.shape[-1]), A.shape)
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2
+             + b[1] * eye)
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 \
+        + b[0] * eye
+    E = np.linalg.solve(V - U, V + U)
+    for _ in range(s):
+        E = E @ E
+    return E * scale[:, None] * (1.0 / scale)[None, :]
+
+
+def _rows_times(Y, M, chunk=2048):
+    """``Y @ M.T`` for a tall ``Y``, in blocks of at most ``chunk`` rows. OpenBLAS runs a
+    product on one thread while ``rows x cols x inner`` stays below ~262 000, and on two above;
+    with the other core busy (a browser, a notebook server) the second thread can wait a
+    scheduling slice. Blocks of 2048 rows of a 9-state loop stay on one thread."""
+    if Y.shape[0] <= chunk:
+        return Y @ M.T
+    return np.concatenate([Y[k:k + chunk] @ M.T for k in range(0, Y.shape[0], chunk)])
+
+
+def _propagate(A, y, h, m):
+    """``Y_k = expm(A h)^k y`` for k = 0..m, by repeated squaring (shape (m+1, d))."""
+    out = np.empty((m + 1, y.size))
+    out[0] = y
+    filled, P = 1, expm(A * h)
+    while filled < m + 1:
+        take = min(filled, m + 1 - filled)
+        out[filled:filled + take] = _rows_times(out[:take], P)
+        filled += take
+        if filled < m + 1:
+            P = P @ P
+    return out
+
+
+def _bracket(g, dg, h):
+    """First sample interval where ``g`` crosses zero upwards: a sign change, or a cubic
+    Hermite interpolant (values and exact slopes) that rises above zero inside it."""
+    up = np.flatnonzero((g[:-1] < 0) & (g[1:] >= 0))
+    first = up[0] if up.size else None
+    # hidden crossings: both ends below zero, but the slopes say the curve bulges above it
+    cand = np.flatnonzero((g[:-1] < 0) & (g[1:] < 0) & (dg[:-1] > 0) & (dg[1:] < 0))
+    if first is not None:
+        cand = cand[cand < first]
+    for k in cand:
+        s = np.linspace(0.0, 1.0, 33)
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        cub = h00 * g[k] + h10 * h * dg[k] + h01 * g[k + 1] + h11 * h * dg[k + 1]
+        j = np.flatnonzero(cub >= 0)
+        if j.size:
+            return k, s[j[0]] * h
+    return (first, None) if first is not None else (None, None)
+
+
+def _locate(A, y, row, h, guess=None):
+    """Time ``tau`` in ``[0, h]`` where ``row @ expm(A tau) y`` crosses zero upwards
+    (safeguarded Newton: bisection whenever a step leaves the bracket). Converged when the
+    value is within rounding of its terms (``1e-14 |row| @ |Y|``) or the step below 1e-13 h."""
+    lo, hi = 0.0, h
+    tau = h / 2 if guess is None else guess
+    absrow = np.abs(row)
+    scale = balancing(A)
+    for _ in range(60):
+        Y = expm(A * tau, scale) @ y
+        val, slope = row @ Y, row @ (A @ Y)
+        if val >= 0:
+            hi = tau
+        else:
+            lo = tau
+        if abs(val) <= 1e-14 * (absrow @ np.abs(Y)):
+            return tau, Y
+        new = tau - val / slope if slope != 0 else np.nan
+        if not lo <= new <= hi:
+            new = (lo + hi) / 2
+        if abs(new - tau) <= 1e-13 * h:
+            return tau, Y
+        tau = new
+    return tau, Y
+
+
+def _crossings(g):
+    """Sample intervals where ``g`` changes sign (either way)."""
+    return np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)
+
+
+def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> LoopRun:
+    """Run a :class:`~nutrunner_lib.controllers.pi.SpeedLoop` from rest, piecewise exactly.
+
+    The counterpart of :func:`~nutrunner_lib.sim.loop.simulate_speed_loop` (same result
+    type), for the sliders, benchmarks and sweeps: the torque stop, the voltage limits and the
+    nut's reversals are located as events on the exact solution.
+
+    Parameters
+    ----------
+    L : SpeedLoop
+        The loop (no energy states: use the solver route for the ledger).
+    t_max : float
+        Longest simulated time [s].
+    step : float
+        Sample step [s] of the event watch and of the returned signals (the acceleration
+        phase of the reference is sampled 4 times finer, at most its duration / 100).
+    **kwargs
+        ``n_out`` is accepted for compatibility with the solver route and ignored (the samples
+        are the exact ones, plus each event); anything else raises TypeError.
+
+    Returns
+    -------
+    LoopRun
+        ``result.info`` holds ``method``, ``switches`` (mode changes: time and new mode) and
+        ``watch`` (the nut's reversal times).
+    """
+    check_kwargs("simulate_exact", kwargs, ("n_out",))
+    t_max = float(t_max)
+    if not (np.isfinite(t_max) and t_max > 0):
+        raise ParameterError(f"simulate_exact: t_max = {t_max!r}: expected a finite time > 0 [s]")
+    if not (np.isfinite(step) and 0 < step <= t_max):
+        raise ParameterError(f"simulate_exact: step = {step!r}: expected 0 < step <= t_max [s]")
+    if L.energy is not None:
+        raise ParameterError("simulate_exact: the loop has energy states; use "
+                             "controllers.simulate_speed_loop for the energy ledger")
+    aug = augment(L)
+    T_target = L.T_target
+    has_stop = np.isfinite(T_target)
+    t, y, mode = 0.0, aug.y0.copy(), "linear"
+    keep = aug.n + 1                     # stored: plant states and z
+    times, states, switches, reversals = [np.zeros(1)], [y[None, :keep]], [], []
+    reached = False
+    window = 0.5                         # [s] propagated at a time after the ramp, doubling
+    while t < t_max * (1 - 1e-15):
+        phase = 0 if t < aug.t_acc * (1 - 1e-12) else 1
+        if phase == 0:
+            t_end = min(aug.t_acc, t_max)
+            h = min(step / 4, aug.t_acc / 100)
+        else:
+            # in windows: a run that stops early does not pay for t_max
+            t_end = min(t_max, t + window)
+            window *= 2
+            h = step
+        m = max(1, int(np.ceil((t_end - t) / h - 1e-9)))
+        h = (t_end - t) / m
+        # once the reference holds, only the exosystem's constant c = 1 still matters: drop
+        # p, s, co (their rows feed only each other), which more than halves the work
+        dims = y.size if phase == 0 else aug.n + 2
+        A = aug.A[mode, phase][:dims, :dims]
+        y = y[:dims]
+        Y = _propagate(A, y, h, m)
+        # the event functions of this mode, each crossing zero upwards
+        rows = {}
+        if has_stop:
+            rows["stop"] = aug.T[:dims].copy()
+            rows["stop"][aug.n + 1] -= T_target     # T - T_target (c = 1)
+        uc = aug.u_c[phase][:dims]
+        U = np.zeros_like(uc)
+        U[aug.n + 1] = aug.U_max
+        if mode == "linear":
+            rows["upper limit"], rows["lower limit"] = uc - U, -uc - U
+        elif mode == "upper limit":
+            rows["linear"] = U - uc
+        else:
+            rows["linear"] = U + uc
+        best = None
+        names = list(rows)
+        W = np.vstack([np.vstack(list(rows.values())), np.vstack(list(rows.values())) @ A])
+        G = _rows_times(Y, W)                # every event function and its slope, at once
+        found = []
+        for e, name in enumerate(names):
+            g, dg = G[:, e].copy(), G[:, len(names) + e]
+            if name != "stop":
+                g[0] = min(g[0], -1e-300)    # a mode just entered starts on its boundary
+            k, guess = _bracket(g, dg, h)
+            if k is None:
+                continue
+            if guess is None:                # a sign change: start from the secant's root
+                guess = h * g[k] / (g[k] - g[k + 1])
+            found.append((k, guess, name))
+        # locate only the events of the earliest bracketed interval (later ones cannot win)
+        first_k = min((f[0] for f in found), default=None)
+        for k, guess, name in found:
+            if k != first_k:
+                continue
+            tau, Ystar = _locate(A, Y[k], rows[name], h, guess)
+            tk = t + k * h + tau
+            if best is None or tk < best[0]:
+                best = (tk, k, Ystar, name)
+        stop_at = m if best is None else best[1]
+        seg_t = t + h * np.arange(1, stop_at + 1)
+        seg_y = Y[1:stop_at + 1, :keep]
+        w = Y[:stop_at + 1, L.nut_speed_index]
+        for k in _crossings(w):
+            reversals.append(float(t + h * (k + w[k] / (w[k] - w[k + 1]))))
+        times.append(seg_t)
+        states.append(seg_y)
+        if best is None:
+            t, y = t_end, Y[m]
+            continue
+        t, y = best[0], best[2]
+        times.append(np.array([t]))
+        states.append(y[None, :keep])
+        if best[3] == "stop":
+            reached = True
+            break
+        mode = best[3]
+        switches.append((t, mode))
+        if len(switches) > MAX_SWITCHES:
+            raise RuntimeError(f"simulate_exact: more than {MAX_SWITCHES} switches of the "
+                               f"voltage limit by t = {t:.6g} s (a chattering loop?)")
+    tt = np.concatenate(times)
+    YY = np.concatenate(states)
+    keep = np.concatenate([[True], np.diff(tt) > 0])
+    tt, YY = tt[keep], YY[keep]
+    return _run(L, aug, tt, YY, reached, t, y, switches, reversals)
+
+
+def _run(L, aug, t, Y, reached, t_stop, y_stop, switches, reversals) -> LoopRun:
+    n = aug.n
+    if np.isfinite(L.T_target):
+        reason = "target reached" if reached else "not reached within t_max"
+    else:
+        reason = "t_max"
+    stop = Stop(reason, float(t_stop), np.asarray(y_stop[:n + 1], float), bool(reached),
+                L.loop_state_names)
+    info = {"method": "piecewise exact (matrix exponential)", "switches": switches,
+            "watch": [reversals]}
+    return LoopRun.from_states(L, t, Y[:, :n + 1].T, stop, info)

@@ -1,0 +1,114 @@
+"""Gear-ratio design explorer (task 15): what the ratio trades, with the drive re-derived per ratio.
+
+For each stage ratio ``n_s`` (two equal planetary stages, total ``n = n_s^2``, as in task 5) the
+workbook's parameters are rebuilt — the gear's inertias at the motor and the nut (Roos' model),
+the total ratio — and the PI gains are re-derived by the task 7 rule (pole-zero cancellation on
+the rundown model's mechanical pole, the same closed-loop time constant), so every ratio is
+judged with a controller designed for it, not with the gains of n = 81. Then:
+
+* torque capacity at the nut (the motor's stall torque at 24 V, ``M_H``, times n — lossless, as
+  in task 5) and the no-load speed at the nut;
+* one clamping phase with the operator holding the tool (task 11's model, the reduced target,
+  the design friction): its time, its electrical energy (the ledger, task 12) and the largest
+  tool angle the operator feels (overrun and rebound included);
+* the run-down, in steady state: at 80 % of the highest nut speed the drive reaches at 24 V *with
+  its dampers* (motor friction, transmission and nut damping — the nut damping alone takes
+  ``d_j omega`` at the nut), over the mean number of free turns: its time and its electrical
+  energy ``u i t`` (the acceleration's share is neglected);
+* tightenings per battery charge with both energies — computed, instead of the assignment's
+  rule of thumb (run-down and alignment = the clamping energy again) that task 12 uses.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..checks import ParameterError
+from ..controllers.pi import pi_by_cancellation
+from ..models import drivetrain as dtm
+from ..models import energy, gearbox, motor
+from ..params import Parameters
+from . import tightening
+
+__all__ = ["gear_variant", "RatioPoint", "explore", "TAU_CL", "RUNDOWN_FRACTION"]
+
+#: Closed-loop time constant of the PI rule [s] (task 7's choice).
+TAU_CL = 2e-3
+#: Run-down voltage as a fraction of 24 V: the speed 80 % of the damped maximum (a margin for
+#: load and control).
+RUNDOWN_FRACTION = 0.8
+
+
+def gear_variant(P: Parameters, n_stage: float) -> Parameters:
+    """``P`` with two planetary stages of ratio ``n_stage`` (inertias and ratio rebuilt)."""
+    if not (np.isfinite(n_stage) and 1 < n_stage <= P.gear.n_stage_max):
+        raise ParameterError(f"gear_variant: n_stage = {n_stage!r}: expected a stage ratio in "
+                             f"(1, {P.gear.n_stage_max:g}] (gear.n_stage_max)")
+    gear = dataclasses.replace(P.gear, n_stage=float(n_stage))
+    J_1, J_2 = dtm.total_inertias(dtm.inertia_budget(P.motor.J, P.stage, gear.n_stage,
+                                                     P.output))
+    d = dataclasses.replace(P.drivetrain, J_1=J_1, J_2=J_2, n=gear.n_total)
+    return dataclasses.replace(P, gear=gear, drivetrain=d)
+
+
+@dataclass(frozen=True)
+class RatioPoint:
+    """One ratio's figures (SI)."""
+
+    n_stage: float
+    n_total: float
+    k_p: float
+    k_i: float
+    T_capacity: float        # stall torque M_H x n, lossless [N·m]
+    omega_free_nut: float    # no-load nut speed at 24 V (motor without load) [rad/s]
+    omega_rundown: float     # run-down nut speed: 80 % of the damped maximum at 24 V [rad/s]
+    t_clamp: float           # clamping phase to the switch-off [s]
+    t_rundown: float         # run-down over the mean free turns [s]
+    E_clamp: float           # electrical energy of the clamping phase [J]
+    E_rundown: float         # electrical energy of the run-down [J]
+    tightenings: float       # per battery charge (run-down + clamping, both computed)
+    tightenings_rule: float  # per charge by task 12's rule (run-down = clamping energy)
+    tool_angle_max: float    # largest |tool angle| felt by the operator [rad]
+    u_max: float             # [V]
+    i_max: float             # [A]
+    reached: bool
+
+    @property
+    def t_total(self) -> float:
+        return self.t_rundown + self.t_clamp
+
+
+def explore(P: Parameters, n_stages) -> list[RatioPoint]:
+    """The figures of each stage ratio in ``n_stages``."""
+    _, omega_free = motor.steady_state(P.motor, P.U_max)
+    turns = (P.design.task13.turns_low + P.design.task13.turns_high) / 2
+    out = []
+    for n_s in np.asarray(n_stages, float):
+        Q = gear_variant(P, n_s)
+        K = dtm.steady_speeds(Q.motor, Q.drivetrain, 1.0)[0]
+        gains = pi_by_cancellation(K, tightening.rundown_time_constant(Q), TAU_CL)
+        run = tightening.held_clamp_run(Q, gains, t_max=2.0, energy=True)
+        after = tightening.rebound(Q, run) if run.stop.reached else None
+        led = run.ledger()
+        theta = np.max(np.abs(run["theta"]))
+        if after is not None:
+            theta = max(theta, float(np.max(np.abs(after["theta"]))))
+        w_free_nut = float(gearbox.free_speed(Q.gear.n_total, omega_free))
+        # the run-down in steady state at RUNDOWN_FRACTION of 24 V (speeds are linear in u)
+        u_rd = RUNDOWN_FRACTION * P.U_max
+        w1, w2 = dtm.steady_speeds(Q.motor, Q.drivetrain, u_rd)
+        i_rd = (u_rd - Q.motor.k_E * w1) / Q.motor.R
+        t_rd = turns / w2
+        E_rd = u_rd * i_rd * t_rd
+        out.append(RatioPoint(
+            n_s, Q.gear.n_total, gains.k_p, gains.k_i,
+            float(gearbox.torque_capacity(Q.gear.n_total, Q.ratings.M_H)), w_free_nut,
+            float(w2), run.stop.t, t_rd, led.E_el, float(E_rd),
+            float(energy.tightenings_per_charge(Q.battery, led.E_el + E_rd, 0.0)),
+            float(energy.tightenings_per_charge(Q.battery, led.E_el,
+                                                Q.design.task12.other_phases_share)),
+            float(theta), float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
+            bool(run.stop.reached)))
+    return out

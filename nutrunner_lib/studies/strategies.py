@@ -1,0 +1,159 @@
+"""Tightening strategies under joint scatter (task 13): Monte Carlo on the task 10 model.
+
+Joints scatter in thread friction ``mu`` (uniform over the typical range), axial stiffness and
+the bolts' proof strength (normal, truncated at ±3σ) and in how many free turns the run-down
+takes. Each joint is tightened by one strategy on the 4th-order model with the task 10 PI
+design, through :func:`nutrunner_lib.sim.batch.run_batch`, overrun included:
+
+* ``torque`` — switch off at the reduced torque target of task 10;
+* ``angle`` — the snug torque, then a fixed angle, chosen so that the nominal joint switches
+  off at the same nut angle as with torque control (same nominal preload: a fair comparison);
+* ``gradient`` — the yield-point method: switch off when ``dT/dphi`` falls below a fraction of
+  the elastic gradient.
+
+The bolt is bilinear: elastic up to the force at which the equivalent (von Mises) stress of
+tension and thread torsion reaches ``R_p0.2`` — with more friction, more torsion, so a lower
+axial force — then ``bolt.plastic_ratio`` times as stiff. The final preload follows from the nut
+angle where the nut stops.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..checks import ParameterError
+from ..models import bolt as boltm
+from ..params import Parameters
+from ..sim import batch
+
+__all__ = ["Joints", "sample_joints", "nominal_joint", "strategies", "Outcome", "tighten",
+           "summary", "STRATEGIES"]
+
+STRATEGIES = ("torque", "angle", "gradient")
+
+
+@dataclass(frozen=True)
+class Joints:
+    """N joints (arrays of length N, SI)."""
+
+    mu: np.ndarray           # thread friction
+    k_ax: np.ndarray         # bolt/joint axial stiffness [N/m]
+    R_p02: np.ndarray        # proof strength [Pa]
+    turns: np.ndarray        # run-down angle [rad]
+
+    def __len__(self):
+        return self.mu.size
+
+
+def _truncnormal(rng, n, cov):
+    z = rng.standard_normal(n)
+    while np.any(bad := np.abs(z) > 3):
+        z[bad] = rng.standard_normal(np.count_nonzero(bad))
+    return 1.0 + cov * z
+
+
+def sample_joints(P: Parameters, n: int | None = None, seed: int | None = None) -> Joints:
+    """Draw joints with ``numpy.random.default_rng(seed)`` (defaults: ``task13.samples`` and
+    ``task13.seed``): the same seed gives the same joints."""
+    spec = P.design.task13
+    n = spec.samples if n is None else int(n)
+    seed = spec.seed if seed is None else int(seed)
+    if n < 1:
+        raise ParameterError(f"sample_joints: n = {n!r}: expected at least 1 joint")
+    rng = np.random.default_rng(seed)
+    mu = rng.uniform(P.design.friction.low, P.design.friction.high, n)
+    k_ax = boltm.axial_stiffness(P.bolt) * _truncnormal(rng, n, spec.stiffness_cov)
+    R_p = P.bolt.R_p02 * _truncnormal(rng, n, spec.yield_cov)
+    turns = rng.uniform(spec.turns_low, spec.turns_high, n)
+    return Joints(mu, k_ax, R_p, turns)
+
+
+def nominal_joint(P: Parameters) -> Joints:
+    """The design joint: design friction, nominal stiffness and strength, mean run-down."""
+    return Joints(np.array([P.bolt.mu]), np.array([boltm.axial_stiffness(P.bolt)]),
+                  np.array([P.bolt.R_p02]),
+                  np.array([(P.design.task13.turns_low + P.design.task13.turns_high) / 2]))
+
+
+def _joint_physics(P: Parameters, j: Joints):
+    """Per joint: nut stiffness, force per nut angle, yield force and angle."""
+    b = P.bolt
+    lead = boltm.lead(b)
+    k_nut = j.k_ax * lead * (lead + j.mu * b.r_s)
+    force_per_rad = j.k_ax * lead
+    d_s = boltm.stress_diameter(b)
+    # von Mises stress per newton of axial force, with the thread torque F (lead + mu r_s)
+    per_newton = np.hypot(1.0 / b.A_s, math.sqrt(3.0) * 16.0 * (lead + j.mu * b.r_s)
+                          / (math.pi * d_s ** 3))
+    F_y = j.R_p02 / per_newton
+    return k_nut, force_per_rad, F_y, F_y / force_per_rad, per_newton
+
+
+def strategies(P: Parameters) -> dict:
+    """The three strategies with their settings from ``data/design.toml`` (the angle chosen for
+    the nominal joint's torque-control switch-off angle)."""
+    T_target = P.design.task10.T_target_reduced
+    T_snug = P.design.task13.T_snug
+    g = P.clamp_final_gains
+    fam = batch.tool_fixed_family(P)
+    k_nut, *_ = _joint_physics(P, nominal_joint(P))
+    a = batch.run_batch(fam, g.k_p, g.k_i, k_nut, batch.Strategy("torque", T_target=T_target),
+                        coast=False)
+    s = batch.run_batch(fam, g.k_p, g.k_i, k_nut, batch.Strategy("angle", T_snug=T_snug,
+                                                                 angle=1.0), coast=False)
+    angle = float(a.angle_stop[0] - s.angle_snug[0])
+    return {"torque": batch.Strategy("torque", T_target=T_target),
+            "angle": batch.Strategy("angle", T_snug=T_snug, angle=angle),
+            "gradient": batch.Strategy("gradient", T_snug=T_snug,
+                                       gradient_fraction=P.design.task13.gradient_fraction)}
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What one strategy gives on the joints (arrays of length N, SI)."""
+
+    strategy: batch.Strategy
+    joints: Joints
+    run: batch.Batch
+    F: np.ndarray            # final preload [N]
+    stress: np.ndarray       # tensile stress F / A_s [Pa]
+    equivalent: np.ndarray   # von Mises stress with the thread torque at F [Pa]
+    F_y: np.ndarray          # the joint's yield force [N]
+    plastic_angle: np.ndarray  # nut angle beyond the yield angle [rad]
+    time: np.ndarray         # run-down + clamping + overrun [s]
+
+
+def tighten(P: Parameters, joints: Joints, strategy: batch.Strategy, family=None) -> Outcome:
+    """Tighten every joint with ``strategy`` (the task 10 PI design, tool fixed)."""
+    g = P.clamp_final_gains
+    fam = family or batch.tool_fixed_family(P)
+    k_nut, per_rad, F_y, phi_y, per_newton = _joint_physics(P, joints)
+    run = batch.run_batch(fam, g.k_p, g.k_i, k_nut, strategy, t_max=20.0, yield_angle=phi_y,
+                          alpha=P.design.task13.plastic_ratio)
+    if not np.all(run.outcome == "stopped"):
+        bad = {str(k): int(v) for k, v in zip(*np.unique(run.outcome.astype(str),
+                                                          return_counts=True))}
+        raise RuntimeError(f"tighten: not every joint was tightened and stopped: {bad}")
+    phi = run.angle_end
+    alpha = P.design.task13.plastic_ratio
+    F = np.where(phi <= phi_y, per_rad * phi, F_y + alpha * per_rad * (phi - phi_y))
+    t_rundown = joints.turns / P.design.task09.omega_ref
+    return Outcome(strategy, joints, run, F, F / P.bolt.A_s, F * per_newton, F_y,
+                   np.maximum(phi - phi_y, 0.0), t_rundown + run.t_end)
+
+
+def summary(P: Parameters, out: Outcome) -> dict:
+    """The numbers a tightening engineer compares (SI; shares as fractions)."""
+    F = out.F
+    F_min = P.design.task13.F_min
+    return {"F_mean": float(F.mean()), "F_min": float(F.min()), "F_max": float(F.max()),
+            "F_cov": float(F.std() / F.mean()),
+            "F_spread": float((F.max() - F.min()) / F.mean()),
+            "below_F_min": float(np.mean(F < F_min)),
+            "yielded": float(np.mean(out.plastic_angle > 0)),
+            "plastic_angle_max": float(out.plastic_angle.max()),
+            "equivalent_max": float(out.equivalent.max()),
+            "clamp_time_mean": float(out.run.t_end.mean()),
+            "time_mean": float(out.time.mean()), "time_max": float(out.time.max())}

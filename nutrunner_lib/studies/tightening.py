@@ -1,0 +1,403 @@
+"""The rundown and clamping runs of tasks 6-10, assembled from the loaded parameters.
+
+Each function takes the :class:`~nutrunner_lib.params.Parameters` and returns simulations or
+plain numbers, so notebooks, the key-results table and tests compute them the same way.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+import scipy.linalg as sl
+
+from ..controllers import limits
+from ..controllers.pi import (PIGains, SmoothRamp, make_held_speed_loop, make_speed_loop,
+                              sensed_torque)
+from ..models import bolt as boltm
+from ..models import drivetrain as dtm
+from ..models import human
+from ..params import Parameters
+from ..sim.loop import simulate_speed_loop
+from ..sim.metrics import time_to_fraction
+from ..sim.results import LoopRun, SimResult
+from ..sim.solver import simulate_lti, simulate_until, time_grid
+
+__all__ = ["rundown_step", "rundown_time_constant", "rundown_reference", "rundown_run",
+           "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
+           "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off",
+           "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report",
+           "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations"]
+
+
+def rundown_step(P: Parameters, u=1.0, t_end=0.05, n=5001):
+    """Voltage step on the 4th-order rundown model (no bolt), exact LTI simulation."""
+    return simulate_lti(dtm.state_space(P.motor, P.drivetrain), time_grid(t_end, n), u)
+
+
+def rundown_time_constant(P: Parameters, step=None) -> float:
+    """Mechanical time constant of the rundown model [s]: 63.2 % time of the motor speed."""
+    step = step or rundown_step(P)
+    w_ss = dtm.steady_speeds(P.motor, P.drivetrain, 1.0)[0] * step["u"][0]
+    return time_to_fraction(step.time, step["omega_1"], 1 - np.exp(-1), w_ss)
+
+
+def rundown_reference(P: Parameters) -> SmoothRamp:
+    """Task 7 reference at the motor: the nut speed target times the total ratio."""
+    return P.rundown_reference
+
+
+def rundown_run(P: Parameters, gains: PIGains | None = None, t_end=None, anti_windup=True,
+                reference: SmoothRamp | None = None, method: str = "solver") -> LoopRun:
+    """Closed-loop rundown with the PI controller (default: the task 7 design); ``method`` as
+    in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`."""
+    ref = reference or rundown_reference(P)
+    loop = make_speed_loop(P.motor, P.drivetrain, gains or P.rundown_gains, ref, P.U_max,
+                           anti_windup=anti_windup)
+    return simulate_speed_loop(loop, t_end or 3.0 * ref.t_acc, method=method)
+
+
+@dataclass(frozen=True)
+class RundownReport:
+    """Metrics of a rundown run (nut speed)."""
+
+    gains: PIGains
+    overshoot_pct: float      # nut speed above its final reference [%]
+    ss_error: float           # reference - nut speed at the end [rad/s]
+    max_tracking_error: float  # largest |reference - nut speed| during the run [rad/s]
+    u_max: float              # largest |applied voltage| [V]
+    i_max: float              # largest |current| [A]
+    saturated: bool           # did the commanded voltage exceed the limit?
+    U_limit: float
+    I_limit: float
+
+    @property
+    def violations(self) -> list[str]:
+        out = []
+        if limits.overshoots(self.overshoot_pct):
+            out.append(f"overshoot {self.overshoot_pct:.3g} %")
+        if self.saturated:
+            out.append(f"voltage saturated at {self.U_limit:.3g} V")
+        if limits.current_exceeded(self.i_max, self.I_limit):
+            out.append(f"current {self.i_max:.3g} A exceeds {self.I_limit:.3g} A")
+        if limits.steady_error_left(self.ss_error):
+            out.append(f"steady-state error {self.ss_error:.3g} rad/s")
+        return out
+
+    def rows(self):
+        return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
+                ("overshoot (nut speed)", f"{self.overshoot_pct:.3g} %"),
+                ("steady-state error (nut)", f"{self.ss_error:.2e} rad/s"
+                 if abs(self.ss_error) >= 1e-6 else "< 1e-6 rad/s"),
+                ("largest tracking error (nut)", f"{self.max_tracking_error:.3g} rad/s"),
+                ("peak voltage", f"{self.u_max:.3g} V (limit {self.U_limit:.3g} V)"),
+                ("peak current", f"{self.i_max:.3g} A (limit {self.I_limit:.3g} A)")]
+
+
+def rundown_report(P: Parameters, run: LoopRun) -> RundownReport:
+    """Measure a rundown run against the limits in ``P``."""
+    n = P.drivetrain.n
+    target = run.loop.reference.final / n
+    w = run["omega_nut"]
+    track = run["omega_ref"] / n - w
+    return RundownReport(run.loop.gains, limits.overshoot_pct(w.max(), target),
+                         float(target - w[-1]), float(np.max(np.abs(track))),
+                         float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
+                         bool(limits.voltage_reached(np.max(np.abs(run["u_c"])), P.U_max)),
+                         P.U_max, P.I_max)
+
+
+def clamp_stiffness(P: Parameters, mu: float | None = None) -> float:
+    """Stiffness on the nut angle in the clamping phase [N·m/rad]: bolt plus thread friction."""
+    b = P.bolt if mu is None else dataclasses.replace(P.bolt, mu=mu)
+    return boltm.nut_stiffness(b)
+
+
+def clamp_run(P: Parameters, gains: PIGains, mu: float = 0.0, T_target: float | None = None,
+              t_max: float = 20.0, n_out: int = 2001, energy: bool = False,
+              method: str = "solver") -> LoopRun:
+    """Clamping from rest with the tool fixed, until the sensed torque reaches the target.
+
+    ``mu`` is the thread friction (0: task 9; the design value: task 10). The reference is the
+    same smooth ramp to the tightening speed as in the rundown. ``energy=True`` integrates the
+    energy ledger as extra states (:meth:`~nutrunner_lib.sim.results.LoopRun.ledger`); ``method`` as in
+    :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
+    """
+    T_target = P.design.task09.T_target if T_target is None else T_target
+    b = dataclasses.replace(P.bolt, mu=mu)
+    loop = make_speed_loop(P.motor, P.drivetrain, gains, P.clamp_reference, P.U_max,
+                           k_nut=boltm.nut_stiffness(b), T_target=T_target, energy=energy,
+                           k_fric=boltm.friction_stiffness(b))
+    return simulate_speed_loop(loop, t_max, n_out, method)
+
+
+@dataclass(frozen=True)
+class ClampReport:
+    """The state of the joint and the drive train at switch-off."""
+
+    reason: str
+    reached: bool
+    t_stop: float            # [s]
+    angle_stop: float        # nut angle from snug [rad]
+    T_sensed: float          # [N·m]
+    omega_nut: float         # nut speed at the stop [rad/s]
+    F: float                 # bolt force from the nut angle [N]
+    stress: float            # tensile stress in the stress area [Pa]
+    F_quasi_static: float    # T_sensed / (P/2pi + mu r_s), the textbook estimate [N]
+    twist_load: float        # phi_1/n - phi_2 [rad]
+    twist_motor: float       # phi_1 - n phi_2 [rad]
+    u_max: float             # [V]
+    i_max: float             # [A]
+    nut_reversed: bool       # did the nut ever turn backwards (friction model invalid)?
+
+
+#: Nut reversals earlier than this [s] are the start from rest (the nut speed leaves zero), not a
+#: reversal.
+REVERSAL_START = 1e-9
+
+
+def clamp_report(P: Parameters, run: LoopRun, mu: float = 0.0) -> ClampReport:
+    """Evaluate a clamping run at its stop (exact event state, not the last sample)."""
+    b = dataclasses.replace(P.bolt, mu=mu)
+    x = run.stop.state
+    n = P.drivetrain.n
+    F = boltm.force_from_angle(b, x["phi_2"])
+    T = sensed_torque(run.stop.t, run.stop.x, run.loop)
+    reversals = [t for t in run.result.info["watch"][0] if t > REVERSAL_START] \
+        if run.result.info["watch"] else []
+    return ClampReport(run.stop.reason, run.stop.reached, run.stop.t, x["phi_2"], T,
+                       x["omega_2"], F, boltm.stress(b, F), boltm.force_from_torque(b, T),
+                       x["phi_1"] / n - x["phi_2"], x["phi_1"] - n * x["phi_2"],
+                       float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
+                       bool(reversals))
+
+
+def steady_clamp_24V(P: Parameters, u: float | None = None):
+    """Task 8: steady state of the clamping model (no friction) with a constant voltage.
+
+    In steady state the motor is stalled against the bolt: its torque ``k_M u/R`` reaches the
+    nut multiplied by ``n`` (carried by the transmission twist), and the nut angle is that
+    torque over the bolt's rotational stiffness. Returns ``(T_nut [N·m], angle [rad],
+    twist [rad])``.
+    """
+    u = P.U_max if u is None else u
+    T = P.drivetrain.n * P.motor.k_M * u / P.motor.R
+    return T, T / boltm.rotational_stiffness(dataclasses.replace(P.bolt, mu=0.0)), \
+        dtm.static_twist(P.drivetrain, T)
+
+
+def reduced_target(P: Parameters, fraction: float | None = None, mu: float | None = None) -> float:
+    """Torque target [N·m] at which the bolt's equivalent stress is ``fraction`` of yield.
+
+    Criterion (VDI 2230's utilisation of the yield point): the von Mises stress of the tension
+    and of the torsion the thread torque puts into the bolt reaches ``fraction * R_p0.2`` at the
+    friction ``mu`` (default: the lowest of the typical range, where a torque gives the largest
+    force). The sensed torque at switch-off carries that thread torque plus the nut damping
+    ``d_j omega_nut`` at the tightening speed (the nut is still turning); inertia torque is
+    negligible at constant speed.
+    """
+    fraction = P.design.task10.yield_fraction if fraction is None else fraction
+    b = dataclasses.replace(P.bolt, mu=P.design.friction.low if mu is None else mu)
+    F = boltm.force_for_equivalent_stress(b, fraction * b.R_p02)
+    return boltm.thread_torque(b, F) + P.drivetrain.d_j * P.design.task09.omega_ref
+
+
+@dataclass(frozen=True)
+class Overrun:
+    """What happens after the switch-off, until the self-locking nut stops."""
+
+    mode: str                 # 'short' (winding shorted by the drive) or 'open'
+    t_after: float            # time from switch-off to the nut's stop [s]
+    angle_final: float        # nut angle when it stops [rad]
+    overrun: float            # extra nut angle after the switch-off [rad]
+    F_final: float            # bolt force then [N]
+    stress_final: float       # tensile stress then [Pa]
+    equivalent_final: float   # von Mises stress then (with the thread torque) [Pa]
+    result: SimResult         # the coast-down
+
+
+def after_switch_off(P: Parameters, run: LoopRun, mu: float, mode: str = "short",
+                     t_max: float = 0.2) -> Overrun:
+    """Coast-down after the torque switch-off, from the exact state at the stop.
+
+    The drive stops supplying voltage. ``mode='short'``: it shorts the winding (u = 0), so the
+    back-EMF brakes the motor; ``mode='open'``: it opens the winding (no current, no braking).
+    The nut keeps turning on the energy in the rotating parts and the wound-up transmission
+    until it stops; the thread is self-locking, so it stays there. The run ends when the nut
+    speed reaches zero (a solver event).
+    """
+    if mode not in ("short", "open"):
+        raise ValueError(f"after_switch_off: mode = {mode!r}: expected 'short' or 'open'")
+    b = dataclasses.replace(P.bolt, mu=mu)
+    m = P.motor if mode == "short" else dataclasses.replace(P.motor, R=P.motor.R * 1e9)
+    A, _ = dtm.first_order_form(*dtm.mdk(m, P.drivetrain, boltm.nut_stiffness(b)))
+
+    def rhs(t, x, _p):
+        return A @ x
+
+    w_nut = dtm.STATES.index(dtm.NUT_SPEED_STATE)
+
+    def nut_stops(t, x, _p):
+        return -x[w_nut]
+
+    at_stop = run.stop.state
+    x0 = np.array([at_stop[name] for name in dtm.STATES])
+    if at_stop[dtm.NUT_SPEED_STATE] <= 0:
+        raise ValueError("after_switch_off: the nut is not turning at the switch-off")
+    res, stop = simulate_until(rhs, x0, t_max, None, dtm.STATES, event=nut_stops, n_out=801)
+    if not stop.reached:
+        raise RuntimeError(f"after_switch_off: the nut still turns after {t_max} s")
+    angle = stop.state[dtm.NUT_ANGLE_STATE]
+    F = boltm.force_from_angle(b, angle)
+    return Overrun(mode, stop.t, angle, angle - at_stop[dtm.NUT_ANGLE_STATE], F,
+                   boltm.stress(b, F), boltm.equivalent_stress(b, F), res)
+
+
+# --- Task 11: the tool held by the operator; task 12: energy -------------------------------------
+
+def held_clamp_run(P: Parameters, gains: PIGains | None = None, mu: float | None = None,
+                   T_target: float | None = None, t_max: float = 20.0, n_out: int = 2001,
+                   energy: bool = False, method: str = "solver") -> LoopRun:
+    """Clamping with the 6th-order model: the operator holds the tool (task 11).
+
+    Defaults: the final task 10 design — its gains, the design friction and the reduced target.
+    ``method`` as in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
+    """
+    gains = gains or P.clamp_final_gains
+    mu = P.bolt.mu if mu is None else mu
+    T_target = P.design.task10.T_target_reduced if T_target is None else T_target
+    b = dataclasses.replace(P.bolt, mu=mu)
+    loop = make_held_speed_loop(P.motor, P.drivetrain, P.hold, gains, P.clamp_reference,
+                                P.U_max, k_nut=boltm.nut_stiffness(b), T_target=T_target,
+                                energy=energy, k_fric=boltm.friction_stiffness(b))
+    return simulate_speed_loop(loop, t_max, n_out, method)
+
+
+def final_clamp_run(P: Parameters, energy: bool = False) -> LoopRun:
+    """The task 10 design with the tool fixed (4th order), for comparison with task 11."""
+    return clamp_run(P, P.clamp_final_gains, mu=P.bolt.mu,
+                     T_target=P.design.task10.T_target_reduced, energy=energy)
+
+
+def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001, mu: float | None = None):
+    """The held tool after the switch-off: overrun of the nut, then the tool's return.
+
+    At the switch-off the drive shorts the winding (u = 0). Phase 1: the full 6th-order model
+    (thread friction included) while the nut still turns forward, until its speed reaches zero
+    (a solver event). Phase 2: the self-locking thread holds the nut there (it cannot turn back);
+    the transmission and the operator's spring swing the tool back (coordinates ``theta`` and
+    ``psi = phi_m - n phi_n,stop``, twist ``theta + psi/n``). Returns a SimResult from the
+    switch-off on, with ``theta``, ``omega_theta``, ``twist``, ``T_spring`` (``k_t twist``) and
+    ``phi_n``, plus ``info['t_nut_stop']``. ``mu`` is the thread friction of the run (default:
+    the design value).
+    """
+    m, d, h = P.motor, P.drivetrain, P.hold
+    b = dataclasses.replace(P.bolt, mu=P.bolt.mu if mu is None else mu)
+    A6, _ = dtm.first_order_form(*human.mdk(m, d, h, boltm.nut_stiffness(b)))
+    x0 = np.array([run.stop.state[name] for name in human.STATES])
+    w_nut = human.STATES.index(human.NUT_SPEED_STATE)
+
+    def nut_stops(t, x, _p):
+        return -x[w_nut]
+
+    res1, stop1 = simulate_until(lambda t, x, _p: A6 @ x, x0, t_end, None, human.STATES,
+                                 event=nut_stops, n_out=max(n // 4, 50))
+    x1 = stop1.state
+    tw2 = np.array([1.0, 1.0 / d.n])
+    M = np.diag([h.J, d.J_1])
+    D = np.diag([h.d, m.b + m.k_M * m.k_E / m.R]) + d.d_t * np.outer(tw2, tw2)
+    K = np.diag([h.k, 0.0]) + d.k_t * np.outer(tw2, tw2)
+    A2, _ = dtm.first_order_form(M, D, K, np.zeros((2, 1)))
+    y0 = np.array([x1["theta"], x1["phi_m"] - d.n * x1["phi_n"], x1["omega_theta"],
+                   x1["omega_m"]])
+    t2 = np.linspace(0.0, max(t_end - stop1.t, 0.0), n)
+    Y = np.array([sl.expm(A2 * tt) @ y0 for tt in t2]).T
+    th = np.concatenate([res1["theta"], Y[0][1:]])
+    wth = np.concatenate([res1["omega_theta"], Y[2][1:]])
+    twist1 = res1["theta"] + res1["phi_m"] / d.n - res1["phi_n"]
+    twist = np.concatenate([twist1, (Y[0] + Y[1] / d.n)[1:]])
+    phi_n = np.concatenate([res1["phi_n"], np.full(n - 1, x1["phi_n"])])
+    t = np.concatenate([res1.time, stop1.t + t2[1:]])
+    return SimResult(t, {"theta": th, "omega_theta": wth, "twist": twist,
+                         "T_spring": d.k_t * twist, "phi_n": phi_n},
+                     ("theta", "omega_theta"), {"t_nut_stop": stop1.t,
+                                                "phi_n_final": x1["phi_n"]})
+
+
+def stop_violations(reached: bool, u_max: float, i_max: float, U_limit: float,
+                    I_limit: float) -> list[str]:
+    """The limits a torque-stopped run breaks: target not reached, voltage at its limit,
+    current above its limit (plain-language, for tables and the tuners' flags)."""
+    out = []
+    if not reached:
+        out.append("torque target not reached")
+    if limits.voltage_reached(u_max, U_limit):
+        out.append(f"voltage at the {U_limit:.3g} V limit")
+    if limits.current_exceeded(i_max, I_limit):
+        out.append(f"current {i_max:.3g} A exceeds {I_limit:.3g} A")
+    return out
+
+
+@dataclass(frozen=True)
+class HeldReport:
+    """Metrics of a clamping run with the operator holding the tool."""
+
+    gains: PIGains
+    reached: bool
+    t_stop: float            # [s]
+    tool_angle_max: float    # largest |theta| [rad]
+    twist_max: float         # largest |load-side twist| [rad]
+    omega_nut_stop: float    # [rad/s]
+    u_max: float             # [V]
+    i_max: float             # [A]
+    U_limit: float
+    I_limit: float
+    r_operator: float        # lever arm of the operator's hand [m]
+
+    @property
+    def violations(self) -> list[str]:
+        return stop_violations(self.reached, self.u_max, self.i_max, self.U_limit, self.I_limit)
+
+    def rows(self):
+        return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
+                ("tool angle, largest", f"{np.degrees(self.tool_angle_max):.3g}° "
+                                        f"({self.tool_angle_max * self.r_operator * 1e3:.3g} mm "
+                                        f"at the hand)"),
+                ("switch-off time", f"{self.t_stop:.3g} s"),
+                ("nut speed at switch-off", f"{self.omega_nut_stop:.3g} rad/s"),
+                ("load-side twist, largest", f"{self.twist_max:.3g} rad"),
+                ("peak voltage", f"{self.u_max:.3g} V"), ("peak current", f"{self.i_max:.3g} A")]
+
+
+def held_report(P: Parameters, run: LoopRun) -> HeldReport:
+    """Measure a held-tool clamping run."""
+    return HeldReport(run.loop.gains, run.stop.reached, run.stop.t,
+                      float(np.max(np.abs(run["theta"]))), float(np.max(np.abs(run["twist"]))),
+                      run.stop.state[human.NUT_SPEED_STATE], float(np.max(np.abs(run["u"]))),
+                      float(np.max(np.abs(run["i"]))), P.U_max, P.I_max, P.operator.r)
+
+
+def held_final_equivalent_stress(P: Parameters, T_target: float, mu: float) -> float:
+    """Von Mises stress [Pa] of the bolt after the overrun, with the operator holding the tool."""
+    b = dataclasses.replace(P.bolt, mu=mu)
+    # the exact route: the same stop state to ~1e-8, 30x faster inside the bisection below
+    run = held_clamp_run(P, mu=mu, T_target=T_target, method="exact")
+    if not run.stop.reached:
+        raise ValueError(f"held_final_equivalent_stress: target {T_target} N·m not reached")
+    after = rebound(P, run, mu=mu)
+    return boltm.equivalent_stress(b, boltm.force_from_angle(b, after.info["phi_n_final"]))
+
+
+def held_target_for_criterion(P: Parameters, mu: float | None = None, tol: float = 1e-3) -> float:
+    """Torque target [N·m] at which the held tool, overrun included, just meets the task 10
+    criterion (the yield fraction of the equivalent stress) at the friction ``mu`` (default: the
+    lowest of the range). Bisection on simulations."""
+    mu = P.design.friction.low if mu is None else mu
+    limit = P.design.task10.yield_fraction * P.bolt.R_p02
+    T_red = P.design.task10.T_target_reduced
+    lo, hi = 0.5 * T_red, 1.5 * T_red
+    while hi - lo > tol:
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if held_final_equivalent_stress(P, mid, mu) <= limit else (lo, mid)
+    return lo

@@ -1,0 +1,253 @@
+"""Benchmarks (a script, not timed tests): ``python -m nutrunner_lib bench [--json] [--quick]``.
+
+One run measures, as medians of repeated trials:
+
+* one closed-loop clamping run with the exact torque stop, the library's way (the exact route,
+  :mod:`nutrunner_lib.sim.exact`), against the same model through python-control's
+  ``input_output_response`` with its default solver and with LSODA, and the library's own
+  solver route (LSODA with the stop as a solver event) — as times and ratios, with each
+  route's error at the stop against the exact one;
+* the latency of a slider move in each tuner (simulate, measure, redraw the PNG);
+* sweep throughput: 10 000 closed-loop clamping runs at once (:mod:`nutrunner_lib.sim.batch`);
+* the start-up import time of the package (a fresh interpreter);
+* the whole workbook under nbval, serially and with two workers (pytest-xdist) — skipped with
+  ``--quick``.
+
+The targets come from the issue that asked for these numbers; each row says whether it is met.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import dataclasses
+
+import matplotlib
+import numpy as np
+
+from .._lazy import ct
+from ..controllers import pi
+from ..display import widgets
+from ..models import bolt as boltm
+from ..params import load
+from ..sim import batch
+from ..studies import tightening as tg
+
+__all__ = ["clamp_routes", "tuner_latency", "sweep_throughput", "import_time",
+           "workbook_time", "machine", "run_all", "main"]
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _median_time(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def clamp_routes(repeat: int = 15) -> dict:
+    """One task 9 clamping run (PI, torque stop at 25 N·m) by four routes.
+
+    python-control has no terminal events, so its runs go to the exact route's stop time and
+    are judged by the sensed torque there (the target, 25 N·m, is the truth).
+    """
+    P = load()
+    gains = P.clamp_pi_gains
+    target = P.design.task09.T_target
+    run = tg.clamp_run(P, gains, method="exact")
+    L, t_stop = run.loop, run.stop.t
+    t_exact = _median_time(lambda: tg.clamp_run(P, gains, method="exact"), repeat)
+    t_solver = _median_time(lambda: tg.clamp_run(P, gains), max(3, repeat // 3))
+    solver = tg.clamp_run(P, gains)
+
+    sys_ = ct.nlsys(lambda t, x, u, p: pi.speed_loop_rhs(t, x, L), None,
+                    states=list(L.loop_state_names), inputs=0, outputs=list(L.loop_state_names),
+                    name="clamping")
+    T_grid = np.linspace(0.0, t_stop, 2001)
+    rows = [{"route": "library, exact (matrix exponentials, located stop)",
+             "median_ms": t_exact * 1e3, "torque_error": abs(pi.sensed_torque(
+                 t_stop, run.stop.x, L) - target)},
+            {"route": "library, solver (LSODA rtol 1e-9, stop as solver event)",
+             "median_ms": t_solver * 1e3,
+             "torque_error": abs(pi.sensed_torque(solver.stop.t, solver.stop.x, L) - target)}]
+    for label, kwargs in (("python-control input_output_response, default (RK45)", {}),
+                          ("python-control input_output_response, LSODA",
+                           {"solve_ivp_method": "LSODA"})):
+        def go(kwargs=kwargs):
+            return ct.input_output_response(sys_, T_grid, 0.0, np.zeros(L.n_plant + 1),
+                                            **kwargs)
+        t0 = time.perf_counter()
+        resp = go()
+        first = time.perf_counter() - t0
+        # a route that takes seconds (RK45 on this stiff loop) is timed once
+        dt = first if first > 2.0 else _median_time(go, max(3, repeat // 5))
+        x_end = resp.states[:, -1]
+        rows.append({"route": label, "median_ms": dt * 1e3,
+                     "torque_error": abs(pi.sensed_torque(t_stop, x_end, L) - target)})
+    best_pc = min(r["median_ms"] for r in rows[2:])
+    for r in rows:
+        r["ratio_to_exact"] = r["median_ms"] / rows[0]["median_ms"]
+    return {"rows": rows, "exact_ms": rows[0]["median_ms"],
+            "speedup_vs_python_control": best_pc / rows[0]["median_ms"]}
+
+
+def tuner_latency(moves: int = 25) -> list[dict]:
+    """Median and 95th percentile [ms] of a slider move in each tuner: simulate, measure,
+    update the lines and render the PNG the image widget sends (a drag of k_p from 0.7 to 1.4
+    times its design value in ``moves`` steps; ``redraws`` counts the moves that rescaled the
+    axes and so redrew the whole figure)."""
+    matplotlib.use("Agg")
+    P = load()
+    cases = [("task 3, PD, motor", widgets.pd_tuner),
+             ("task 7, PI rundown, 4th order", widgets.rundown_tuner),
+             ("task 9, PI clamping with torque stop, 4th order", widgets.clamp_tuner),
+             ("task 11, PI clamping, operator, 6th order", widgets.held_tuner)]
+    rows = []
+    for name, make in cases:
+        with contextlib.redirect_stdout(io.StringIO()):
+            tuner = make(P)
+            k0 = tuner.gains["k_p"]
+            redraws0 = tuner.redraws
+            times = []
+            for value in np.linspace(0.7 * k0, 1.4 * k0, moves):
+                t0 = time.perf_counter()
+                tuner.set(k_p=float(value))
+                times.append(time.perf_counter() - t0)
+        rows.append({"case": name, "p50_ms": float(np.median(times) * 1e3),
+                     "p95_ms": float(np.percentile(times, 95) * 1e3), "moves": moves,
+                     "redraws": tuner.redraws - redraws0})
+    return rows
+
+
+def sweep_throughput(n: int = 10_000, repeat: int = 3) -> list[dict]:
+    """Closed-loop clamping runs per second, vectorised: a k_p x k_i grid (task 9 loop, stop at
+    25 N·m, saturating pairs flagged) and a Monte Carlo of joints (task 10 design, thread
+    friction and bolt stiffness scattered, stop at the reduced target, with the overrun)."""
+    P = load()
+    fam = batch.tool_fixed_family(P)
+    side = int(round(np.sqrt(n)))
+    kp, ki = np.meshgrid(np.geomspace(0.02, 2.0, side), np.linspace(0.0, 200.0, side))
+    k0 = boltm.nut_stiffness(dataclasses.replace(P.bolt, mu=0.0))
+    rng = np.random.default_rng(20261213)
+    mu = rng.uniform(P.design.friction.low, P.design.friction.high, n)
+    stiff = rng.normal(1.0, 0.05, n)
+    b0 = P.bolt
+    kn = (boltm.rotational_stiffness(b0) + mu * b0.r_s * boltm.axial_stiffness(b0)
+          * boltm.lead(b0)) * stiff
+    g = P.clamp_final_gains
+    cases = [("gain grid, task 9 (k_p x k_i), no overrun",
+              lambda: batch.run_batch(fam, kp.ravel(), ki.ravel(), k0,
+                                      batch.Strategy("torque", T_target=P.design.task09.T_target),
+                                      coast=False), kp.size),
+             ("Monte Carlo joints, task 10 design, with overrun",
+              lambda: batch.run_batch(fam, g.k_p, g.k_i, kn, batch.Strategy(
+                  "torque", T_target=P.design.task10.T_target_reduced)), n)]
+    rows = []
+    for name, go, count in cases:
+        res = go()
+        dt = _median_time(go, repeat)
+        outcomes = dict(zip(*np.unique(res.outcome.astype(str), return_counts=True)))
+        rows.append({"case": name, "runs": int(count), "seconds": dt,
+                     "runs_per_s": count / dt, "outcomes": {k: int(v) for k, v in
+                                                            outcomes.items()}})
+    return rows
+
+
+def import_time(repeat: int = 5) -> float:
+    """Median time [s] of ``import nutrunner_lib`` in a fresh interpreter."""
+    code = ("import time; t = time.perf_counter(); import nutrunner_lib; "
+            "print(time.perf_counter() - t)")
+    out = [float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                check=True).stdout) for _ in range(repeat)]
+    return float(np.median(out))
+
+
+def workbook_time(workers: int = 1) -> float:
+    """Wall time [s] of the whole workbook under nbval (``pytest notebooks``)."""
+    cmd = [sys.executable, "-m", "pytest", "notebooks", "-q", "-p", "no:cacheprovider"]
+    if workers > 1:
+        # each notebook on one worker: its cells share one kernel
+        cmd += ["-n", str(workers), "--dist", "loadfile"]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"bench: the workbook failed under nbval:\n{proc.stdout[-2000:]}")
+    return dt
+
+
+def machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    import control
+    import scipy
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__,
+            "control": control.__version__, "date": time.strftime("%Y-%m-%d")}
+
+
+def run_all(quick: bool = False, moves: int = 25) -> dict:
+    out = {"machine": machine(), "clamping": clamp_routes(), "tuner_latency":
+           tuner_latency(moves), "sweep": sweep_throughput(), "import_s": import_time()}
+    if not quick:
+        out["workbook_s"] = {"serial": workbook_time(1), "two workers": workbook_time(2)}
+    return out
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
+def table(res: dict) -> str:
+    """The results as a markdown table (what the README shows), with the targets."""
+    m = res["machine"]
+    lines = [f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, numpy "
+             f"{m['numpy']}, scipy {m['scipy']}, python-control {m['control']}; {m['date']}.",
+             "", "| measurement | value | target | |", "|---|---|---|---|"]
+    cl = res["clamping"]
+    for r in cl["rows"]:
+        lines.append(f"| clamping run: {r['route']} | {r['median_ms']:.2f} ms "
+                     f"(x{r['ratio_to_exact']:.0f}; torque error {r['torque_error']:.1e} N·m) "
+                     f"| | |")
+    lines.append(f"| clamping run, library's way | {cl['exact_ms']:.2f} ms | ≤ 2 ms | "
+                 f"{_verdict(cl['exact_ms'] <= 2.0)} |")
+    lines.append(f"| speed-up over python-control's best | "
+                 f"{cl['speedup_vs_python_control']:.0f}x | ≥ 10x | "
+                 f"{_verdict(cl['speedup_vs_python_control'] >= 10)} |")
+    for r in res["tuner_latency"]:
+        ok = r["p50_ms"] <= 80 and r["p95_ms"] <= 150
+        lines.append(f"| slider move, {r['case']} | p50 {r['p50_ms']:.1f} ms, p95 "
+                     f"{r['p95_ms']:.1f} ms ({r['redraws']} of {r['moves']} moves rescaled) | "
+                     f"p50 ≤ 80 ms, p95 ≤ 150 ms | {_verdict(ok)} |")
+    for r in res["sweep"]:
+        lines.append(f"| sweep: {r['case']} | {r['runs']} runs in {r['seconds']:.2f} s = "
+                     f"{r['runs_per_s']:.0f}/s | ≥ 5 000/s, 10 000 in ≤ 2 s | "
+                     f"{_verdict(r['runs_per_s'] >= 5000 and r['seconds'] <= 2.0)} |")
+    lines.append(f"| import nutrunner_lib (fresh interpreter) | {res['import_s']:.2f} s | ≤ 2 s |"
+                 f" {_verdict(res['import_s'] <= 2.0)} |")
+    if "workbook_s" in res:
+        w = res["workbook_s"]
+        lines.append(f"| workbook under nbval, serial | {w['serial']:.0f} s | ≤ 60 s | "
+                     f"{_verdict(w['serial'] <= 60)} |")
+        lines.append(f"| workbook under nbval, two workers | {w['two workers']:.0f} s | | |")
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    res = run_all(quick=args.quick, moves=args.moves)
+    print(json.dumps(res, indent=2) if args.json else table(res))
+    return 0

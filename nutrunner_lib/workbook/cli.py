@@ -1,0 +1,57 @@
+"""The command-line entry point.
+
+    python -m nutrunner_lib report [--out DIR]     execute the workbook, write HTML + PDF
+    python -m nutrunner_lib results [--json]       the key-results table
+    python -m nutrunner_lib bench [--json] [--quick]  benchmarks (simulation routes, sliders,
+                                                   sweeps, import, the workbook under nbval)
+    python -m nutrunner_lib refresh [NOTEBOOK ...]  re-execute notebooks in place (fresh kernel)
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..studies.results import as_json, as_table, compute
+from . import bench, notebooks, report
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m nutrunner_lib",
+                                     description="Nut-runner design workbook")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_res = sub.add_parser("results", help="print the key-results table")
+    p_res.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p_ref = sub.add_parser("refresh", help="re-execute notebooks in place (fresh kernel)")
+    p_ref.add_argument("notebooks", nargs="*", help="notebooks (default: all task notebooks)")
+    p_rep = sub.add_parser("report", help="execute every notebook and write the report appendix "
+                                          "(HTML pages, index, PDF)")
+    p_rep.add_argument("--out", default="report", help="output folder (default: report/)")
+    p_rep.add_argument("--in-place", action="store_true",
+                       help="also write the executed notebooks back to notebooks/")
+    p_rep.add_argument("--force", action="store_true",
+                       help="with --in-place: overwrite notebooks with uncommitted edits")
+    p_rep.add_argument("--no-pdf", action="store_true", help="skip the PDF")
+    p_rep.add_argument("notebooks", nargs="*", help="notebooks (default: all task notebooks)")
+    p_bench = sub.add_parser("bench", help="benchmarks: simulation routes against "
+                             "python-control, slider latency, sweep throughput, import time, "
+                             "the workbook under nbval")
+    p_bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p_bench.add_argument("--quick", action="store_true",
+                         help="skip the workbook under nbval (the slow part, ~2 min)")
+    p_bench.add_argument("--moves", type=int, default=25, help="slider moves per tuner")
+    args = parser.parse_args(argv)
+    if args.command == "bench":
+        return bench.main(args)
+    if args.command == "report":
+        return report.main(args)
+    if args.command == "results":
+        data = compute()
+        print(as_json(data) if args.json else as_table(data))
+        return 0
+    if args.command == "refresh":
+        return notebooks.refresh(args.notebooks)
+    parser.error(f"unknown command {args.command}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
