@@ -14,7 +14,6 @@ parameter dataclasses, so it imports them; nothing below it imports the loader.
 """
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import functools
 import math
@@ -375,14 +374,16 @@ class Parameters:
     @property
     def rundown_reference(self) -> SmoothRamp:
         """Task 7 reference at the motor: the nut speed target times the total ratio, reached
-        smoothly in ``t_acc``."""
+        smoothly in ``t_acc``.
+        """
         return SmoothRamp(self.design.task07.omega_ref * self.drivetrain.n,
                           self.design.task07.t_acc)
 
     @property
     def clamp_reference(self) -> SmoothRamp:
         """Tasks 9-11 reference at the motor: the tightening speed times the total ratio, with
-        the rundown's smooth acceleration."""
+        the rundown's smooth acceleration.
+        """
         return SmoothRamp(self.design.task09.omega_ref * self.drivetrain.n,
                           self.design.task07.t_acc)
 
@@ -494,7 +495,8 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
 
 def condition_of(key: str) -> tuple[str, tuple | None]:
     """The condition (and sane range) that the value of ``key`` must satisfy: that of the
-    dataclass field it feeds."""
+    dataclass field it feeds.
+    """
     return field_condition(*SCHEMA[key][2])
 
 
@@ -513,7 +515,8 @@ def check_entry(key: str, value, unit: str, si_value: float, where: str) -> None
 
 def _build(v: dict, facts_name: str, design_name: str, entries) -> Parameters:
     """The typed parameters from the SI values ``v`` (key -> value), already checked entry by
-    entry; what is left to check here relates several entries."""
+    entry; what is left to check here relates several entries.
+    """
     motor = MotorParams(R=v["motor.R"], L=v["motor.L"], k_M=v["motor.k_M"],
                         k_E=v["motor.k_E"], J=v["motor.J"], b=v["motor.C_v"])
     ratings = MotorRatings(**{f: v[f"motor.{f}"] for f in MotorRatings.__dataclass_fields__})
@@ -594,7 +597,9 @@ def load(facts: str | Path | None = None, design: str | Path | None = None) -> P
 
     Returns
     -------
+
     Parameters
+    ----------
         Frozen dataclasses of SI floats, plus every entry as printed in its source.
     """
     facts = Path(facts or FACTS_FILE).resolve()

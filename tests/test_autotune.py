@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from nutrunner_lib.studies import autotune as at
-from nutrunner_lib.sim import batch
-from nutrunner_lib.studies import tightening as tg
 from nutrunner_lib.controllers.pd import PDGains, kd_critical, kp_voltage_limit, pd_steady_state
 from nutrunner_lib.controllers.pi import PIGains, make_speed_loop
+from nutrunner_lib.sim import batch
+from nutrunner_lib.studies import autotune as at
+from nutrunner_lib.studies import tightening as tg
 from nutrunner_lib.studies.pd_loop import evaluate_pd
 
 

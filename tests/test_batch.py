@@ -4,13 +4,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nutrunner_lib.sim import batch
-from nutrunner_lib.models import bolt as boltm
-from nutrunner_lib.sim import exact
-from nutrunner_lib.studies import tightening as tg
 from nutrunner_lib.checks import ParameterError
-from nutrunner_lib.sim.solver import simulate_until
 from nutrunner_lib.controllers.pi import PIGains, SmoothRamp, make_speed_loop, speed_loop_rhs
+from nutrunner_lib.models import bolt as boltm
+from nutrunner_lib.sim import batch, exact
+from nutrunner_lib.sim.solver import simulate_until
+from nutrunner_lib.studies import tightening as tg
 
 
 @pytest.fixture(scope="module")

@@ -5,10 +5,20 @@ import numpy as np
 import pytest
 
 from nutrunner_lib import ParameterError
+from nutrunner_lib.controllers.pd import (
+    PDGains,
+    kd_critical,
+    kd_resistance_equivalent,
+    kp_critical_p_only,
+    kp_voltage_limit,
+    pd_characteristic,
+    pd_reduced_state_space,
+    pd_state_space,
+    pd_steady_state,
+)
 from nutrunner_lib.models import motor
-from nutrunner_lib.sim.solver import simulate_lti, time_grid
-from nutrunner_lib.controllers.pd import PDGains, kd_critical, kd_resistance_equivalent, kp_critical_p_only, kp_voltage_limit, pd_characteristic, pd_reduced_state_space, pd_state_space, pd_steady_state
 from nutrunner_lib.sim.loop import simulate_pd
+from nutrunner_lib.sim.solver import simulate_lti, time_grid
 from nutrunner_lib.studies.pd_loop import evaluate_pd
 
 

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 
-from nutrunner_lib.sim import exact
-from nutrunner_lib.studies import tightening as tg
 from nutrunner_lib.checks import ParameterError
 from nutrunner_lib.controllers.pi import SmoothRamp
+from nutrunner_lib.sim import exact
 from nutrunner_lib.sim.loop import simulate_speed_loop
+from nutrunner_lib.studies import tightening as tg
 
 
 @pytest.mark.parametrize("scale", [1e-4, 1.0, 30.0])

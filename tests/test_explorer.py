@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from nutrunner_lib.studies import explorer
-from nutrunner_lib.models import gearbox
 from nutrunner_lib.checks import ParameterError
+from nutrunner_lib.models import gearbox
+from nutrunner_lib.studies import explorer
 
 
 def test_design_ratio_reproduces_the_workbooks_drive_train(P):

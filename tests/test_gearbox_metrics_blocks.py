@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 
 from nutrunner_lib import ParameterError
-from nutrunner_lib.models import gearbox
-from nutrunner_lib.models import motor
-from nutrunner_lib.models.blockdiagram import BlockDiagram, gain, integrator, summer
 from nutrunner_lib.display.diagrams import draw
+from nutrunner_lib.models import gearbox, motor
+from nutrunner_lib.models.blockdiagram import BlockDiagram, gain, integrator, summer
 from nutrunner_lib.sim.metrics import step_metrics
 
 

@@ -6,11 +6,9 @@ import pytest
 
 from nutrunner_lib.models import bolt as boltm
 from nutrunner_lib.models import drivetrain as dt
-from nutrunner_lib.models import energy
-from nutrunner_lib.models import human
-from nutrunner_lib.models import symbolic
-from nutrunner_lib.studies import tightening
+from nutrunner_lib.models import energy, human, symbolic
 from nutrunner_lib.sim.solver import simulate_lti, time_grid
+from nutrunner_lib.studies import tightening
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from nutrunner_lib.models import motor
-from nutrunner_lib.models import symbolic
+from nutrunner_lib.models import motor, symbolic
 from nutrunner_lib.sim.solver import simulate_lti, simulate_ode, time_grid
 
 RPM = 2 * math.pi / 60

@@ -13,16 +13,19 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nutrunner_lib.models import drivetrain as dt
-from nutrunner_lib.models import energy
-from nutrunner_lib.models import human
-from nutrunner_lib.models import motor
 from nutrunner_lib.controllers.pi import PIGains, SmoothRamp, make_speed_loop
-from nutrunner_lib.sim.loop import simulate_speed_loop
+from nutrunner_lib.models import drivetrain as dt
+from nutrunner_lib.models import human, motor
 from nutrunner_lib.models.drivetrain import DrivetrainParams
 from nutrunner_lib.models.human import HoldParams
 from nutrunner_lib.models.motor import MotorParams
-from nutrunner_lib.sim.solver import simulate_lti, simulate_ode, step_by_partial_fractions, time_grid
+from nutrunner_lib.sim.loop import simulate_speed_loop
+from nutrunner_lib.sim.solver import (
+    simulate_lti,
+    simulate_ode,
+    step_by_partial_fractions,
+    time_grid,
+)
 
 
 def log_uniform(lo, hi):
@@ -107,8 +110,7 @@ def test_exact_and_batch_routes_agree_with_the_solver(m, d, k_nut, k_p, k_i, sha
     the stop as an event), the piecewise-exact route and the vectorised route stop at the same
     time and state. The target is a share of what 24 V can hold, so the run reaches it unless
     the voltage saturates; both routes must then agree on that too."""
-    from nutrunner_lib.sim import batch
-    from nutrunner_lib.sim import exact
+    from nutrunner_lib.sim import batch, exact
 
     w_free = m.k_M * 24 / m.R / (m.b + m.k_M * m.k_E / m.R + d.d_j / d.n ** 2)
     ref = SmoothRamp(0.3 * w_free, 0.02)

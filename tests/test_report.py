@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from nutrunner_lib.workbook.report import find_chromium, pdf_page_count
 from nutrunner_lib.studies.results import compute
+from nutrunner_lib.workbook.report import find_chromium, pdf_page_count
 
 pytestmark = pytest.mark.slow
 

@@ -6,7 +6,6 @@ import sys
 import numpy as np
 import pytest
 
-from nutrunner_lib import controllers
 from nutrunner_lib.models import motor
 from nutrunner_lib.studies import pd_loop, results
 
@@ -82,9 +81,6 @@ def test_cli_rejects_unknown_command():
 
 def test_part2_values_follow_closed_forms(data, P):
     r, p = data["results"], data["parameters"]
-    from nutrunner_lib.models import bolt as boltm
-    from nutrunner_lib.models import drivetrain
-    from nutrunner_lib.studies import tightening
     assert r["task06.omega_motor_1V"] == pytest.approx(P.drivetrain.n * r["task06.omega_nut_1V"])
     assert r["task08.T_nut_24V"] == pytest.approx(81 * P.motor.k_M * 24 / P.motor.R)
     assert r["task08.angle_nut_24V"] == pytest.approx(r["task08.T_nut_24V"] / r["task08.k_rot"])

@@ -4,9 +4,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from nutrunner_lib.checks import ParameterError
 from nutrunner_lib.studies import strategies as S
 from nutrunner_lib.studies import tightening as tg
-from nutrunner_lib.checks import ParameterError
 
 
 @pytest.fixture(scope="module")

@@ -10,13 +10,18 @@ import pytest
 from nbformat.v4 import new_code_cell, new_notebook
 
 from nutrunner_lib import ParameterError
-from nutrunner_lib.models import motor
-from nutrunner_lib.sim import compare
 from nutrunner_lib.checks import check_kwargs, require
-from nutrunner_lib.models.energy import Battery
 from nutrunner_lib.display.plotting import Trace, overlay, plot_signals
-from nutrunner_lib.sim.solver import simulate_lti, simulate_ode, step_by_partial_fractions, time_grid
 from nutrunner_lib.display.tables import Table, parameter_table
+from nutrunner_lib.models import motor
+from nutrunner_lib.models.energy import Battery
+from nutrunner_lib.sim import compare
+from nutrunner_lib.sim.solver import (
+    simulate_lti,
+    simulate_ode,
+    step_by_partial_fractions,
+    time_grid,
+)
 
 
 def test_parameter_table_is_generated_from_data(P):

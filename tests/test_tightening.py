@@ -4,10 +4,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nutrunner_lib.models import bolt as boltm
-from nutrunner_lib.studies import tightening as tg
 from nutrunner_lib.controllers.pi import PIGains, SmoothRamp, make_speed_loop, pi_by_cancellation
+from nutrunner_lib.models import bolt as boltm
 from nutrunner_lib.sim.loop import simulate_speed_loop
+from nutrunner_lib.studies import tightening as tg
 
 
 @pytest.fixture(scope="module")

@@ -3,8 +3,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from nutrunner_lib.display.widgets import pd_tuner
 from nutrunner_lib.controllers.pd import PDGains
+from nutrunner_lib.display.widgets import pd_tuner
 from nutrunner_lib.studies.pd_loop import evaluate_pd
 
 
@@ -39,9 +39,9 @@ def test_violation_is_flagged_in_the_panel(P):
 
 
 def test_rundown_tuner_matches_direct_call(P):
-    from nutrunner_lib.studies import tightening
     from nutrunner_lib.controllers.pi import PIGains
     from nutrunner_lib.display.widgets import rundown_tuner
+    from nutrunner_lib.studies import tightening
     tuner = rundown_tuner(P)
     tuner.set(k_p=0.3)
     direct = tightening.rundown_report(P, tightening.rundown_run(
@@ -53,8 +53,8 @@ def test_rundown_tuner_matches_direct_call(P):
 
 
 def test_rundown_report_flags_saturation_and_overshoot(P):
-    from nutrunner_lib.studies import tightening
     from nutrunner_lib.controllers.pi import PIGains, SmoothRamp
+    from nutrunner_lib.studies import tightening
     steep = SmoothRamp(tightening.rundown_reference(P).final, 1e-4)
     rep = tightening.rundown_report(P, tightening.rundown_run(P, PIGains(0.1, 270.0), 0.2, False,
                                                               steep))
@@ -97,9 +97,9 @@ def test_keep_writes_design_atomically_and_keeps_previous(P, data_copy, monkeypa
 
 
 def test_clamp_tuner_matches_direct_call(P):
-    from nutrunner_lib.studies import tightening
     from nutrunner_lib.controllers.pi import PIGains
     from nutrunner_lib.display.widgets import clamp_tuner
+    from nutrunner_lib.studies import tightening
     tuner = clamp_tuner(P)
     tuner.set(k_i=0.0)                      # P control: the speed droops, which is flagged
     direct = tightening.clamp_report(P, tightening.clamp_run(

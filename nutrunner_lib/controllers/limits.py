@@ -45,7 +45,8 @@ ZETA_MIN = 0.6
 
 def overshoot_pct(peak, final):
     """Overshoot [%] of a response whose largest value is ``peak`` and final value ``final``:
-    ``max(0, (peak - final)/|final|) * 100``."""
+    ``max(0, (peak - final)/|final|) * 100``.
+    """
     peak, final = np.asarray(peak, float), np.asarray(final, float)
     out = np.maximum(0.0, (peak - final) / np.abs(final)) * 100.0
     return float(out) if out.ndim == 0 else out
@@ -63,7 +64,8 @@ def voltage_exceeded(u_peak, U_limit):
 
 def voltage_reached(u_peak, U_limit):
     """Does the (commanded) voltage reach the limit, i.e. would the controller saturate? A PI
-    loop must stay below its limit: at it, the loop changes mode and its integral winds up."""
+    loop must stay below its limit: at it, the loop changes mode and its integral winds up.
+    """
     return np.asarray(u_peak) >= U_limit * (1 - REL_TOL)
 
 

@@ -67,7 +67,8 @@ def pd_block_diagram(p: MotorParams, gains: PDGains) -> BlockDiagram:
 
 def pd_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:
     """Closed loop in state space, derived by substituting the control law into the motor's
-    matrices. Input ``omega_ref``; outputs ``i, alpha, omega, u``."""
+    matrices. Input ``omega_ref``; outputs ``i, alpha, omega, u``.
+    """
     A, B, C, _ = matrices(p)
     K = gains.k_p * C[2] + gains.k_d * C[1]          # u = k_p r - K x
     A_cl = A - B @ K[None, :]

@@ -179,7 +179,8 @@ def _check_target(T_target, where):
 
 def control_law(t, x, L: SpeedLoop):
     """Speed error ``e``, commanded voltage ``u_c`` and applied (clipped) voltage ``u`` for the
-    loop state ``x`` (plant states then ``z``; arrays of states in columns work too)."""
+    loop state ``x`` (plant states then ``z``; arrays of states in columns work too).
+    """
     e = L.reference(t) - x[L.speed_index]
     u_c = L.gains.k_p * e + L.gains.k_i * x[L.integral_index]
     u = np.clip(u_c, -L.U_max, L.U_max)

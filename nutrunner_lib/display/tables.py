@@ -63,7 +63,8 @@ class Table:
 def parameter_table(P: Parameters, prefixes=("motor.",), keys=None, title="Parameters (from data/)") -> Table:
     """The entries of ``data/`` named in ``keys`` (in that order), or those whose key starts with
     one of ``prefixes``: symbol, value and unit as printed in the source, the SI value used, and
-    the source. Assumptions and design choices carry their reasoning as numbered notes."""
+    the source. Assumptions and design choices carry their reasoning as numbered notes.
+    """
     if keys is not None:
         chosen = [P.entry(k) for k in keys]
     else:

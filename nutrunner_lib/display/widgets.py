@@ -31,8 +31,16 @@ from ..controllers.pi import PIGains
 from ..params import Parameters, write_design_values
 from ..sim.loop import simulate_pd
 from ..studies.pd_loop import evaluate_pd
-from ..studies.tightening import (ClampReport, clamp_report, clamp_run, held_clamp_run,
-                                  held_report, rundown_report, rundown_run, stop_violations)
+from ..studies.tightening import (
+    ClampReport,
+    clamp_report,
+    clamp_run,
+    held_clamp_run,
+    held_report,
+    rundown_report,
+    rundown_run,
+    stop_violations,
+)
 from .plotting import TIME_UNITS, Trace, plot_signals
 
 __all__ = ["SliderSpec", "GainTuner", "pd_tuner", "rundown_tuner", "clamp_tuner", "held_tuner",
@@ -72,7 +80,8 @@ class SliderSpec:
 
 def _fits(limits, lo, hi) -> bool:
     """Does the data range ``[lo, hi]`` lie within the axis ``limits`` and fill at least a
-    third of them?"""
+    third of them?
+    """
     a, b = limits
     return a <= lo and hi <= b and (hi == lo or (hi - lo) >= (b - a) / 3)
 
@@ -218,7 +227,8 @@ class GainTuner:
         """The figure as PNG bytes. The axes keep their limits while the new response fits
         them well (so that consecutive responses compare at a glance, and only the lines are
         redrawn over a cached background: ~5 ms instead of ~130 ms for the inline backend's
-        full redraw); they are rescaled when it does not."""
+        full redraw); they are rescaled when it does not.
+        """
         canvas = self.fig.canvas
         if rescale:
             for ax in self.axes:
@@ -306,7 +316,8 @@ def rundown_tuner(params: Parameters, design_path=None, suggestion=None) -> Gain
 
 def held_tuner(params: Parameters, design_path=None) -> GainTuner:
     """The task 11 tuner: the clamping PI loop with the operator holding the tool; the tool
-    angle (the operator's discomfort) is a live metric."""
+    angle (the operator's discomfort) is a live metric.
+    """
     g0 = params.clamp_final_gains
     cache = {}
 
@@ -330,7 +341,8 @@ def held_tuner(params: Parameters, design_path=None) -> GainTuner:
 
 def clamp_tuner(params: Parameters, design_path=None, suggestion=None) -> GainTuner:
     """The task 9 tuner: the clamping PI loop with the tool fixed (k_i = 0 gives P control),
-    switching off at the task 9 torque target."""
+    switching off at the task 9 torque target.
+    """
     g0 = params.clamp_pi_gains
     cache = {}
 

@@ -17,8 +17,6 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from .._lazy import ct
-import numpy as np
-
 from ..checks import ParameterError
 
 __all__ = ["Block", "BlockDiagram", "gain", "integrator", "summer", "transfer"]
@@ -181,7 +179,7 @@ class BlockDiagram:
         raise KeyError(f"diagram {self.name!r} has no block {name!r}; blocks: "
                        f"{[b.name for b in self.blocks]}")
 
-    def replace_blocks(self, **values) -> "BlockDiagram":
+    def replace_blocks(self, **values) -> BlockDiagram:
         """A copy with the ``value`` of the named blocks replaced (e.g. new gains)."""
         names = {b.name for b in self.blocks}
         unknown = sorted(set(values) - names)

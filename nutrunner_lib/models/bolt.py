@@ -137,7 +137,8 @@ def equivalent_stress(b: BoltParams, F: float) -> float:
 
 def force_for_equivalent_stress(b: BoltParams, sigma_eq: float) -> float:
     """Bolt force [N] at which the von Mises stress of tension and thread torsion is
-    ``sigma_eq`` [Pa] (both grow in proportion to the force)."""
+    ``sigma_eq`` [Pa] (both grow in proportion to the force).
+    """
     return require("sigma_eq", sigma_eq, "positive", "force_for_equivalent_stress") / \
         equivalent_stress(b, 1.0)
 

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .._lazy import ct
 import numpy as np
 
+from .._lazy import ct
 from ..checks import ParameterError, check_dataclass, checked, require
 from .gearbox import StageGeometry, gear_inertia_at_motor, planetary_stage_inertia
 from .motor import MotorParams
@@ -170,7 +170,8 @@ def output_matrices(m: MotorParams, p: DrivetrainParams):
 def state_space(m: MotorParams, p: DrivetrainParams, k_nut: float = 0.0,
                 name: str = "drivetrain") -> ct.StateSpace:
     """The 4th-order model as a named state-space system: input ``u`` [V]; outputs
-    ``phi_1, phi_2, omega_1, omega_2, twist, T_sensed, i``."""
+    ``phi_1, phi_2, omega_1, omega_2, twist, T_sensed, i``.
+    """
     A, B = first_order_form(*mdk(m, p, k_nut))
     C, D = output_matrices(m, p)
     return ct.ss(A, B, C, D, inputs=["u"], outputs=list(OUTPUTS), states=list(STATES),
@@ -196,7 +197,8 @@ def static_twist(p: DrivetrainParams, T: float) -> float:
 
 def undamped_torsion_frequency(p: DrivetrainParams) -> float:
     """Frequency [Hz] of the single torsional mode without damping: the two inertias (the motor
-    side referred to the load side, ``n^2 J_1``) on the spring ``k_t``."""
+    side referred to the load side, ``n^2 J_1``) on the spring ``k_t``.
+    """
     J1_load = p.n ** 2 * p.J_1
     return float(np.sqrt(p.k_t * (1.0 / J1_load + 1.0 / p.J_2)) / (2 * np.pi))
 
@@ -214,7 +216,8 @@ class Modes:
     def oscillation_hz(self) -> list:
         """Damped frequencies [Hz] of the pairs that oscillate visibly: damping ratio below
         1/sqrt(2), the bound below which a mode shows a resonance peak. A pair damped more
-        strongly than that decays almost like a real pole."""
+        strongly than that decays almost like a real pole.
+        """
         return [f for f, z in zip(self.frequencies_hz, self.damping_ratios) if z < 2 ** -0.5]
 
 

@@ -86,7 +86,8 @@ class EnergyModel:
     def ledger(self, energies: dict, x_plant) -> Ledger:
         """Where the electrical energy went, from the energy states at the end of a run
         (``energies``: name -> [J], :attr:`names`) and the plant state there (``x_plant``, for
-        the kinetic and elastic energies still stored)."""
+        the kinetic and elastic energies still stored).
+        """
         E = {name: float(energies[name]) for name in self.names}
         rows = [(name[2:].replace("_", " "), E[name]) for name in self.names if name != "E_el"]
         rows += list(self.stored(np.asarray(x_plant, float)).items())

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .._lazy import ct
 import numpy as np
 
-from .blockdiagram import BlockDiagram, gain, integrator, summer
+from .._lazy import ct
 from ..checks import check_dataclass, checked, require
+from .blockdiagram import BlockDiagram, gain, integrator, summer
 
 __all__ = ["MotorParams", "MotorRatings", "STATES", "OUTPUTS", "rhs", "state_space",
            "transfer_function", "block_diagram", "poles", "steady_state", "reduced_rhs",

@@ -60,7 +60,8 @@ def motor_equations():
 
 def motor_state_space():
     """``A, B, C, D`` derived from :func:`motor_equations`; states (i, omega), input u,
-    outputs (i, alpha, omega)."""
+    outputs (i, alpha, omega).
+    """
     S = SYMBOLS
     i, omega, u = _i(S.t), _omega(S.t), _u(S.t)
     xi, xw, uu = sp.symbols("x_i x_omega u_in")
@@ -86,7 +87,8 @@ def transfer_function_from_state_space(A, B, C, D):
 
 def motor_transfer_function():
     """``Omega(s)/U(s)`` by Laplace-transforming the equations (zero initial conditions) and
-    solving the algebraic system — a route independent of the state space."""
+    solving the algebraic system — a route independent of the state space.
+    """
     S = SYMBOLS
     I, W, U = sp.symbols("I Omega U")
     kvl = sp.Eq(U, S.R * I + S.L * S.s * I + S.k_E * W)
@@ -104,7 +106,8 @@ def motor_poles():
 
 def reduced_motor_equation():
     """The reduced model (L = 0): the winding equation becomes algebraic, ``i = (u - k_E ω)/R``,
-    and is substituted into Newton's law. Returns ``(i_expr, Eq for domega/dt)``."""
+    and is substituted into Newton's law. Returns ``(i_expr, Eq for domega/dt)``.
+    """
     S = SYMBOLS
     i, omega, u = _i(S.t), _omega(S.t), _u(S.t)
     kvl, newton = motor_equations()
@@ -198,7 +201,8 @@ def drivetrain_lagrange():
 
 def drivetrain_energies():
     """The kinetic energy, potential energy and Rayleigh function used by
-    :func:`drivetrain_lagrange` (for display)."""
+    :func:`drivetrain_lagrange` (for display).
+    """
     t = SYMBOLS.t
     p1, p2 = sp.Function("phi_1")(t), sp.Function("phi_2")(t)
     T = DT.J_1 * p1.diff(t) ** 2 / 2 + DT.J_2 * p2.diff(t) ** 2 / 2
@@ -210,7 +214,8 @@ def drivetrain_energies():
 
 def drivetrain_state_space():
     """Symbolic ``A, B`` of ``x' = A x + B u``, ``x = (phi_1, phi_2, phi_1', phi_2')``, and the
-    output rows for the load-side twist and the sensed torque."""
+    output rows for the load-side twist and the sensed torque.
+    """
     M, D, K, B, _ = drivetrain_lagrange()
     Minv = M.inv()
     A = sp.BlockMatrix([[sp.zeros(2), sp.eye(2)], [-Minv * K, -Minv * D]]).as_explicit()

@@ -101,7 +101,8 @@ class Strategy:
 @dataclass(frozen=True)
 class Family:
     """Stacks of loop matrices affine in ``(k_p, k_i, k_nut, T_0)``, for both reference
-    phases, plus the rows of the signals the events use."""
+    phases, plus the rows of the signals the events use.
+    """
 
     drive: tuple        # per phase: (intercept, d/dk_p, d/dk_i, d/dk_nut, d/dT_0), each (d, d)
     coast: tuple        # after the ramp: (intercept, d/dk_nut, d/dT_0)
@@ -121,7 +122,8 @@ def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
                  ratio: float = 1.0) -> Family:
     """Build the affine family from ``make_loop(k_p, k_i, k_nut) -> SpeedLoop`` (the clamping
     loop with those gains and nut stiffness; the rest fixed). ``ratio``: the total gear ratio,
-    for the nut's tracking error (the reference is at the motor)."""
+    for the nut's tracking error (the reference is at the motor).
+    """
     base = (0.1, 1.0, 100.0)
     augs = [augment(make_loop(*base))]
     for j in range(3):
@@ -191,7 +193,8 @@ class Batch:
 
 def _hermite_root(g0, g1, s0, s1, h):
     """Root in (0, h] of the cubic Hermite through (0, g0, s0), (h, g1, s1), g0 < 0 <= g1:
-    safeguarded Newton, vectorised."""
+    safeguarded Newton, vectorised.
+    """
     lo, hi = np.zeros_like(g0), np.full_like(g0, h)
     tau = h * g0 / (g0 - g1)                      # the secant's root
     for _ in range(30):
@@ -216,7 +219,8 @@ def _newton_on_exact(A, y, rows, tau, h):
     """Refine the event times ``tau`` (one per sample, in ``[0, h]``) where ``rows @
     expm(A tau) y`` crosses zero upwards: Newton steps on the exact solution, bisection when a
     step leaves the bracket, until the value is within rounding of its terms or the step below
-    1e-12 h; returns the times and the states there."""
+    1e-12 h; returns the times and the states there.
+    """
     lo, hi = np.zeros_like(tau), h.copy()
     Y = np.empty_like(y)
     todo = np.arange(tau.size)
@@ -288,7 +292,8 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
 
     def nut_terms(idx, plastic, cn, cT):
         """The bolt's part of the matrices: elastic, or bilinear past the yield angle
-        (stiffness alpha k_nut plus the constant torque (1 - alpha) k_nut phi_y)."""
+        (stiffness alpha k_nut plus the constant torque (1 - alpha) k_nut phi_y).
+        """
         kn = np.where(plastic, alpha * k_nut[idx], k_nut[idx])
         T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y_row[idx], 0.0)
         return kn[:, None, None] * cn + T0[:, None, None] * cT

@@ -1,5 +1,6 @@
 """Comparisons: one physics through several model forms, solvers against each other, and the
-motor model against its data sheet (tasks 2 and 6)."""
+motor model against its data sheet (tasks 2 and 6).
+"""
 from __future__ import annotations
 
 import time

@@ -175,7 +175,8 @@ def _rows_times(Y, M, chunk=2048):
     """``Y @ M.T`` for a tall ``Y``, in blocks of at most ``chunk`` rows. OpenBLAS runs a
     product on one thread while ``rows x cols x inner`` stays below ~262 000, and on two above;
     with the other core busy (a browser, a notebook server) the second thread can wait a
-    scheduling slice. Blocks of 2048 rows of a 9-state loop stay on one thread."""
+    scheduling slice. Blocks of 2048 rows of a 9-state loop stay on one thread.
+    """
     if Y.shape[0] <= chunk:
         return Y @ M.T
     return np.concatenate([Y[k:k + chunk] @ M.T for k in range(0, Y.shape[0], chunk)])
@@ -197,7 +198,8 @@ def _propagate(A, y, h, m):
 
 def _bracket(g, dg, h):
     """First sample interval where ``g`` crosses zero upwards: a sign change, or a cubic
-    Hermite interpolant (values and exact slopes) that rises above zero inside it."""
+    Hermite interpolant (values and exact slopes) that rises above zero inside it.
+    """
     up = np.flatnonzero((g[:-1] < 0) & (g[1:] >= 0))
     first = up[0] if up.size else None
     # hidden crossings: both ends below zero, but the slopes say the curve bulges above it
@@ -218,7 +220,8 @@ def _bracket(g, dg, h):
 def _locate(A, y, row, h, guess=None):
     """Time ``tau`` in ``[0, h]`` where ``row @ expm(A tau) y`` crosses zero upwards
     (safeguarded Newton: bisection whenever a step leaves the bracket). Converged when the
-    value is within rounding of its terms (``1e-14 |row| @ |Y|``) or the step below 1e-13 h."""
+    value is within rounding of its terms (``1e-14 |row| @ |Y|``) or the step below 1e-13 h.
+    """
     lo, hi = 0.0, h
     tau = h / 2 if guess is None else guess
     absrow = np.abs(row)

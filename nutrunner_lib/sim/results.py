@@ -100,7 +100,8 @@ class Stop:
 @dataclass(frozen=True)
 class LoopRun:
     """A closed-loop run of a :class:`~nutrunner_lib.controllers.pi.SpeedLoop`: named signals,
-    how it stopped, and the loop it ran."""
+    how it stopped, and the loop it ran.
+    """
 
     result: SimResult
     stop: Stop
@@ -115,7 +116,8 @@ class LoopRun:
         ``loop.loop_state_names``, one column per time), with every signal derived from them:
         the loop states, ``u`` (applied) and ``u_c`` (commanded) [V], ``e`` and ``omega_ref``
         [rad/s at the motor], ``omega_nut`` [rad/s] and every plant output (``twist`` [rad],
-        ``T_sensed`` [N·m], ``i`` [A], ...)."""
+        ``T_sensed`` [N·m], ``i`` [A], ...).
+        """
         X = np.asarray(X, float)
         time = np.asarray(time, float)
         n = loop.n_plant

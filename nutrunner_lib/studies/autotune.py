@@ -43,7 +43,8 @@ def search_bounds(task: str) -> tuple:
 
 def min_damping(fam, k_p, k_i, k_nut):
     """Smallest damping ratio ``-Re(s)/|s|`` of the linear closed loop's poles, per gain pair
-    (poles at the origin — the rundown's free nut angle, the exosystem — are left out)."""
+    (poles at the origin — the rundown's free nut angle, the exosystem — are left out).
+    """
     c0, cp, ci, cn, _ = fam.drive[1]
     d = fam.n + 1
     A = (c0 + k_p[:, None, None] * cp + k_i[:, None, None] * ci
@@ -53,7 +54,8 @@ def min_damping(fam, k_p, k_i, k_nut):
 
 def damping_ratio(poles):
     """Smallest damping ratio ``-Re(s)/|s|`` of poles (last axis), leaving out those at the
-    origin (below 1e-6 of the largest)."""
+    origin (below 1e-6 of the largest).
+    """
     lam = np.asarray(poles)
     big = np.abs(lam) > 1e-6 * np.max(np.abs(lam), axis=-1, keepdims=True)
     zeta = np.where(big, -lam.real / np.maximum(np.abs(lam), 1e-300), np.inf)
@@ -83,7 +85,8 @@ def _axis(lo, hi, n, log):
 def _pick(A, B, vals, tie, prefer=None):
     """Index of the choice: the best objective, or with ``tie > 0`` — where the objective is
     flat — the point with the largest ``prefer`` (the best-damped) among the feasible points
-    within ``tie`` (relative) of the best."""
+    within ``tie`` (relative) of the best.
+    """
     best = np.nanmin(vals)
     if tie == 0 or prefer is None:
         return np.unravel_index(np.nanargmin(vals), vals.shape)
@@ -95,7 +98,8 @@ def refine(evaluate, names, bounds, logs, n=(100, 100), zoom=(40, 40), tie=0.0):
     """Two-stage grid search: ``evaluate(a, b) -> (objective, feasible, prefer)`` on arrays; a
     coarse grid over ``bounds``, then a finer one two coarse steps either side of the choice.
     The choice is the fastest, or with ``tie > 0`` the one with the largest ``prefer`` within
-    ``tie`` of the fastest."""
+    ``tie`` of the fastest.
+    """
     a = _axis(*bounds[0], n[0], logs[0])
     b = _axis(*bounds[1], n[1], logs[1])
     A, B = np.meshgrid(a, b, indexing="ij")
@@ -187,7 +191,8 @@ def pd_sweep(P: Parameters, k_p, k_d, t_end=6e-3, steps=1200):
 
 def tune_pd(P: Parameters, overshoot_pct=0.0, n=(100, 100)) -> Tuned:
     """Task 3: the fastest PD gains (rise time) with overshoot <= the bound, u <= U_max and
-    i <= I_max."""
+    i <= I_max.
+    """
     def evaluate(kp, kd):
         s = pd_sweep(P, kp, kd)
         # no overshoot means real poles (a second-order loop without zero overshoots, however
@@ -209,7 +214,8 @@ def tune_rundown(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=0.01, zeta_
     """Task 7: the PI gains whose nut speed follows the ramp most closely (largest tracking
     error), with no overshoot, no voltage saturation, i <= I_max and every closed-loop pole
     damped by at least ``zeta_min``. The error levels off at high gains, so the choice is the
-    best-damped pair within ``tie`` (1 %) of the smallest error."""
+    best-damped pair within ``tie`` (1 %) of the smallest error.
+    """
     fam = batch.tool_fixed_family(P)
     target = P.design.task07.omega_ref
     never = batch.Strategy("torque", T_target=1e9)
@@ -235,7 +241,8 @@ def tune_clamp(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=1e-3, zeta_mi
     speed, no voltage saturation, i <= I_max and the nut speed at switch-off within 10 % of its
     target (the slider's limits), every closed-loop pole damped by at least ``zeta_min``. The
     time hardly depends on the gains once the speed holds, so the choice is the best-damped
-    pair within ``tie`` (0.1 %) of the soonest."""
+    pair within ``tie`` (0.1 %) of the soonest.
+    """
     fam = batch.tool_fixed_family(P)
     target = P.design.task09.omega_ref
     k_nut = boltm.nut_stiffness(dataclasses.replace(P.bolt, mu=0.0))

@@ -56,7 +56,8 @@ def _truncnormal(rng, n, cov):
 
 def sample_joints(P: Parameters, n: int | None = None, seed: int | None = None) -> Joints:
     """Draw joints with ``numpy.random.default_rng(seed)`` (defaults: ``task13.samples`` and
-    ``task13.seed``): the same seed gives the same joints."""
+    ``task13.seed``): the same seed gives the same joints.
+    """
     spec = P.design.task13
     n = spec.samples if n is None else int(n)
     seed = spec.seed if seed is None else int(seed)
@@ -93,7 +94,8 @@ def _joint_physics(P: Parameters, j: Joints):
 
 def strategies(P: Parameters) -> dict:
     """The three strategies with their settings from ``data/design.toml`` (the angle chosen for
-    the nominal joint's torque-control switch-off angle)."""
+    the nominal joint's torque-control switch-off angle).
+    """
     T_target = P.design.task10.T_target_reduced
     T_snug = P.design.task13.T_snug
     g = P.clamp_final_gains

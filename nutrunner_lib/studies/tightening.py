@@ -9,12 +9,16 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-
 import scipy.linalg as sl
 
 from ..controllers import limits
-from ..controllers.pi import (PIGains, SmoothRamp, make_held_speed_loop, make_speed_loop,
-                              sensed_torque)
+from ..controllers.pi import (
+    PIGains,
+    SmoothRamp,
+    make_held_speed_loop,
+    make_speed_loop,
+    sensed_torque,
+)
 from ..models import bolt as boltm
 from ..models import drivetrain as dtm
 from ..models import human
@@ -51,7 +55,8 @@ def rundown_reference(P: Parameters) -> SmoothRamp:
 def rundown_run(P: Parameters, gains: PIGains | None = None, t_end=None, anti_windup=True,
                 reference: SmoothRamp | None = None, method: str = "solver") -> LoopRun:
     """Closed-loop rundown with the PI controller (default: the task 7 design); ``method`` as
-    in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`."""
+    in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
+    """
     ref = reference or rundown_reference(P)
     loop = make_speed_loop(P.motor, P.drivetrain, gains or P.rundown_gains, ref, P.U_max,
                            anti_windup=anti_windup)
@@ -328,7 +333,8 @@ def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001, mu: 
 def stop_violations(reached: bool, u_max: float, i_max: float, U_limit: float,
                     I_limit: float) -> list[str]:
     """The limits a torque-stopped run breaks: target not reached, voltage at its limit,
-    current above its limit (plain-language, for tables and the tuners' flags)."""
+    current above its limit (plain-language, for tables and the tuners' flags).
+    """
     out = []
     if not reached:
         out.append("torque target not reached")
@@ -392,7 +398,8 @@ def held_final_equivalent_stress(P: Parameters, T_target: float, mu: float) -> f
 def held_target_for_criterion(P: Parameters, mu: float | None = None, tol: float = 1e-3) -> float:
     """Torque target [N·m] at which the held tool, overrun included, just meets the task 10
     criterion (the yield fraction of the equivalent stress) at the friction ``mu`` (default: the
-    lowest of the range). Bisection on simulations."""
+    lowest of the range). Bisection on simulations.
+    """
     mu = P.design.friction.low if mu is None else mu
     limit = P.design.task10.yield_fraction * P.bolt.R_p02
     T_red = P.design.task10.T_target_reduced

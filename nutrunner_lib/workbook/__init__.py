@@ -1,2 +1,3 @@
 """Layer 7 — the commands: ``cli`` (``python -m nutrunner_lib``), ``notebooks`` (execution
-and refresh), ``report`` (the appendix) and ``bench`` (benchmarks)."""
+and refresh), ``report`` (the appendix) and ``bench`` (benchmarks).
+"""

@@ -18,6 +18,7 @@ The targets come from the issue that asked for these numbers; each row says whet
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import os
@@ -26,8 +27,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-
-import dataclasses
 
 import matplotlib
 import numpy as np
@@ -105,7 +104,8 @@ def tuner_latency(moves: int = 25) -> list[dict]:
     """Median and 95th percentile [ms] of a slider move in each tuner: simulate, measure,
     update the lines and render the PNG the image widget sends (a drag of k_p from 0.7 to 1.4
     times its design value in ``moves`` steps; ``redraws`` counts the moves that rescaled the
-    axes and so redrew the whole figure)."""
+    axes and so redrew the whole figure).
+    """
     matplotlib.use("Agg")
     P = load()
     cases = [("task 3, PD, motor", widgets.pd_tuner),
@@ -132,7 +132,8 @@ def tuner_latency(moves: int = 25) -> list[dict]:
 def sweep_throughput(n: int = 10_000, repeat: int = 3) -> list[dict]:
     """Closed-loop clamping runs per second, vectorised: a k_p x k_i grid (task 9 loop, stop at
     25 N·m, saturating pairs flagged) and a Monte Carlo of joints (task 10 design, thread
-    friction and bolt stiffness scattered, stop at the reduced target, with the overrun)."""
+    friction and bolt stiffness scattered, stop at the reduced target, with the overrun).
+    """
     P = load()
     fam = batch.tool_fixed_family(P)
     side = int(round(np.sqrt(n)))

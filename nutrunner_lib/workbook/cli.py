@@ -1,10 +1,10 @@
 """The command-line entry point.
 
-    python -m nutrunner_lib report [--out DIR]     execute the workbook, write HTML + PDF
-    python -m nutrunner_lib results [--json]       the key-results table
-    python -m nutrunner_lib bench [--json] [--quick]  benchmarks (simulation routes, sliders,
-                                                   sweeps, import, the workbook under nbval)
-    python -m nutrunner_lib refresh [NOTEBOOK ...]  re-execute notebooks in place (fresh kernel)
+python -m nutrunner_lib report [--out DIR]     execute the workbook, write HTML + PDF
+python -m nutrunner_lib results [--json]       the key-results table
+python -m nutrunner_lib bench [--json] [--quick]  benchmarks (simulation routes, sliders,
+sweeps, import, the workbook under nbval)
+python -m nutrunner_lib refresh [NOTEBOOK ...]  re-execute notebooks in place (fresh kernel)
 """
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import sys
 
 from ..studies.results import as_json, as_table, compute
 from . import bench, notebooks, report
+
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m nutrunner_lib",

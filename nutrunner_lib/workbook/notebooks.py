@@ -27,7 +27,8 @@ def optional(module: str, extra: str = "report"):
 
 def notebook_client(nb, path: Path, timeout: int = 600):
     """A client that runs ``nb`` top to bottom in a fresh kernel, in the notebook's folder,
-    without timing metadata (so the same inputs give the same file)."""
+    without timing metadata (so the same inputs give the same file).
+    """
     return optional("nbclient").NotebookClient(
         nb, timeout=timeout, kernel_name="python3",
         resources={"metadata": {"path": str(Path(path).parent)}},

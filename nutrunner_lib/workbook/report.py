@@ -27,9 +27,9 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..display.tables import fmt, pretty_unit
 from ..params import load
 from ..studies.results import UNITS, compute
-from ..display.tables import fmt, pretty_unit
 from .notebooks import NOTEBOOK_DIR, notebook_client, optional
 
 __all__ = ["build_report", "ReportResult", "find_chromium"]
@@ -124,7 +124,8 @@ def _math_to_mathml(nb) -> None:
 
 def _execute(path: Path):
     """Execute a notebook in a fresh kernel; return ``(notebook, None)`` or ``(None, message)``
-    where the message names the failing cell (its number and first line) and the error."""
+    where the message names the failing cell (its number and first line) and the error.
+    """
     import nbformat
     from nbclient.exceptions import CellExecutionError
 
