@@ -18,6 +18,7 @@ import difflib
 import functools
 import math
 import numbers
+import os
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,13 +36,27 @@ from .models.human import HoldParams, Operator, ToolBody, hold_params
 from .models.motor import MotorParams, MotorRatings
 
 __all__ = ["ParameterError", "Entry", "Parameters", "Design", "SCHEMA", "load", "load_entries",
-           "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "write_design_values", "Task02Spec",
+           "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "facts_file", "design_file",
+           "write_design_values", "Task02Spec",
            "Task03Spec", "Task07Spec", "Task09Spec", "Task10Spec", "Task12Spec", "Task13Spec",
            "FrictionRange"]
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 FACTS_FILE = DATA_DIR / "parameters.toml"
 DESIGN_FILE = DATA_DIR / "design.toml"
+#: Environment variables that point the workbook at other data files (a student's variant of
+#: the design, a test's temporary copy): every notebook, command and tuner then uses them.
+FACTS_ENV, DESIGN_ENV = "NUTRUNNER_FACTS", "NUTRUNNER_DESIGN"
+
+
+def facts_file() -> Path:
+    """The facts file in use: ``$NUTRUNNER_FACTS`` if set, else ``data/parameters.toml``."""
+    return Path(os.environ.get(FACTS_ENV) or FACTS_FILE)
+
+
+def design_file() -> Path:
+    """The design file in use: ``$NUTRUNNER_DESIGN`` if set, else ``data/design.toml``."""
+    return Path(os.environ.get(DESIGN_ENV) or DESIGN_FILE)
 
 _UREG = pint.UnitRegistry()
 _UREG.define("Nm = newton * meter")        # data sheets print "mNm" and "Nm"
@@ -602,8 +617,8 @@ def load(facts: str | Path | None = None, design: str | Path | None = None) -> P
     ----------
         Frozen dataclasses of SI floats, plus every entry as printed in its source.
     """
-    facts = Path(facts or FACTS_FILE).resolve()
-    design = Path(design or DESIGN_FILE).resolve()
+    facts = Path(facts or facts_file()).resolve()
+    design = Path(design or design_file()).resolve()
     # The files' modification times are part of the cache key: an edited file is read again.
     stamp = tuple(p.stat().st_mtime_ns if p.exists() else None for p in (facts, design))
     return _load_cached(facts, design, stamp)
@@ -633,7 +648,7 @@ def write_design_values(updates: dict, path: str | Path | None = None) -> list[s
     import os
     import tempfile
 
-    path = Path(path or DESIGN_FILE)
+    path = Path(path or design_file())
     text = path.read_text(encoding="utf-8")
     lines = text.splitlines(keepends=True)
     raw = tomllib.loads(text)

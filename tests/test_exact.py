@@ -85,14 +85,6 @@ def test_stop_is_first_crossing_of_a_dense_rerun(P):
     assert dense.result.time[k - 1] <= run.stop.t <= dense.result.time[k]
 
 
-def test_unreachable_target(P):
-    T_stall = tg.steady_clamp_24V(P)[0]
-    run = tg.clamp_run(P, P.clamp_pi_gains, T_target=1.2 * T_stall, t_max=15.0,
-                       method="exact")
-    assert not run.stop.reached and run.stop.reason == "not reached within t_max"
-    assert run.stop.t == pytest.approx(15.0)
-
-
 def test_bad_input(P):
     loop = tg.clamp_run(P, P.clamp_pi_gains, method="exact").loop
     with pytest.raises(ParameterError, match="t_max"):

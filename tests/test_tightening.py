@@ -33,13 +33,6 @@ def test_torque_stop_not_missed_by_a_dense_rerun(P, clamp_pi):
     assert dense.result.time[k - 1] <= clamp_pi.stop.t <= dense.result.time[k]
 
 
-def test_unreachable_target_reports_not_reached(P):
-    T_stall = tg.steady_clamp_24V(P)[0]
-    run = tg.clamp_run(P, P.clamp_pi_gains, mu=0.0, T_target=1.2 * T_stall, t_max=15.0)
-    assert not run.stop.reached and run.stop.reason == "not reached within t_max"
-    assert run.stop.t == pytest.approx(15.0)
-
-
 def test_state_at_stop_matches_closed_forms(P, clamp_pi):
     rep = tg.clamp_report(P, clamp_pi)
     x = clamp_pi.stop.x

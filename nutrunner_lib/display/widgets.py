@@ -384,12 +384,16 @@ class ClampTuning:
     def violations(self) -> list[str]:
         r = self.report
         out = stop_violations(r.reached, r.u_max, r.i_max, self.U_limit, self.I_limit)
-        if limits.speed_low_at_switch_off(r.omega_nut, self.omega_target):
+        if r.reached and limits.speed_low_at_switch_off(r.omega_nut, self.omega_target):
             out.append(f"nut speed at switch-off {r.omega_nut:.3g} rad/s, more than 10 % low")
         return out
 
     def rows(self):
         r = self.report
+        if not r.reached:
+            return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"),
+                    ("k_i", f"{self.gains.k_i:.4g} V/rad"), ("switch-off", r.outcome),
+                    ("peak voltage", f"{r.u_max:.3g} V"), ("peak current", f"{r.i_max:.3g} A")]
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
                 ("switch-off", f"{r.reason} at {r.t_stop:.4g} s"),
                 ("torque at switch-off", f"{r.T_sensed:.4g} N·m"),

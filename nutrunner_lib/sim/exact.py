@@ -33,13 +33,20 @@ from ..checks import ParameterError, check_kwargs
 from ..controllers.pi import SpeedLoop
 from .results import LoopRun, Stop
 
-__all__ = ["Augmented", "augment", "simulate_exact", "expm", "balancing", "STEP",
-           "MAX_SWITCHES"]
+__all__ = ["Augmented", "augment", "simulate_exact", "settled_below", "Settling", "event_rows", "expm", "balancing",
+           "STEP", "MAX_SWITCHES", "MAX_SAMPLES"]
 
 #: Sample step [s] at which the event functions are watched (the solution itself is exact).
 STEP = 2e-3
 #: Mode changes after which a run is declared chattering (a guard against hangs).
 MAX_SWITCHES = 200
+#: The reference's acceleration is watched this many times finer than ``STEP``, and at least
+#: this many samples long.
+RAMP_REFINE, RAMP_SAMPLES = 4, 100
+#: The first window [s] propagated after the ramp; each next one is twice as long.
+WINDOW = 0.5
+#: Largest number of samples a run may store (t_max / step): a bound on memory.
+MAX_SAMPLES = 2_000_000
 
 _EXO = ("c", "p", "s", "co")
 _MODES = ("linear", "upper limit", "lower limit")
@@ -249,12 +256,140 @@ def _crossings(g):
     return np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)
 
 
+def event_rows(aug: Augmented, mode: str, phase: int, dims: int, T_target: float) -> dict:
+    """The event functions of ``mode`` as rows on ``Y[:dims]``, each crossing zero upwards:
+    the torque stop (``T - T_target``) and the voltage limits the mode can switch at."""
+    ic = aug.n + 1                       # the exosystem's constant c = 1
+    rows = {}
+    if np.isfinite(T_target):
+        rows["stop"] = aug.T[:dims].copy()
+        rows["stop"][ic] -= T_target
+    uc = aug.u_c[phase][:dims]
+    U = np.zeros_like(uc)
+    U[ic] = aug.U_max
+    if mode == "linear":
+        rows["upper limit"], rows["lower limit"] = uc - U, -uc - U
+    elif mode == "upper limit":
+        rows["linear"] = U - uc
+    else:
+        rows["linear"] = U + uc
+    return rows
+
+
+def _first_event(A, Y, rows: dict, h: float, t: float):
+    """The earliest event within the propagated samples ``Y`` (from time ``t``, step ``h``):
+    ``(time, sample index, state there, name)``, or None."""
+    names = list(rows)
+    R = np.vstack(list(rows.values()))
+    G = _rows_times(Y, np.vstack([R, R @ A]))    # every event function and its slope, at once
+    found = []
+    for e, name in enumerate(names):
+        g, dg = G[:, e].copy(), G[:, len(names) + e]
+        if name != "stop":
+            g[0] = min(g[0], -1e-300)    # a mode just entered starts on its boundary
+        k, guess = _bracket(g, dg, h)
+        if k is None:
+            continue
+        if guess is None:                # a sign change: start from the secant's root
+            guess = h * g[k] / (g[k] - g[k + 1])
+        found.append((k, guess, name))
+    # locate only the events of the earliest bracketed interval (later ones cannot win)
+    first_k = min((f[0] for f in found), default=None)
+    best = None
+    for k, guess, name in found:
+        if k != first_k:
+            continue
+        tau, Ystar = _locate(A, Y[k], rows[name], h, guess)
+        tk = t + k * h + tau
+        if best is None or tk < best[0]:
+            best = (tk, k, Ystar, name)
+    return best
+
+
+class Settling:
+    """Whether a loop, in one linear mode after the reference's ramp, can still fire an event.
+
+    A certificate, not a guess. The states that the event rows depend on, directly or through
+    the dynamics, form an autonomous subsystem ``Y' = A Y``; written in its eigenvectors, each
+    row is a constant (the modes at zero: the reference's ``c = 1``) plus decaying modes, and a
+    decaying mode's contribution never exceeds its magnitude now. If every row's constant plus
+    that bound stays below zero, no row ever crosses: the loop settles in this mode without
+    reaching its target or switching (a stall). Unstable or defective subsystems are not judged.
+
+    Parameters
+    ----------
+    A : ndarray
+        The mode's matrix (reduced state, ``Y = (x, z, c)``).
+    rows : dict
+        The mode's event rows (:func:`event_rows`).
+    """
+
+    def __init__(self, A, rows: dict, rel_tol: float = 1e-9):
+        self.names = list(rows)
+        R = np.vstack(list(rows.values()))
+        keep = np.abs(R).max(axis=0) > 0
+        while True:                      # the states the rows depend on, closed under A
+            more = keep | (np.abs(A[keep]).max(axis=0) > 0)
+            if (more == keep).all():
+                break
+            keep = more
+        self.idx = np.flatnonzero(keep)
+        lam, V = np.linalg.eig(A[np.ix_(self.idx, self.idx)])
+        scale = np.max(np.abs(lam))
+        self.judged = not (np.any(lam.real > rel_tol * scale) or np.linalg.cond(V) > 1e10)
+        if self.judged:
+            self.Vinv = np.linalg.inv(V)
+            self.RV = R[:, self.idx] @ V
+            self.zero = np.abs(lam) <= rel_tol * scale
+            self.absR = np.abs(R[:, self.idx])
+
+    def margin(self, y) -> float:
+        """The largest value any row can still reach from ``y``, plus a rounding margin
+        (below zero: no event can happen any more; +inf when the mode is not judged)."""
+        if not self.judged:
+            return np.inf
+        yy = np.asarray(y, float)[self.idx]
+        modal = self.RV * (self.Vinv @ yy)
+        top = modal[:, self.zero].sum(axis=1).real + np.abs(modal[:, ~self.zero]).sum(axis=1)
+        return float(np.max(top + 1e-9 * (self.absR @ np.abs(yy))))
+
+    def settles_at(self, y) -> float:
+        """The value the stop row (``T - T_target``) settles at from ``y``."""
+        yy = np.asarray(y, float)[self.idx]
+        k = self.names.index("stop")
+        return float((self.RV[k, self.zero] * (self.Vinv @ yy)[self.zero]).sum().real)
+
+
+def settled_below(A, y, rows: dict) -> float | None:
+    """The value ``T - T_target`` at which the loop settles from ``y`` if no event of ``rows``
+    can ever happen under ``Y' = A Y`` (a stall), else None; see :class:`Settling`."""
+    cert = Settling(A, rows)
+    if "stop" not in rows or not cert.margin(y) < 0:
+        return None
+    return cert.settles_at(y)
+
+
+def _window(aug: Augmented, t: float, t_max: float, step: float, window: float):
+    """The next stretch to propagate: ``(phase, t_end, h, m)``. The reference's acceleration
+    (phase 0) is sampled finely, in one go; after it, windows double from ``window`` so that a
+    run that stops early does not pay for ``t_max``."""
+    phase = 0 if t < aug.t_acc * (1 - 1e-12) else 1
+    if phase == 0:
+        t_end, h = min(aug.t_acc, t_max), min(step / RAMP_REFINE, aug.t_acc / RAMP_SAMPLES)
+    else:
+        t_end, h = min(t_max, t + window), step
+    m = max(1, int(np.ceil((t_end - t) / h - 1e-9)))
+    return phase, t_end, (t_end - t) / m, m
+
+
 def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> LoopRun:
     """Run a :class:`~nutrunner_lib.controllers.pi.SpeedLoop` from rest, piecewise exactly.
 
     The counterpart of :func:`~nutrunner_lib.sim.loop.simulate_speed_loop` (same result
     type), for the sliders, benchmarks and sweeps: the torque stop, the voltage limits and the
-    nut's reversals are located as events on the exact solution.
+    nut's reversals are located as events on the exact solution. A run that settles below its
+    target (a stall: the drive cannot or the controller will not produce the torque) ends as
+    soon as that is certain (:func:`settled_below`), not at ``t_max``.
 
     Parameters
     ----------
@@ -281,81 +416,39 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
         raise ParameterError(f"simulate_exact: t_max = {t_max!r}: expected a finite time > 0 [s]")
     if not (np.isfinite(step) and 0 < step <= t_max):
         raise ParameterError(f"simulate_exact: step = {step!r}: expected 0 < step <= t_max [s]")
+    if t_max / step > MAX_SAMPLES:
+        raise ParameterError(f"simulate_exact: t_max / step = {t_max / step:.3g} samples; "
+                             f"expected at most {MAX_SAMPLES:,} (a shorter t_max or a longer "
+                             f"step)")
     if L.energy is not None:
-        raise ParameterError("simulate_exact: the loop has energy states; use "
-                             "controllers.simulate_speed_loop for the energy ledger")
+        raise ParameterError("simulate_exact: the loop has energy states; use the solver "
+                             "route (method='solver') for the energy ledger")
     aug = augment(L)
-    T_target = L.T_target
-    has_stop = np.isfinite(T_target)
-    t, y, mode = 0.0, aug.y0.copy(), "linear"
     keep = aug.n + 1                     # stored: plant states and z
+    t, y, mode = 0.0, aug.y0.copy(), "linear"
     times, states, switches, reversals = [np.zeros(1)], [y[None, :keep]], [], []
-    reached = False
-    window = 0.5                         # [s] propagated at a time after the ramp, doubling
+    ending, window = "t_max", WINDOW
     while t < t_max * (1 - 1e-15):
-        phase = 0 if t < aug.t_acc * (1 - 1e-12) else 1
-        if phase == 0:
-            t_end = min(aug.t_acc, t_max)
-            h = min(step / 4, aug.t_acc / 100)
-        else:
-            # in windows: a run that stops early does not pay for t_max
-            t_end = min(t_max, t + window)
+        phase, t_end, h, m = _window(aug, t, t_max, step, window)
+        if phase == 1:
             window *= 2
-            h = step
-        m = max(1, int(np.ceil((t_end - t) / h - 1e-9)))
-        h = (t_end - t) / m
         # once the reference holds, only the exosystem's constant c = 1 still matters: drop
         # p, s, co (their rows feed only each other), which more than halves the work
         dims = y.size if phase == 0 else aug.n + 2
-        A = aug.A[mode, phase][:dims, :dims]
-        y = y[:dims]
+        A, y = aug.A[mode, phase][:dims, :dims], y[:dims]
+        rows = event_rows(aug, mode, phase, dims, L.T_target)
+        if phase == 1 and "stop" in rows:
+            settle = settled_below(A, y, rows)
+            if settle is not None:
+                ending = f"stalled: settles at {settle + L.T_target:.4g} N·m"
+                break
         Y = _propagate(A, y, h, m)
-        # the event functions of this mode, each crossing zero upwards
-        rows = {}
-        if has_stop:
-            rows["stop"] = aug.T[:dims].copy()
-            rows["stop"][aug.n + 1] -= T_target     # T - T_target (c = 1)
-        uc = aug.u_c[phase][:dims]
-        U = np.zeros_like(uc)
-        U[aug.n + 1] = aug.U_max
-        if mode == "linear":
-            rows["upper limit"], rows["lower limit"] = uc - U, -uc - U
-        elif mode == "upper limit":
-            rows["linear"] = U - uc
-        else:
-            rows["linear"] = U + uc
-        best = None
-        names = list(rows)
-        W = np.vstack([np.vstack(list(rows.values())), np.vstack(list(rows.values())) @ A])
-        G = _rows_times(Y, W)                # every event function and its slope, at once
-        found = []
-        for e, name in enumerate(names):
-            g, dg = G[:, e].copy(), G[:, len(names) + e]
-            if name != "stop":
-                g[0] = min(g[0], -1e-300)    # a mode just entered starts on its boundary
-            k, guess = _bracket(g, dg, h)
-            if k is None:
-                continue
-            if guess is None:                # a sign change: start from the secant's root
-                guess = h * g[k] / (g[k] - g[k + 1])
-            found.append((k, guess, name))
-        # locate only the events of the earliest bracketed interval (later ones cannot win)
-        first_k = min((f[0] for f in found), default=None)
-        for k, guess, name in found:
-            if k != first_k:
-                continue
-            tau, Ystar = _locate(A, Y[k], rows[name], h, guess)
-            tk = t + k * h + tau
-            if best is None or tk < best[0]:
-                best = (tk, k, Ystar, name)
+        best = _first_event(A, Y, rows, h, t)
         stop_at = m if best is None else best[1]
-        seg_t = t + h * np.arange(1, stop_at + 1)
-        seg_y = Y[1:stop_at + 1, :keep]
+        times.append(t + h * np.arange(1, stop_at + 1))
+        states.append(Y[1:stop_at + 1, :keep])
         w = Y[:stop_at + 1, L.nut_speed_index]
-        for k in _crossings(w):
-            reversals.append(float(t + h * (k + w[k] / (w[k] - w[k + 1]))))
-        times.append(seg_t)
-        states.append(seg_y)
+        reversals += [float(t + h * (k + w[k] / (w[k] - w[k + 1]))) for k in _crossings(w)]
         if best is None:
             t, y = t_end, Y[m]
             continue
@@ -363,7 +456,7 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
         times.append(np.array([t]))
         states.append(y[None, :keep])
         if best[3] == "stop":
-            reached = True
+            ending = "reached"
             break
         mode = best[3]
         switches.append((t, mode))
@@ -372,18 +465,22 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
                                f"voltage limit by t = {t:.6g} s (a chattering loop?)")
     tt = np.concatenate(times)
     YY = np.concatenate(states)
-    keep = np.concatenate([[True], np.diff(tt) > 0])
-    tt, YY = tt[keep], YY[keep]
-    return _run(L, aug, tt, YY, reached, t, y, switches, reversals)
+    new = np.concatenate([[True], np.diff(tt) > 0])
+    return _run(L, aug, tt[new], YY[new], ending, t, y, switches, reversals)
 
 
-def _run(L, aug, t, Y, reached, t_stop, y_stop, switches, reversals) -> LoopRun:
+def _run(L, aug, t, Y, ending, t_stop, y_stop, switches, reversals) -> LoopRun:
     n = aug.n
-    if np.isfinite(L.T_target):
-        reason = "target reached" if reached else "not reached within t_max"
-    else:
+    reached = ending == "reached"
+    if not np.isfinite(L.T_target):
         reason = "t_max"
-    stop = Stop(reason, float(t_stop), np.asarray(y_stop[:n + 1], float), bool(reached),
+    elif reached:
+        reason = "target reached"
+    elif ending == "t_max":
+        reason = "not reached within t_max"
+    else:
+        reason = f"not reached ({ending})"
+    stop = Stop(reason, float(t_stop), np.asarray(y_stop[:n + 1], float), reached,
                 L.loop_state_names)
     info = {"method": "piecewise exact (matrix exponential)", "switches": switches,
             "watch": [reversals]}

@@ -13,11 +13,20 @@ from ..checks import ParameterError, require
 from ..controllers.pd import PDGains, pd_block_diagram, pd_state_space, settling_estimate
 from ..controllers.pi import SpeedLoop, nut_reversal, speed_loop_rhs, torque_event
 from ..models.motor import MotorParams
-from .exact import simulate_exact
-from .results import LoopRun, SimResult
+from .exact import Settling, augment, event_rows, simulate_exact
+from .results import LoopRun, SimResult, Stop
 from .solver import simulate_lti, simulate_until, time_grid
 
-__all__ = ["simulate_pd", "simulate_speed_loop", "METHODS"]
+__all__ = ["simulate_pd", "simulate_speed_loop", "METHODS", "REST_FRACTION", "SOLVER_WINDOW"]
+
+#: The solver route watches for the drive coming to rest after the reference's ramp: the
+#: measured speed below this fraction of its reference. There it checks whether the loop can
+#: still reach its target (:func:`nutrunner_lib.sim.exact.settled_below`); a stalled run ends
+#: there instead of integrating a loop at rest (which chatters) until ``t_max``.
+REST_FRACTION = 1e-3
+#: After the drive has come to rest without a certain stall, the solver route goes on in
+#: windows of this length [s], checking at each window's end.
+SOLVER_WINDOW = 0.5
 
 
 def simulate_pd(p: MotorParams, gains: PDGains, omega_ref: float, t=None,
@@ -63,9 +72,76 @@ def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001,
                              f"{METHODS}")
     if method == "exact":
         return simulate_exact(L, t_max)
+    if not np.isfinite(L.T_target):
+        res, stop = simulate_until(speed_loop_rhs, np.zeros(len(L.loop_state_names)), t_max, L,
+                                   L.loop_state_names, watch=(nut_reversal,), n_out=n_out)
+        return LoopRun.from_states(L, res.time, res.states, stop, res.info)
+    return _solver_run_with_stop(L, float(t_max), n_out)
+
+
+def _drive_at_rest(t, x, L: SpeedLoop):
+    """Crosses zero upwards where the measured speed falls below ``REST_FRACTION`` of its
+    reference, after the reference's ramp (before it, the drive starts from rest)."""
+    if t <= L.reference.t_acc:
+        return -1.0
+    return REST_FRACTION * abs(L.reference.final) - abs(x[L.speed_index])
+
+
+class _StallWatch:
+    """The stall certificate of :class:`~nutrunner_lib.sim.exact.Settling` for the loop state
+    of the solver route: per mode, whether the loop can no longer reach its target, and the
+    torque it settles at."""
+
+    def __init__(self, L: SpeedLoop):
+        self.L, self.aug = L, augment(L)
+        d = self.aug.n + 2
+        self.certs = {mode: Settling(self.aug.A[mode, 1][:d, :d],
+                                     event_rows(self.aug, mode, 1, d, L.T_target))
+                      for mode in ("linear", "upper limit", "lower limit")}
+
+    def settles_at(self, t, x) -> float | None:
+        """The torque [N·m] the loop settles at from the state ``x`` at ``t`` if it certainly
+        cannot reach its target any more, else None."""
+        if t < self.L.reference.t_acc:
+            return None
+        n = self.aug.n
+        y = np.zeros(n + 2)
+        y[:n + 1] = x[:n + 1]
+        y[n + 1] = 1.0                                  # the reference's constant
+        u_c = self.aug.u_c[1][:n + 2] @ y
+        U = self.aug.U_max
+        mode = "linear" if abs(u_c) < U else ("upper limit" if u_c > 0 else "lower limit")
+        cert = self.certs[mode]
+        if not cert.margin(y) < 0:
+            return None
+        return cert.settles_at(y) + self.L.T_target
+
+
+def _solver_run_with_stop(L: SpeedLoop, t_max: float, n_out: int) -> LoopRun:
+    """The solver route of a run with a torque stop: to the target, to ``t_max``, or to a
+    certain stall. Where the drive comes to rest (a terminal solver event), the stall
+    certificate is checked; if it is not yet certain, the run goes on in windows, checked at
+    each window's end — without the reversal watch, as a nut at rest changes sign on rounding
+    noise and would make the solver chatter."""
     names = L.loop_state_names
-    event = torque_event if np.isfinite(L.T_target) else None
-    x0 = np.zeros(len(names))
-    res, stop = simulate_until(speed_loop_rhs, x0, t_max, L, names, event=event,
-                               watch=(nut_reversal,), n_out=n_out)
-    return LoopRun.from_states(L, res.time, res.states, stop, res.info)
+    watch = _StallWatch(L)
+    res, stop = simulate_until(speed_loop_rhs, np.zeros(len(names)), t_max, L, names,
+                               event=torque_event, watch=(nut_reversal,), n_out=n_out,
+                               halt=(("the drive came to rest", _drive_at_rest),))
+    pieces, info = [res], dict(res.info)
+    while not stop.reached:
+        settle = watch.settles_at(stop.t, stop.x)
+        if settle is not None:
+            stop = Stop(f"not reached (stalled: settles at {settle:.4g} N·m)", stop.t, stop.x,
+                        False, stop.names)
+            break
+        if stop.t >= t_max * (1 - 1e-12):
+            break
+        res, stop = simulate_until(speed_loop_rhs, stop.x, min(t_max, stop.t + SOLVER_WINDOW),
+                                   L, names, event=torque_event, t0=stop.t,
+                                   n_out=max(2, n_out // 10))
+        pieces.append(res)
+        info["nfev"] += res.info["nfev"]
+    time = np.concatenate([pieces[0].time] + [p.time[1:] for p in pieces[1:]])
+    X = np.concatenate([pieces[0].states] + [p.states[:, 1:] for p in pieces[1:]], axis=1)
+    return LoopRun.from_states(L, time, X, stop, info)

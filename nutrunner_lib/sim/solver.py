@@ -8,6 +8,7 @@ Two routes, kept apart on purpose so that they can check each other:
 """
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,7 +147,7 @@ MAX_NFEV = 1_000_000
 
 
 def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2001,
-                   settings: SolverSettings = SOLVER, **kwargs):
+                   settings: SolverSettings = SOLVER, *, t0: float = 0.0, halt=(), **kwargs):
     """Integrate ``dx/dt = rhs(t, x, p)`` until a terminal event or ``t_max``.
 
     The event is located by the solver itself (root finding on the dense output), so the stop
@@ -157,20 +158,30 @@ def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2
     rhs : callable
         ``rhs(t, x, p) -> dx`` (any input already closed into the loop).
     x0 : array_like
-        Initial state.
+        Initial state, at ``t0``.
     t_max : float
-        Longest simulated time [s].
+        The time [s] at which the run ends if no terminal event comes first.
     p : object
         Passed to ``rhs`` and to the event functions.
     state_names : sequence of str
         State names.
     event : callable, optional
-        Terminal event ``g(t, x, p)``; the run stops where it crosses zero upwards.
+        Terminal event ``g(t, x, p)``: the target; the run stops where it crosses zero upwards
+        and counts as *reached*.
     watch : sequence of callables
         Non-terminal events ``g(t, x, p)`` whose zero crossings (either direction) are
         recorded in ``info['watch']`` (e.g. the nut turning backwards).
     n_out : int
-        Number of output samples (uniform up to the stop; the stop itself is the last sample).
+        Number of output samples, at least 2 (uniform up to the stop; the stop itself is the
+        last sample).
+    settings : SolverSettings
+        Solver method and tolerances.
+    t0 : float
+        Initial time [s] (a run continued from an earlier one).
+    halt : sequence of (name, callable)
+        Further terminal events ``g(t, x, p)`` that end the run where they cross zero upwards
+        *without* reaching the target (e.g. the drive coming to rest); the stop's reason names
+        the one that fired.
     **kwargs
         ``max_step`` [s] is passed on; anything else raises TypeError.
 
@@ -179,13 +190,19 @@ def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2
     (SimResult, Stop)
     """
     check_kwargs("simulate_until", kwargs, ("max_step",))
-    t_max = float(t_max)
-    if not (np.isfinite(t_max) and t_max > 0):
-        raise ParameterError(f"simulate_until: t_max = {t_max!r}: expected a finite time > 0 [s]")
+    t0, t_max = float(t0), float(t_max)
+    if not (np.isfinite(t_max) and t_max > t0):
+        raise ParameterError(f"simulate_until: t_max = {t_max!r}: expected a finite time > "
+                             f"t0 = {t0:g} [s]")
+    if isinstance(n_out, bool) or not isinstance(n_out, numbers.Integral) or n_out < 2:
+        raise ParameterError(f"simulate_until: n_out = {n_out!r}: expected a whole number of "
+                             f"output samples >= 2")
+    x0 = np.asarray(x0, float)
+    terminals = ([("target", event)] if event is not None else []) + list(halt)
     events = []
-    if event is not None:
-        def terminal(t, x):
-            return event(t, x, p)
+    for _name, g in terminals:
+        def terminal(t, x, g=g):
+            return g(t, x, p)
         terminal.terminal, terminal.direction = True, 1.0
         events.append(terminal)
     for g in watch:
@@ -193,8 +210,8 @@ def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2
             return g(t, x, p)
         watcher.terminal, watcher.direction = False, 0.0
         events.append(watcher)
-    if event is not None and event(0.0, np.asarray(x0, float), p) >= 0:
-        raise ParameterError("simulate_until: the stop condition already holds at t = 0")
+    if event is not None and event(t0, x0, p) >= 0:
+        raise ParameterError(f"simulate_until: the stop condition already holds at t = {t0:g}")
     count = [0]
 
     def guarded(t, x):
@@ -204,23 +221,25 @@ def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2
                                f"{MAX_NFEV} evaluations (a discontinuous or chattering model?)")
         return rhs(t, x, p)
 
-    sol = solve_ivp(guarded, (0.0, t_max), np.asarray(x0, float),
-                    method=settings.method, rtol=settings.rtol, atol=settings.atol,
-                    dense_output=True, events=events or None, **kwargs)
+    sol = solve_ivp(guarded, (t0, t_max), x0, method=settings.method, rtol=settings.rtol,
+                    atol=settings.atol, dense_output=True, events=events or None, **kwargs)
     if not sol.success and sol.status != 1:
         raise RuntimeError(f"simulate_until: the solver failed: {sol.message}")
-    reached = event is not None and sol.status == 1 and len(sol.t_events[0]) > 0
-    if reached:
-        t_stop, x_stop = float(sol.t_events[0][0]), np.asarray(sol.y_events[0][0])
-        reason = "target reached"
+    fired = [k for k in range(len(terminals)) if sol.status == 1 and len(sol.t_events[k])]
+    if fired:
+        k = fired[0]
+        t_stop, x_stop = float(sol.t_events[k][0]), np.asarray(sol.y_events[k][0])
+        name = terminals[k][0]
+        reason = "target reached" if name == "target" else f"halted: {name}"
     else:
         t_stop, x_stop = float(sol.t[-1]), sol.y[:, -1]
         reason = "not reached within t_max" if event is not None else "t_max"
-    t = np.linspace(0.0, t_stop, int(n_out))
+    reached = bool(fired) and terminals[fired[0]][0] == "target"
+    t = np.linspace(t0, t_stop, int(n_out))
     y = sol.sol(t)
     y[:, -1] = x_stop
     signals = {n: y[k] for k, n in enumerate(state_names)}
-    watch_hits = [list(te) for te in sol.t_events[1 if event is not None else 0:]] \
+    watch_hits = [list(te) for te in sol.t_events[len(terminals):]] \
         if sol.t_events is not None else []
     info = {"method": settings.method, "nfev": sol.nfev, "njev": sol.njev, "watch": watch_hits}
     return SimResult(t, signals, tuple(state_names), info), \

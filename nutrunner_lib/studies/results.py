@@ -17,7 +17,8 @@ from ..sim.metrics import time_to_fraction
 from ..sim.solver import simulate_lti, time_grid
 from . import pd_loop, strategies, tightening
 
-__all__ = ["task02_step", "compute", "as_json", "as_table", "UNITS", "TASK", "TINY"]
+__all__ = ["task02_step", "compute", "as_json", "as_table", "unreached", "UNITS", "TASK",
+           "TINY"]
 
 #: Unit of every key (SI, as the contract lists).
 UNITS = {
@@ -58,6 +59,8 @@ UNITS = {
     "task13.F_cov_torque_pct": "%", "task13.F_cov_angle_pct": "%",
     "task13.F_cov_gradient_pct": "%", "task13.below_F_min_torque_pct": "%",
     "task13.below_F_min_angle_pct": "%", "task13.below_F_min_gradient_pct": "%",
+    "task09.p.reached": "-", "task09.pi.reached": "-", "task10.friction.reached": "-",
+    "task10.reduced.reached": "-", "task11.reached": "-",
 }
 TASK = {"motor": "-", "gear": "5", "battery": "-", "drivetrain": "6", "bolt": "8",
         "operator": "11", "tool": "11"}
@@ -70,7 +73,8 @@ def task02_step(P: Parameters, t=None):
     return simulate_lti(motor.state_space(P.motor), t, P.u_step)
 
 
-def compute(P: Parameters | None = None, studies: bool = True, drivetrain: bool = True) -> dict:
+def compute(P: Parameters | None = None, studies: bool = True, drivetrain: bool = True,
+            notes: dict | None = None) -> dict:
     """All key results: ``{"parameters": {...}, "results": {...}}``, SI floats.
 
     ``studies=False`` leaves out the keys of the studies beyond the exercise (task 13's Monte
@@ -111,7 +115,7 @@ def compute(P: Parameters | None = None, studies: bool = True, drivetrain: bool 
     res["task05.n_free_nut"] = float(gearbox.free_speed(P.gear.n_total, omega_ss))
     if not drivetrain:
         return {"parameters": params, "results": res}
-    _drivetrain_results(P, params, res)
+    _drivetrain_results(P, params, res, {} if notes is None else notes)
     if studies:
         _strategy_results(P, res)
     return {"parameters": params, "results": res}
@@ -127,7 +131,7 @@ def _strategy_results(P: Parameters, res: dict) -> None:
         res[f"task13.below_F_min_{name}_pct"] = stats["below_F_min"] * 100
 
 
-def _drivetrain_results(P: Parameters, params: dict, res: dict) -> None:
+def _drivetrain_results(P: Parameters, params: dict, res: dict, notes: dict) -> None:
     """Keys of tasks 6-10."""
     dt, b = P.drivetrain, P.bolt
     params.update({"drivetrain.J_1": dt.J_1, "drivetrain.J_2": dt.J_2, "drivetrain.k_t": dt.k_t,
@@ -159,25 +163,45 @@ def _drivetrain_results(P: Parameters, params: dict, res: dict) -> None:
         res[f"task09.{tag}.k_p"] = gains.k_p
         if tag == "pi":
             res["task09.pi.k_i"] = gains.k_i
-        res[f"task09.{tag}.t_stop"], res[f"task09.{tag}.angle_stop"] = c.t_stop, c.angle_stop
-        if tag == "pi":
-            res["task10.F_no_friction"], res["task10.stress_no_friction"] = c.F, c.stress
+        if _reached(res, f"task09.{tag}", c, notes):
+            res[f"task09.{tag}.t_stop"] = c.t_stop
+            res[f"task09.{tag}.angle_stop"] = c.angle_stop
+            if tag == "pi":
+                res["task10.F_no_friction"], res["task10.stress_no_friction"] = c.F, c.stress
     # task 10: thread friction, then the reduced target
     c = tightening.clamp_report(P, tightening.clamp_run(P, P.clamp_pi_gains, mu=b.mu), mu=b.mu)
-    res["task10.F_friction"], res["task10.stress_friction"] = c.F, c.stress
+    if _reached(res, "task10.friction", c, notes):
+        res["task10.F_friction"], res["task10.stress_friction"] = c.F, c.stress
     T_red = P.design.task10.T_target_reduced
     run = tightening.clamp_run(P, P.clamp_final_gains, mu=b.mu, T_target=T_red)
     c = tightening.clamp_report(P, run, mu=b.mu)
-    res["task10.T_target_reduced"], res["task10.angle_reduced"] = T_red, c.angle_stop
-    res["task10.stress_reduced"] = c.stress
-    res["task10.equivalent_stress_reduced"] = boltm.equivalent_stress(b, c.F)
-    over = tightening.after_switch_off(P, run, b.mu, "open")
-    res["task10.overrun_angle"] = over.overrun
-    res["task10.twist_load"], res["task10.twist_motor"] = c.twist_load, c.twist_motor
-    _held_results(P, params, res)
+    res["task10.T_target_reduced"] = T_red
+    if _reached(res, "task10.reduced", c, notes):
+        res["task10.angle_reduced"] = c.angle_stop
+        res["task10.stress_reduced"] = c.stress
+        res["task10.equivalent_stress_reduced"] = boltm.equivalent_stress(b, c.F)
+        over = tightening.after_switch_off(P, run, b.mu, "open")
+        res["task10.overrun_angle"] = over.overrun
+        res["task10.twist_load"], res["task10.twist_motor"] = c.twist_load, c.twist_motor
+    _held_results(P, params, res, notes)
 
 
-def _held_results(P: Parameters, params: dict, res: dict) -> None:
+def _reached(res: dict, run: str, report, notes: dict) -> bool:
+    """Record whether the torque-stopped run ``run`` reached its target (``<run>.reached``: 1
+    or 0; ``notes[run]`` says why not); the keys of its switch-off exist only where it did."""
+    res[f"{run}.reached"] = 1.0 if report.reached else 0.0
+    if not report.reached:
+        notes[run] = report.outcome
+    return report.reached
+
+
+def unreached(data: dict) -> list[str]:
+    """The headline runs of ``compute``'s data that did not reach their target."""
+    return [k[:-len(".reached")] for k, v in data["results"].items()
+            if k.endswith(".reached") and not v]
+
+
+def _held_results(P: Parameters, params: dict, res: dict, notes: dict) -> None:
     """Keys of tasks 11-12."""
     op, h = P.operator, P.hold
     params.update({"operator.m": op.m, "operator.k": op.k, "operator.d": op.d,
@@ -185,16 +209,19 @@ def _held_results(P: Parameters, params: dict, res: dict) -> None:
     run = tightening.held_clamp_run(P, energy=True)
     fixed = tightening.final_clamp_run(P)
     g = P.clamp_final_gains
-    after = tightening.rebound(P, run)
     res.update({"task11.k_p": g.k_p, "task11.k_i": g.k_i,
-                "task11.T_target": P.design.task10.T_target_reduced,
-                "task11.tool_angle_max": float(max(np.max(np.abs(run["theta"])),
+                "task11.T_target": P.design.task10.T_target_reduced})
+    if not _reached(res, "task11", tightening.held_report(P, run), notes):
+        return
+    after = tightening.rebound(P, run)
+    res.update({"task11.tool_angle_max": float(max(np.max(np.abs(run["theta"])),
                                                    np.max(np.abs(after["theta"])))),
                 "task11.tool_angle_at_switch_off": abs(run.stop.state["theta"]),
                 "task11.twist_load": float(max(np.max(np.abs(run["twist"])),
-                                               np.max(np.abs(after["twist"])))),
-                "task11.twist_load_tool_fixed": float(np.max(np.abs(fixed["twist"]))),
-                "task11.t_stop": run.stop.t})
+                                               np.max(np.abs(after["twist"]))))})
+    if fixed.stop.reached:
+        res["task11.twist_load_tool_fixed"] = float(np.max(np.abs(fixed["twist"])))
+    res["task11.t_stop"] = run.stop.t
     led = run.ledger()
     res["task12.E_tightening"] = led.E_el
     res["task12.n_tightenings"] = float(np.floor(energy.tightenings_per_charge(

@@ -139,22 +139,36 @@ def clamp_run(P: Parameters, gains: PIGains, mu: float = 0.0, T_target: float | 
 
 @dataclass(frozen=True)
 class ClampReport:
-    """The state of the joint and the drive train at switch-off."""
+    """The state of the joint and the drive train at switch-off.
+
+    A run that did not reach its target has no switch-off: its stop quantities (time, nut
+    angle, torque, speed, force, stress, twists) are None, never the state where the simulation
+    happened to end; ``reason`` says why (stalled, and at which torque, or ``t_max``) and
+    ``T_reached`` gives the largest torque it reached.
+    """
 
     reason: str
     reached: bool
-    t_stop: float            # [s]
-    angle_stop: float        # nut angle from snug [rad]
-    T_sensed: float          # [N·m]
-    omega_nut: float         # nut speed at the stop [rad/s]
-    F: float                 # bolt force from the nut angle [N]
-    stress: float            # tensile stress in the stress area [Pa]
-    F_quasi_static: float    # T_sensed / (P/2pi + mu r_s), the textbook estimate [N]
-    twist_load: float        # phi_1/n - phi_2 [rad]
-    twist_motor: float       # phi_1 - n phi_2 [rad]
-    u_max: float             # [V]
-    i_max: float             # [A]
-    nut_reversed: bool       # did the nut ever turn backwards (friction model invalid)?
+    t_stop: float | None         # [s]
+    angle_stop: float | None     # nut angle from snug [rad]
+    T_sensed: float | None       # [N·m]
+    omega_nut: float | None      # nut speed at the stop [rad/s]
+    F: float | None              # bolt force from the nut angle [N]
+    stress: float | None         # tensile stress in the stress area [Pa]
+    F_quasi_static: float | None  # T_sensed / (P/2pi + mu r_s), the textbook estimate [N]
+    twist_load: float | None     # phi_1/n - phi_2 [rad]
+    twist_motor: float | None    # phi_1 - n phi_2 [rad]
+    u_max: float                 # largest applied voltage of the run [V]
+    i_max: float                 # largest current of the run [A]
+    nut_reversed: bool           # did the nut ever turn backwards (friction model invalid)?
+    T_reached: float = np.nan    # largest sensed torque of the run [N·m]
+
+    @property
+    def outcome(self) -> str:
+        """One line: the switch-off time, or why there is none."""
+        if self.reached:
+            return f"switched off at {self.t_stop:.4g} s"
+        return f"{self.reason}; largest torque {self.T_reached:.4g} N·m"
 
 
 #: Nut reversals earlier than this [s] are the start from rest (the nut speed leaves zero), not a
@@ -165,17 +179,19 @@ REVERSAL_START = 1e-9
 def clamp_report(P: Parameters, run: LoopRun, mu: float = 0.0) -> ClampReport:
     """Evaluate a clamping run at its stop (exact event state, not the last sample)."""
     b = dataclasses.replace(P.bolt, mu=mu)
+    reversals = [t for t in run.result.info["watch"][0] if t > REVERSAL_START] \
+        if run.result.info["watch"] else []
+    peaks = (float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
+             bool(reversals), float(np.max(run["T_sensed"])))
+    if not run.stop.reached:
+        return ClampReport(run.stop.reason, False, *([None] * 9), *peaks)
     x = run.stop.state
     n = P.drivetrain.n
     F = boltm.force_from_angle(b, x["phi_2"])
     T = sensed_torque(run.stop.t, run.stop.x, run.loop)
-    reversals = [t for t in run.result.info["watch"][0] if t > REVERSAL_START] \
-        if run.result.info["watch"] else []
-    return ClampReport(run.stop.reason, run.stop.reached, run.stop.t, x["phi_2"], T,
-                       x["omega_2"], F, boltm.stress(b, F), boltm.force_from_torque(b, T),
-                       x["phi_1"] / n - x["phi_2"], x["phi_1"] - n * x["phi_2"],
-                       float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
-                       bool(reversals))
+    return ClampReport(run.stop.reason, True, run.stop.t, x["phi_2"], T, x["omega_2"], F,
+                       boltm.stress(b, F), boltm.force_from_torque(b, T),
+                       x["phi_1"] / n - x["phi_2"], x["phi_1"] - n * x["phi_2"], *peaks)
 
 
 def steady_clamp_24V(P: Parameters, u: float | None = None):
@@ -351,15 +367,21 @@ class HeldReport:
 
     gains: PIGains
     reached: bool
-    t_stop: float            # [s]
-    tool_angle_max: float    # largest |theta| [rad]
-    twist_max: float         # largest |load-side twist| [rad]
-    omega_nut_stop: float    # [rad/s]
-    u_max: float             # [V]
-    i_max: float             # [A]
+    t_stop: float | None          # [s]; None if the target was not reached
+    tool_angle_max: float         # largest |theta| [rad]
+    twist_max: float              # largest |load-side twist| [rad]
+    omega_nut_stop: float | None  # [rad/s]; None if the target was not reached
+    u_max: float                  # [V]
+    i_max: float                  # [A]
     U_limit: float
     I_limit: float
-    r_operator: float        # lever arm of the operator's hand [m]
+    r_operator: float             # lever arm of the operator's hand [m]
+    reason: str = "target reached"
+
+    @property
+    def outcome(self) -> str:
+        """One line: the switch-off time, or why there is none."""
+        return f"switched off at {self.t_stop:.4g} s" if self.reached else self.reason
 
     @property
     def violations(self) -> list[str]:
@@ -370,18 +392,21 @@ class HeldReport:
                 ("tool angle, largest", f"{np.degrees(self.tool_angle_max):.3g}° "
                                         f"({self.tool_angle_max * self.r_operator * 1e3:.3g} mm "
                                         f"at the hand)"),
-                ("switch-off time", f"{self.t_stop:.3g} s"),
-                ("nut speed at switch-off", f"{self.omega_nut_stop:.3g} rad/s"),
+                ("switch-off time", f"{self.t_stop:.3g} s" if self.reached else self.reason),
+                ("nut speed at switch-off", f"{self.omega_nut_stop:.3g} rad/s"
+                 if self.reached else "-"),
                 ("load-side twist, largest", f"{self.twist_max:.3g} rad"),
                 ("peak voltage", f"{self.u_max:.3g} V"), ("peak current", f"{self.i_max:.3g} A")]
 
 
 def held_report(P: Parameters, run: LoopRun) -> HeldReport:
     """Measure a held-tool clamping run."""
-    return HeldReport(run.loop.gains, run.stop.reached, run.stop.t,
+    reached = run.stop.reached
+    return HeldReport(run.loop.gains, reached, run.stop.t if reached else None,
                       float(np.max(np.abs(run["theta"]))), float(np.max(np.abs(run["twist"]))),
-                      run.stop.state[human.NUT_SPEED_STATE], float(np.max(np.abs(run["u"]))),
-                      float(np.max(np.abs(run["i"]))), P.U_max, P.I_max, P.operator.r)
+                      run.stop.state[human.NUT_SPEED_STATE] if reached else None,
+                      float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
+                      P.U_max, P.I_max, P.operator.r, run.stop.reason)
 
 
 def held_final_equivalent_stress(P: Parameters, T_target: float, mu: float) -> float:

@@ -45,9 +45,12 @@ def main(argv=None) -> int:
     if args.command == "report":
         return report.main(args)
     if args.command == "results":
-        data = compute()
+        notes = {}
+        data = compute(notes=notes)
         print(as_json(data) if args.json else as_table(data))
-        return 0
+        for run, why in notes.items():
+            print(f"not reached: {run}: {why} (no switch-off keys for it)", file=sys.stderr)
+        return 3 if notes else 0
     if args.command == "refresh":
         return notebooks.refresh(args.notebooks)
     parser.error(f"unknown command {args.command}")
