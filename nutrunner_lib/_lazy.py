@@ -1,6 +1,7 @@
-"""A module imported on first use: ``python-control`` costs about a second to import (most of it
-scipy.signal), and many uses of the workbook — the exact and vectorised routes, the sweeps, the
-data loader — never touch it.
+"""A module imported on first use, and python-control (``ct``) imported that way.
+
+``python-control`` costs about a second to import (most of it scipy.signal), and many uses of the
+workbook — the exact and vectorised routes, the sweeps, the data loader — never touch it.
 """
 from __future__ import annotations
 

@@ -105,11 +105,11 @@ def check_value(name: str, value, condition: str, sane: tuple | None, where: str
 
 
 def check_dataclass(obj) -> None:
-    """Check every field of a (frozen) dataclass instance against the condition it was declared
-    with (:func:`checked`).
+    """Check every field of a (frozen) dataclass instance against its declared condition.
 
-    Meant to be called from ``__post_init__``; checked fields are converted to float in place,
-    so ``MotorParams(R=1, ...)`` stores ``1.0``.
+    The condition is the one the field was declared with (:func:`checked`). Meant to be called
+    from ``__post_init__``; checked fields are converted to float in place, so
+    ``MotorParams(R=1, ...)`` stores ``1.0``.
     """
     where = type(obj).__name__
     for f in dataclasses.fields(obj):

@@ -44,8 +44,9 @@ ZETA_MIN = 0.6
 
 
 def overshoot_pct(peak, final):
-    """Overshoot [%] of a response whose largest value is ``peak`` and final value ``final``:
-    ``max(0, (peak - final)/|final|) * 100``.
+    """Overshoot [%] of a response whose largest value is ``peak`` and final value ``final``.
+
+    It is ``max(0, (peak - final)/|final|) * 100``.
     """
     peak, final = np.asarray(peak, float), np.asarray(final, float)
     out = np.maximum(0.0, (peak - final) / np.abs(final)) * 100.0
@@ -53,39 +54,40 @@ def overshoot_pct(peak, final):
 
 
 def overshoots(pct, bound_pct=0.0):
-    """Does an overshoot of ``pct`` [%] break the bound ``bound_pct`` [%] (default: none)?"""
+    """Whether an overshoot of ``pct`` [%] breaks the bound ``bound_pct`` [%] (default: none)."""
     return np.asarray(pct) > bound_pct + OVERSHOOT_TOL_PCT
 
 
 def voltage_exceeded(u_peak, U_limit):
-    """Does the largest voltage ``u_peak`` [V] go above the limit (touching it is allowed)?"""
+    """Whether the largest voltage ``u_peak`` [V] goes above the limit (touching it is allowed)."""
     return np.asarray(u_peak) > U_limit * (1 + REL_TOL)
 
 
 def voltage_reached(u_peak, U_limit):
-    """Does the (commanded) voltage reach the limit, i.e. would the controller saturate? A PI
-    loop must stay below its limit: at it, the loop changes mode and its integral winds up.
+    """Whether the (commanded) voltage ``u_peak`` [V] reaches the limit: would the loop saturate.
+
+    A PI loop must stay below its limit: at it, the loop changes mode and its integral winds up.
     """
     return np.asarray(u_peak) >= U_limit * (1 - REL_TOL)
 
 
 def current_exceeded(i_peak, I_limit):
-    """Does the largest current ``i_peak`` [A] go above the limit?"""
+    """Whether the largest current ``i_peak`` [A] goes above the limit."""
     return np.asarray(i_peak) > I_limit * (1 + REL_TOL)
 
 
 def steady_error_left(error):
-    """Is a steady-state speed error [rad/s] larger than a PI loop may leave?"""
+    """Whether a steady-state speed error [rad/s] is larger than a PI loop may leave."""
     return np.abs(np.asarray(error)) > SS_ERROR_TOL
 
 
 def speed_low_at_switch_off(omega_nut, omega_target):
-    """Is the nut speed at the switch-off more than 10 % below its target?"""
+    """Whether the nut speed [rad/s] at the switch-off is more than 10 % below its target."""
     return np.asarray(omega_nut) < SWITCH_OFF_SPEED_FRACTION * omega_target
 
 
 def damped_enough(zeta, zeta_min=ZETA_MIN):
-    """Is the smallest damping ratio of the closed-loop poles at least ``zeta_min``?"""
+    """Whether the smallest damping ratio of the closed-loop poles is at least ``zeta_min``."""
     return np.asarray(zeta) >= zeta_min
 
 

@@ -66,8 +66,9 @@ def pd_block_diagram(p: MotorParams, gains: PDGains) -> BlockDiagram:
 
 
 def pd_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:
-    """Closed loop in state space, derived by substituting the control law into the motor's
-    matrices. Input ``omega_ref``; outputs ``i, alpha, omega, u``.
+    """The PD speed loop in state space (input ``omega_ref``; outputs ``i, alpha, omega, u``).
+
+    Derived by substituting the control law into the motor's matrices.
     """
     A, B, C, _ = matrices(p)
     K = gains.k_p * C[2] + gains.k_d * C[1]          # u = k_p r - K x

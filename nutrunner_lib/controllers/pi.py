@@ -4,7 +4,8 @@ The loop of :class:`SpeedLoop` reads the motor speed, commands a voltage through
 back-calculation anti-windup and a saturation at the supply voltage, and switches off at a
 sensed torque. It is assembled here around either plant — the 4th-order drive train with the
 tool fixed (:func:`make_speed_loop`) or the 6th-order model with the operator holding the tool
-(:func:`make_held_speed_loop`) — and simulated by :func:`nutrunner_lib.sim.loop.simulate_speed_loop`.
+(:func:`make_held_speed_loop`) — and simulated by
+:func:`nutrunner_lib.sim.loop.simulate_speed_loop`.
 """
 from __future__ import annotations
 
@@ -69,6 +70,18 @@ class SmoothRamp:
         check_dataclass(self)
 
     def __call__(self, t):
+        """The reference at time ``t``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time [s]; before 0 the reference is 0, after ``t_acc`` it is ``final``.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The reference [rad/s], of the shape of ``t``.
+        """
         tau = np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0)
         return self.final * (tau - np.sin(2 * np.pi * tau) / (2 * np.pi))
 
@@ -122,6 +135,7 @@ class SpeedLoop:
 
     @property
     def n_plant(self) -> int:
+        """Order of the plant: the number of plant states, before ``z`` in the loop state."""
         return self.A.shape[0]
 
     @property
@@ -131,10 +145,12 @@ class SpeedLoop:
 
     @property
     def nut_angle_index(self) -> int:
+        """Index of the nut angle (the bolt's stretch) in the loop state."""
         return self.state_names.index(self.nut_angle_state)
 
     @property
     def nut_speed_index(self) -> int:
+        """Index of the nut speed (watched for a reversal) in the loop state."""
         return self.state_names.index(self.nut_speed_state)
 
     @property
@@ -144,16 +160,18 @@ class SpeedLoop:
 
     @property
     def torque_row(self) -> np.ndarray:
+        """Output row of the sensed torque: ``T_sensed = torque_row @ q`` [N·m]."""
         return self.C[self.output_names.index("T_sensed")]
 
     @property
     def loop_state_names(self) -> tuple:
+        """Names of the loop state: the plant states, ``z``, then any energy-ledger states."""
         extra = tuple(self.energy.names) if self.energy is not None else ()
         return tuple(self.state_names) + ("z",) + extra
 
 
-def make_speed_loop(m: MotorParams, dt: DrivetrainParams, gains: PIGains, reference: SmoothRamp, U_max: float,
-                    k_nut: float = 0.0, T_target: float = np.inf, anti_windup=True,
+def make_speed_loop(m: MotorParams, dt: DrivetrainParams, gains: PIGains, reference: SmoothRamp,
+                    U_max: float, k_nut: float = 0.0, T_target: float = np.inf, anti_windup=True,
                     energy: bool = False, k_fric: float = 0.0) -> SpeedLoop:
     """Assemble a :class:`SpeedLoop` for the rundown (``k_nut = 0``) or the clamping phase.
 
@@ -178,8 +196,10 @@ def _check_target(T_target, where):
 
 
 def control_law(t, x, L: SpeedLoop):
-    """Speed error ``e``, commanded voltage ``u_c`` and applied (clipped) voltage ``u`` for the
-    loop state ``x`` (plant states then ``z``; arrays of states in columns work too).
+    """Speed error ``e``, commanded voltage ``u_c`` and applied (clipped) voltage ``u``.
+
+    They are those for the loop state ``x`` at time ``t`` (plant states then ``z``; arrays of
+    states in columns work too).
     """
     e = L.reference(t) - x[L.speed_index]
     u_c = L.gains.k_p * e + L.gains.k_i * x[L.integral_index]
@@ -232,8 +252,8 @@ def make_held_speed_loop(m: MotorParams, p: DrivetrainParams, h: HoldParams, gai
                          anti_windup: bool = True) -> SpeedLoop:
     """The PI speed loop of tasks 7-10 around the 6th-order model.
 
-    The sensor measures the relative motor speed ``phi_m'`` (``omega_m``); the torque transducer sits
-    in the tool, between the planetary gear and the angle gear.
+    The sensor measures the relative motor speed ``phi_m'`` (``omega_m``); the torque transducer
+    sits in the tool, between the planetary gear and the angle gear.
     """
     A, B = dtm.first_order_form(*human.mdk(m, p, h, k_nut))
     C, D = human.output_matrices(m, p)

@@ -1,3 +1,5 @@
-"""Layer 6 — what a reader sees: ``plotting``, ``diagrams`` (block-diagram pictures),
-``tables`` and ``widgets`` (the slider tuners).
+"""Layer 6 — what a reader sees: plots, block-diagram pictures, tables and slider tuners.
+
+The modules: ``plotting``, ``diagrams`` (block-diagram pictures), ``tables`` and ``widgets`` (the
+slider tuners).
 """
