@@ -66,7 +66,7 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
     for consumer in diagram.blocks:
         cx0, cy = consumer.pos
         n_side = max(len(consumer.inputs) - 1, 1)
-        for k, (signed, sig) in enumerate(zip(consumer.inputs, consumer.signals_in)):
+        for k, (signed, sig) in enumerate(zip(consumer.inputs, consumer.signals_in, strict=True)):
             # several inputs entering a sum from below/above are spread over its rim
             dx = (k - 1 - (n_side - 1) / 2) * 1.1 * radius / max(n_side, 2) * 2 \
                 if consumer.kind == "sum" and k > 0 and n_side > 1 else 0.0

@@ -81,7 +81,7 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
     keep = slice(None) if t_max is None else result.time <= t_max * (1 + 1e-12)
     t = result.time[keep] * TIME_UNITS[time_unit]
     lines = []
-    for ax, tr in zip(axes, traces):
+    for ax, tr in zip(axes, traces, strict=True):
         (line,) = ax.plot(t, np.asarray(result[tr.signal])[keep] * tr.scale, label=label,
                           **(style or {}))
         lines.append(line)

@@ -53,17 +53,24 @@ class Table:
     def __repr__(self):
         widths = [max(len(r[k]) for r in [self.headers] + self.rows)
                   for k in range(len(self.headers))]
-        line = lambda cells: "  ".join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()
+
+        def line(cells):
+            return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
+
         out = ([self.title] if self.title else []) + [line(self.headers),
                                                       line(["-" * w for w in widths])]
         notes = [f"[{k}] {n}" for k, n in enumerate(self.notes, 1)]
         return "\n".join(out + [line(r) for r in self.rows] + notes)
 
 
-def parameter_table(P: Parameters, prefixes=("motor.",), keys=None, title="Parameters (from data/)") -> Table:
-    """The entries of ``data/`` named in ``keys`` (in that order), or those whose key starts with
-    one of ``prefixes``: symbol, value and unit as printed in the source, the SI value used, and
-    the source. Assumptions and design choices carry their reasoning as numbered notes.
+def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
+                    title="Parameters (from data/)") -> Table:
+    """A table of entries of ``data/``: symbol, value as given, SI value and source.
+
+    The entries are those named in ``keys`` (in that order), or those whose key starts with one
+    of ``prefixes``; each row gives the symbol, the value and unit as printed in the source, the
+    SI value used, and the source. Assumptions and design choices carry their reasoning as
+    numbered notes.
     """
     if keys is not None:
         chosen = [P.entry(k) for k in keys]

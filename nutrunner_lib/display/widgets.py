@@ -67,6 +67,14 @@ class SliderSpec:
                    gain.log, gain.steps)
 
     def widget(self):
+        """A new slider widget for this gain.
+
+        Returns
+        -------
+        ipywidgets.FloatLogSlider or ipywidgets.FloatSlider
+            A log slider if ``log``, a linear one otherwise, with ``steps`` steps from ``min``
+            to ``max``, starting at ``value``.
+        """
         common = dict(value=self.value, description=self.description, continuous_update=True,
                       readout_format=".3g", style={"description_width": "initial"},
                       layout=W.Layout(width="520px"))
@@ -79,9 +87,7 @@ class SliderSpec:
 
 
 def _fits(limits, lo, hi) -> bool:
-    """Does the data range ``[lo, hi]`` lie within the axis ``limits`` and fill at least a
-    third of them?
-    """
+    """Whether the data range ``[lo, hi]`` lies within the axis ``limits`` and fills a third."""
     a, b = limits
     return a <= lo and hi <= b and (hi == lo or (hi - lo) >= (b - a) / 3)
 
@@ -137,7 +143,7 @@ class GainTuner:
         # background (blitting), in the order a full draw would use
         self._overlays = []
         self._guides = {sig: [v for v, _ in g] for sig, g in (guides or {}).items()}
-        for ax, tr in zip(self.axes, self.traces):
+        for ax, tr in zip(self.axes, self.traces, strict=True):
             over = [ax.axhline(value, color="tab:red", ls=":", lw=1, label=text)
                     for value, text in (guides or {}).get(tr.signal, [])]
             if over:
@@ -209,7 +215,7 @@ class GainTuner:
         self.report = self.evaluate(**self.gains)
         t = self.result.time * TIME_UNITS[self.time_unit]
         rescale = self._background is None
-        for line, ax, tr in zip(self.lines, self.axes, self.traces):
+        for line, ax, tr in zip(self.lines, self.axes, self.traces, strict=True):
             y = np.asarray(self.result[tr.signal]) * tr.scale
             line.set_data(t, y)
             # the guides are in view too (autoscaling includes them)
@@ -221,13 +227,16 @@ class GainTuner:
 
     @property
     def _animated(self) -> list:
-        return [a for line, over in zip(self.lines, self._overlays) for a in (line, *over)]
+        return [a for line, over in zip(self.lines, self._overlays, strict=True)
+                for a in (line, *over)]
 
     def _render(self, rescale: bool) -> bytes:
-        """The figure as PNG bytes. The axes keep their limits while the new response fits
-        them well (so that consecutive responses compare at a glance, and only the lines are
-        redrawn over a cached background: ~5 ms instead of ~130 ms for the inline backend's
-        full redraw); they are rescaled when it does not.
+        """The figure as PNG bytes, rescaled only if ``rescale``.
+
+        The axes keep their limits while the new response fits them well (so that consecutive
+        responses compare at a glance, and only the lines are redrawn over a cached background:
+        ~5 ms instead of ~130 ms for the inline backend's full redraw); they are rescaled when it
+        does not.
         """
         canvas = self.fig.canvas
         if rescale:
@@ -239,7 +248,7 @@ class GainTuner:
             self.redraws += 1
         else:
             canvas.restore_region(self._background)
-        for ax, line, over in zip(self.axes, self.lines, self._overlays):
+        for ax, line, over in zip(self.axes, self.lines, self._overlays, strict=True):
             for artist in (line, *over):
                 ax.draw_artist(artist)
         buf = io.BytesIO()
@@ -266,7 +275,8 @@ class GainTuner:
         display(self.widget)
 
 
-def pd_tuner(params: Parameters, k_p=None, k_d=None, design_path=None, suggestion=None) -> GainTuner:
+def pd_tuner(params: Parameters, k_p=None, k_d=None, design_path=None,
+             suggestion=None) -> GainTuner:
     """The task 3 tuner: k_p and k_d of the PD speed loop on the full motor model."""
     g0 = params.pd_gains
     m, ref = params.motor, params.omega_ref
@@ -315,8 +325,9 @@ def rundown_tuner(params: Parameters, design_path=None, suggestion=None) -> Gain
 
 
 def held_tuner(params: Parameters, design_path=None) -> GainTuner:
-    """The task 11 tuner: the clamping PI loop with the operator holding the tool; the tool
-    angle (the operator's discomfort) is a live metric.
+    """The task 11 tuner: the clamping PI loop with the operator holding the tool.
+
+    The tool angle (the operator's discomfort) is a live metric.
     """
     g0 = params.clamp_final_gains
     cache = {}
@@ -340,8 +351,9 @@ def held_tuner(params: Parameters, design_path=None) -> GainTuner:
 
 
 def clamp_tuner(params: Parameters, design_path=None, suggestion=None) -> GainTuner:
-    """The task 9 tuner: the clamping PI loop with the tool fixed (k_i = 0 gives P control),
-    switching off at the task 9 torque target.
+    """The task 9 tuner: the clamping PI loop with the tool fixed (k_i = 0 gives P control).
+
+    The loop switches off at the task 9 torque target.
     """
     g0 = params.clamp_pi_gains
     cache = {}
@@ -382,6 +394,12 @@ class ClampTuning:
 
     @property
     def violations(self) -> list[str]:
+        """The limits the run breaks, one message each (empty if it respects them all).
+
+        Those of :func:`~nutrunner_lib.studies.tightening.stop_violations` (target not reached,
+        voltage at its limit, current above it), and a nut speed at the switch-off more than
+        10 % below the target.
+        """
         r = self.report
         out = stop_violations(r.reached, r.u_max, r.i_max, self.U_limit, self.I_limit)
         if limits.speed_low_at_switch_off(r.omega_nut, self.omega_target):
@@ -389,6 +407,14 @@ class ClampTuning:
         return out
 
     def rows(self):
+        """The tuner's metrics panel: ``(name, value with its unit)`` pairs.
+
+        Returns
+        -------
+        list of (str, str)
+            The gains, the switch-off (reason, time, torque, nut angle and speed) and the peak
+            voltage and current.
+        """
         r = self.report
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
                 ("switch-off", f"{r.reason} at {r.t_stop:.4g} s"),
