@@ -163,7 +163,7 @@ class BlockDiagram:
         """
         systems = [b.system() for b in self.blocks]
         states = []
-        for b, sys in zip(self.blocks, systems):
+        for b, sys in zip(self.blocks, systems, strict=True):
             n = (sys if isinstance(sys, ct.StateSpace) else ct.ss(sys)).nstates
             states += [b.output] if b.kind == "integrator" else \
                 [f"{b.name}_x{k}" for k in range(n)]
@@ -203,8 +203,9 @@ class BlockDiagram:
                 what = " ".join(s if s.startswith("-") else "+" + s for s in b.inputs)
                 rows.append(f"{b.name:>10}  sum         {what} -> {b.output}")
             else:
-                value = {"gain": lambda: f"{b.value:.6g}", "integrator": lambda: "1/s",
-                         "tf": lambda: f"{b.value[0]}/{b.value[1]}"}[b.kind]()
+                # only the lambda of the block's kind is called (a tf's value is no number)
+                value = {"gain": lambda b=b: f"{b.value:.6g}", "integrator": lambda: "1/s",
+                         "tf": lambda b=b: f"{b.value[0]}/{b.value[1]}"}[b.kind]()
                 rows.append(f"{b.name:>10}  {b.kind:<10}  {b.inputs[0]} -> {b.output}"
                             f"   [{value}]")
         rows.append(f"{'inputs':>10}  {', '.join(self.inputs)}")

@@ -126,7 +126,10 @@ def thread_torque(b: BoltParams, F: float) -> float:
 
 
 def torsional_stress(b: BoltParams, F: float) -> float:
-    """Torsional stress from the thread torque on the stress diameter [Pa]: ``16 M / (pi d_s^3)``."""
+    """Torsional stress from the thread torque on the stress diameter [Pa].
+
+    It is ``16 M / (pi d_s^3)``, with ``M`` the thread torque.
+    """
     return 16.0 * thread_torque(b, F) / (math.pi * stress_diameter(b) ** 3)
 
 
@@ -136,8 +139,9 @@ def equivalent_stress(b: BoltParams, F: float) -> float:
 
 
 def force_for_equivalent_stress(b: BoltParams, sigma_eq: float) -> float:
-    """Bolt force [N] at which the von Mises stress of tension and thread torsion is
-    ``sigma_eq`` [Pa] (both grow in proportion to the force).
+    """Bolt force [N] at which the von Mises stress of tension and thread torsion is ``sigma_eq``.
+
+    ``sigma_eq`` is in [Pa]; both stresses grow in proportion to the force.
     """
     return require("sigma_eq", sigma_eq, "positive", "force_for_equivalent_stress") / \
         equivalent_stress(b, 1.0)

@@ -169,8 +169,9 @@ def output_matrices(m: MotorParams, p: DrivetrainParams):
 
 def state_space(m: MotorParams, p: DrivetrainParams, k_nut: float = 0.0,
                 name: str = "drivetrain") -> ct.StateSpace:
-    """The 4th-order model as a named state-space system: input ``u`` [V]; outputs
-    ``phi_1, phi_2, omega_1, omega_2, twist, T_sensed, i``.
+    """The 4th-order model as a named state-space system.
+
+    Input ``u`` [V]; outputs ``phi_1, phi_2, omega_1, omega_2, twist, T_sensed, i``.
     """
     A, B = first_order_form(*mdk(m, p, k_nut))
     C, D = output_matrices(m, p)
@@ -196,8 +197,10 @@ def static_twist(p: DrivetrainParams, T: float) -> float:
 
 
 def undamped_torsion_frequency(p: DrivetrainParams) -> float:
-    """Frequency [Hz] of the single torsional mode without damping: the two inertias (the motor
-    side referred to the load side, ``n^2 J_1``) on the spring ``k_t``.
+    """Frequency [Hz] of the single torsional mode without damping.
+
+    The mode is that of the two inertias (the motor side referred to the load side, ``n^2 J_1``)
+    on the spring ``k_t``.
     """
     J1_load = p.n ** 2 * p.J_1
     return float(np.sqrt(p.k_t * (1.0 / J1_load + 1.0 / p.J_2)) / (2 * np.pi))
@@ -214,11 +217,14 @@ class Modes:
 
     @property
     def oscillation_hz(self) -> list:
-        """Damped frequencies [Hz] of the pairs that oscillate visibly: damping ratio below
-        1/sqrt(2), the bound below which a mode shows a resonance peak. A pair damped more
-        strongly than that decays almost like a real pole.
+        """Damped frequencies [Hz] of the pairs that oscillate visibly.
+
+        Those are the pairs with a damping ratio below 1/sqrt(2), the bound below which a mode
+        shows a resonance peak. A pair damped more strongly than that decays almost like a real
+        pole.
         """
-        return [f for f, z in zip(self.frequencies_hz, self.damping_ratios) if z < 2 ** -0.5]
+        return [f for f, z in zip(self.frequencies_hz, self.damping_ratios, strict=True)
+                if z < 2 ** -0.5]
 
 
 def modes(A) -> Modes:
@@ -272,7 +278,8 @@ class InertiaPart:
     how: str
 
 
-def inertia_budget(J_rotor: float, stage: StageGeometry, n_s: float, out: OutputGeometry) -> list[InertiaPart]:
+def inertia_budget(J_rotor: float, stage: StageGeometry, n_s: float,
+                   out: OutputGeometry) -> list[InertiaPart]:
     """Every part of J_1 and J_2 with its origin (rotor, Roos stages, shafts, socket).
 
     Parameters

@@ -56,6 +56,34 @@ class EnergyModel:
 
     @classmethod
     def from_parts(cls, motor, M, D_parts, K_parts, K_fric, motor_index=0):
+        """The ledger of a model given by its mass matrix and element matrices.
+
+        Parameters
+        ----------
+        motor : MotorParams
+            The (reduced) motor driving the model.
+        M : array_like
+            Mass matrix [kg·m²] of the coordinates ``q``.
+        D_parts : dict
+            ``{name: matrix}`` of the dissipating dampers [N·m·s/rad], without the electrical
+            damping; each becomes an energy state ``E_<name>``.
+        K_parts : dict
+            ``{name: matrix}`` of the springs that store energy [N·m/rad].
+        K_fric : array_like
+            The thread-friction "stiffness" [N·m/rad] (dissipative).
+        motor_index : int
+            Index of the motor coordinate in ``q``.
+
+        Returns
+        -------
+        EnergyModel
+            With the energy states ``E_el, E_copper, E_kE_kM_mismatch``, one per damper, then
+            ``E_thread_friction``.
+
+        See Also
+        --------
+        nutrunner_lib.models.drivetrain.energy_parts, nutrunner_lib.models.human.energy_parts
+        """
         names = ("E_el", "E_copper", "E_kE_kM_mismatch") + \
             tuple(f"E_{k}" for k in D_parts) + ("E_thread_friction",)
         return cls(names, np.asarray(M, float), {k: np.asarray(v, float) for k, v in
@@ -65,6 +93,7 @@ class EnergyModel:
 
     @property
     def n_q(self) -> int:
+        """Number of coordinates ``q`` (the plant state is ``q`` then ``q'``)."""
         return self.M.shape[0]
 
     def current(self, x, u):
@@ -84,9 +113,10 @@ class EnergyModel:
         return np.array(out)
 
     def ledger(self, energies: dict, x_plant) -> Ledger:
-        """Where the electrical energy went, from the energy states at the end of a run
-        (``energies``: name -> [J], :attr:`names`) and the plant state there (``x_plant``, for
-        the kinetic and elastic energies still stored).
+        """Where the electrical energy went, from the energy states and plant state at a run's end.
+
+        ``energies`` maps the names of :attr:`names` to their values [J]; ``x_plant`` is the
+        plant state there, for the kinetic and elastic energies still stored.
         """
         E = {name: float(energies[name]) for name in self.names}
         rows = [(name[2:].replace("_", " "), E[name]) for name in self.names if name != "E_el"]
@@ -113,6 +143,7 @@ class Ledger:
 
     @property
     def relative_residual(self) -> float:
+        """The residual as a fraction of the electrical input [-]: ``|residual| / |E_el|``."""
         return abs(self.residual) / abs(self.E_el)
 
 

@@ -78,6 +78,7 @@ class GearSelection:
 
     @property
     def n_total(self) -> int:
+        """Total ratio [-] of the two equal stages: ``n_stage**2``."""
         return self.n_stage ** 2
 
 

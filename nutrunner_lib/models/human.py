@@ -108,8 +108,9 @@ class ToolBody:
 
     @property
     def J_T(self) -> float:
-        """Inertia about the nut axis [kg·m²], the two masses as points on the r-axis:
-        ``m_tool r_tool^2 + m_battery r_battery^2``.
+        """Inertia about the nut axis [kg·m²], the two masses as points on the r-axis.
+
+        It is ``m_tool r_tool^2 + m_battery r_battery^2``.
         """
         return self.m_tool * self.r_tool ** 2 + self.m_battery * self.r_battery ** 2
 
@@ -129,8 +130,9 @@ def _twist(n):
 
 
 def coupling_signs(p: DrivetrainParams) -> np.ndarray:
-    """Signs the couplings of D and K must have: those of the twist's outer product. Tool and
-    motor both wind the transmission up (+), each against the nut (-).
+    """Signs the couplings of D and K must have: those of the twist's outer product.
+
+    Tool and motor both wind the transmission up (+), each against the nut (-).
     """
     return np.sign(np.outer(_twist(p.n), _twist(p.n)))
 
@@ -149,8 +151,10 @@ def mdk(m: MotorParams, p: DrivetrainParams, h: HoldParams, k_nut: float = 0.0):
 
 
 def energy_parts(m: MotorParams, p: DrivetrainParams, h: HoldParams, k_store=0.0, k_fric=0.0):
-    """``M`` and the element matrices of the 6th-order energy ledger (see
-    :func:`nutrunner_lib.models.drivetrain.energy_parts`), with the operator's damper and spring.
+    """``M`` and the element matrices of the 6th-order energy ledger.
+
+    As :func:`nutrunner_lib.models.drivetrain.energy_parts`, with the operator's damper and
+    spring.
     """
     e = np.eye(3)
     tw = _twist(p.n)
@@ -165,9 +169,10 @@ def energy_parts(m: MotorParams, p: DrivetrainParams, h: HoldParams, k_store=0.0
 
 
 def output_matrices(m: MotorParams, p: DrivetrainParams):
-    """``C, D`` for :data:`OUTPUTS`: the states, the load-side twist ``theta + phi_m/n - phi_n``,
-    the sensed torque ``k_t twist + d_t twist'`` and the current ``(u - k_E phi_m')/R`` — the
-    back-EMF follows the speed relative to the tool.
+    """``C, D`` for :data:`OUTPUTS`: the states, the load-side twist, sensed torque and current.
+
+    The twist is ``theta + phi_m/n - phi_n``, the sensed torque ``k_t twist + d_t twist'`` and
+    the current ``(u - k_E phi_m')/R`` — the back-EMF follows the speed relative to the tool.
     """
     tw = _twist(p.n)
     C = np.vstack([np.eye(6), np.concatenate([tw, np.zeros(3)]),

@@ -21,7 +21,10 @@ __all__ = ["MotorSymbols", "SYMBOLS", "motor_equations", "motor_state_space",
 
 @dataclass(frozen=True)
 class MotorSymbols:
-    """The symbols of the motor model (names match :class:`~nutrunner_lib.models.motor.MotorParams`)."""
+    """The symbols of the motor model.
+
+    Their names match the fields of :class:`~nutrunner_lib.models.motor.MotorParams`.
+    """
 
     R: sp.Symbol
     L: sp.Symbol
@@ -59,8 +62,9 @@ def motor_equations():
 
 
 def motor_state_space():
-    """``A, B, C, D`` derived from :func:`motor_equations`; states (i, omega), input u,
-    outputs (i, alpha, omega).
+    """``A, B, C, D`` derived from :func:`motor_equations`.
+
+    States (i, omega), input u, outputs (i, alpha, omega).
     """
     S = SYMBOLS
     i, omega, u = _i(S.t), _omega(S.t), _u(S.t)
@@ -86,14 +90,15 @@ def transfer_function_from_state_space(A, B, C, D):
 
 
 def motor_transfer_function():
-    """``Omega(s)/U(s)`` by Laplace-transforming the equations (zero initial conditions) and
-    solving the algebraic system — a route independent of the state space.
+    """``Omega(s)/U(s)`` by Laplace-transforming the equations (zero initial conditions).
+
+    The algebraic system in ``s`` is then solved — a route independent of the state space.
     """
     S = SYMBOLS
-    I, W, U = sp.symbols("I Omega U")
-    kvl = sp.Eq(U, S.R * I + S.L * S.s * I + S.k_E * W)
-    newton = sp.Eq(S.J * S.s * W, S.k_M * I - S.b * W)
-    sol = sp.solve([kvl, newton], [I, W], dict=True)[0]
+    I_s, W, U = sp.symbols("I Omega U")       # the Laplace transforms of i, omega, u
+    kvl = sp.Eq(U, S.R * I_s + S.L * S.s * I_s + S.k_E * W)
+    newton = sp.Eq(S.J * S.s * W, S.k_M * I_s - S.b * W)
+    sol = sp.solve([kvl, newton], [I_s, W], dict=True)[0]
     return sp.factor(sp.simplify(sol[W] / U))
 
 
@@ -105,11 +110,13 @@ def motor_poles():
 
 
 def reduced_motor_equation():
-    """The reduced model (L = 0): the winding equation becomes algebraic, ``i = (u - k_E ω)/R``,
-    and is substituted into Newton's law. Returns ``(i_expr, Eq for domega/dt)``.
+    """The reduced model (L = 0): ``(i_expr, Eq for domega/dt)``.
+
+    The winding equation becomes algebraic, ``i = (u - k_E ω)/R``, and is substituted into
+    Newton's law.
     """
     S = SYMBOLS
-    i, omega, u = _i(S.t), _omega(S.t), _u(S.t)
+    i, omega = _i(S.t), _omega(S.t)
     kvl, newton = motor_equations()
     algebraic = kvl.subs(S.L, 0)
     i_expr = sp.solve(algebraic, i)[0]
@@ -184,7 +191,7 @@ def drivetrain_lagrange():
     Q = [DT.g_u * u, 0]
     L = T - V
     eqs = [sp.expand(sp.diff(L.diff(qk.diff(t)), t) - L.diff(qk) + F.diff(qk.diff(t)) - Qk)
-           for qk, Qk in zip(q, Q)]
+           for qk, Qk in zip(q, Q, strict=True)]
     acc = [qk.diff(t, 2) for qk in q]
     vel = [qk.diff(t) for qk in q]
     Msym = sp.Matrix([[e.coeff(a) for a in acc] for e in eqs])
@@ -200,8 +207,9 @@ def drivetrain_lagrange():
 
 
 def drivetrain_energies():
-    """The kinetic energy, potential energy and Rayleigh function used by
-    :func:`drivetrain_lagrange` (for display).
+    """The kinetic energy, potential energy and Rayleigh function of the drive train.
+
+    They are those :func:`drivetrain_lagrange` uses (returned for display).
     """
     t = SYMBOLS.t
     p1, p2 = sp.Function("phi_1")(t), sp.Function("phi_2")(t)
@@ -213,8 +221,10 @@ def drivetrain_energies():
 
 
 def drivetrain_state_space():
-    """Symbolic ``A, B`` of ``x' = A x + B u``, ``x = (phi_1, phi_2, phi_1', phi_2')``, and the
-    output rows for the load-side twist and the sensed torque.
+    """Symbolic ``A, B`` of ``x' = A x + B u``, and the output rows of twist and sensed torque.
+
+    The state is ``x = (phi_1, phi_2, phi_1', phi_2')``; the output rows ``C`` give the
+    load-side twist and the sensed torque.
     """
     M, D, K, B, _ = drivetrain_lagrange()
     Minv = M.inv()
@@ -238,7 +248,7 @@ def lagrange_matrices(q, T, V, F, Q, u):
     """``M, D, K, B`` of a linear model from its energies by Lagrange's equations."""
     t = SYMBOLS.t
     eqs = [sp.expand(sp.diff(T.diff(qk.diff(t)), t) - (T - V).diff(qk) + F.diff(qk.diff(t))
-                     - Qk) for qk, Qk in zip(q, Q)]
+                     - Qk) for qk, Qk in zip(q, Q, strict=True)]
     acc = [qk.diff(t, 2) for qk in q]
     vel = [qk.diff(t) for qk in q]
     n = len(q)
