@@ -293,6 +293,7 @@ class Entry:
 
     @property
     def is_assumption(self) -> bool:
+        """Whether the value is an estimate of the workbook (its source is "assumption")."""
         return self.source.strip().lower() == "assumption"
 
 
@@ -373,16 +374,18 @@ class Parameters:
 
     @property
     def rundown_reference(self) -> SmoothRamp:
-        """Task 7 reference at the motor: the nut speed target times the total ratio, reached
-        smoothly in ``t_acc``.
+        """Task 7 reference at the motor [rad/s]: the nut speed target times the total ratio.
+
+        It is reached smoothly in ``t_acc``.
         """
         return SmoothRamp(self.design.task07.omega_ref * self.drivetrain.n,
                           self.design.task07.t_acc)
 
     @property
     def clamp_reference(self) -> SmoothRamp:
-        """Tasks 9-11 reference at the motor: the tightening speed times the total ratio, with
-        the rundown's smooth acceleration.
+        """Tasks 9-11 reference at the motor [rad/s]: the tightening speed times the total ratio.
+
+        It accelerates smoothly like the rundown's (the task 7 ``t_acc``).
         """
         return SmoothRamp(self.design.task09.omega_ref * self.drivetrain.n,
                           self.design.task07.t_acc)
@@ -494,8 +497,9 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
 
 
 def condition_of(key: str) -> tuple[str, tuple | None]:
-    """The condition (and sane range) that the value of ``key`` must satisfy: that of the
-    dataclass field it feeds.
+    """The condition (and sane range) that the value of ``key`` must satisfy.
+
+    It is that of the dataclass field the entry feeds.
     """
     return field_condition(*SCHEMA[key][2])
 
@@ -514,8 +518,10 @@ def check_entry(key: str, value, unit: str, si_value: float, where: str) -> None
 
 
 def _build(v: dict, facts_name: str, design_name: str, entries) -> Parameters:
-    """The typed parameters from the SI values ``v`` (key -> value), already checked entry by
-    entry; what is left to check here relates several entries.
+    """The typed parameters from the SI values ``v`` (key -> value).
+
+    The values are already checked entry by entry; what is left to check here relates several
+    entries.
     """
     motor = MotorParams(R=v["motor.R"], L=v["motor.L"], k_M=v["motor.k_M"],
                         k_E=v["motor.k_E"], J=v["motor.J"], b=v["motor.C_v"])
@@ -597,9 +603,7 @@ def load(facts: str | Path | None = None, design: str | Path | None = None) -> P
 
     Returns
     -------
-
-    Parameters
-    ----------
+    nutrunner_lib.params.Parameters
         Frozen dataclasses of SI floats, plus every entry as printed in its source.
     """
     facts = Path(facts or FACTS_FILE).resolve()
