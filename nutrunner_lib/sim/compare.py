@@ -1,5 +1,7 @@
-"""Comparisons: one physics through several model forms, solvers against each other, and the
-motor model against its data sheet (tasks 2 and 6).
+"""Comparisons: one physics in several model forms, solvers, and the motor against its data sheet.
+
+The same physics through several model forms, scipy's solvers against each other and the
+trapezoidal rule, and the motor model against its data sheet (tasks 2 and 6).
 """
 from __future__ import annotations
 
@@ -23,13 +25,15 @@ __all__ = ["simulate_forms", "SheetCheck", "datasheet_checks", "max_deviation",
 def simulate_forms(p: MotorParams, u: float, t) -> dict:
     """The same voltage step through all four model forms (task 2).
 
-    Returns ``{form: SimResult}`` for 'ODE' (solve_ivp on :func:`~nutrunner_lib.models.motor.rhs`), 'block
-    diagram' (``interconnect`` of the motor's block diagram), 'state space' and 'transfer
-    function' (partial fractions, speed and current only).
+    Returns ``{form: SimResult}`` for 'ODE' (solve_ivp on
+    :func:`~nutrunner_lib.models.motor.rhs`), 'block diagram' (``interconnect`` of the motor's
+    block diagram), 'state space' and 'transfer function' (partial fractions, speed and current
+    only).
     """
     t = np.asarray(t, float)
     ode = simulate_ode(motor.rhs, [0.0, 0.0], t, u, p, motor.STATES,
-                       outputs=lambda tt, x, uu, pp: {"alpha": (pp.k_M * x[0] - pp.b * x[1]) / pp.J})
+                       outputs=lambda tt, x, uu, pp: {"alpha": (pp.k_M * x[0] - pp.b * x[1])
+                                                      / pp.J})
     tf_signals = {name: step_by_partial_fractions(motor.transfer_function(p, name), t, u)
                   for name in ("i", "omega", "alpha")}
     tf_signals["u"] = np.full_like(t, u)
@@ -52,6 +56,7 @@ class SheetCheck:
 
     @property
     def deviation_pct(self) -> float:
+        """Deviation [%] of the model's figure from the sheet's, relative to the sheet's."""
         return (self.model - self.sheet) / self.sheet * 100.0
 
 

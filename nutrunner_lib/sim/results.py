@@ -65,6 +65,7 @@ class SimResult:
 
     @property
     def names(self) -> list:
+        """Names of all signals (states, outputs and inputs), in the order they were given."""
         return list(self.signals)
 
 
@@ -91,7 +92,10 @@ class Stop:
     @property
     def state(self) -> types.MappingProxyType:
         """The state at the stop by name."""
-        return types.MappingProxyType({n: float(v) for n, v in zip(self.names, self.x)})
+        # strict=False: a Stop made without names has no named state (an empty mapping); with
+        # names, __post_init__ has checked that there is one per state
+        return types.MappingProxyType({n: float(v)
+                                       for n, v in zip(self.names, self.x, strict=False)})
 
     def __str__(self):
         return f"{self.reason} at t = {self.t:.6g} s"
@@ -99,8 +103,9 @@ class Stop:
 
 @dataclass(frozen=True)
 class LoopRun:
-    """A closed-loop run of a :class:`~nutrunner_lib.controllers.pi.SpeedLoop`: named signals,
-    how it stopped, and the loop it ran.
+    """A closed-loop run of a :class:`~nutrunner_lib.controllers.pi.SpeedLoop`.
+
+    It holds the named signals (``result``), how the run stopped (``stop``) and the loop it ran.
     """
 
     result: SimResult
@@ -112,11 +117,12 @@ class LoopRun:
 
     @classmethod
     def from_states(cls, loop: SpeedLoop, time, X, stop: Stop, info: dict) -> LoopRun:
-        """A run from its sampled loop states ``X`` (one row per state of
-        ``loop.loop_state_names``, one column per time), with every signal derived from them:
-        the loop states, ``u`` (applied) and ``u_c`` (commanded) [V], ``e`` and ``omega_ref``
-        [rad/s at the motor], ``omega_nut`` [rad/s] and every plant output (``twist`` [rad],
-        ``T_sensed`` [N·m], ``i`` [A], ...).
+        """A run from its sampled loop states ``X``, with every signal derived from them.
+
+        ``X`` has one row per state of ``loop.loop_state_names`` and one column per time. The
+        signals are the loop states, ``u`` (applied) and ``u_c`` (commanded) [V], ``e`` and
+        ``omega_ref`` [rad/s at the motor], ``omega_nut`` [rad/s] and every plant output
+        (``twist`` [rad], ``T_sensed`` [N·m], ``i`` [A], ...).
         """
         X = np.asarray(X, float)
         time = np.asarray(time, float)

@@ -137,7 +137,7 @@ def step_by_partial_fractions(tf, t, amplitude=1.0):
     if np.any(np.abs(poles) < 1e-12) or len(np.unique(np.round(poles, 6))) < len(poles):
         raise ParameterError("step_by_partial_fractions: needs distinct, nonzero poles")
     t = np.asarray(t, float)
-    y = sum(rk / pk * (np.exp(pk * t) - 1.0) for rk, pk in zip(r, poles))
+    y = sum(rk / pk * (np.exp(pk * t) - 1.0) for rk, pk in zip(r, poles, strict=True))
     return amplitude * np.real(y)
 
 
@@ -242,9 +242,9 @@ def trapezoidal_lti(A, B, t, u) -> np.ndarray:
     h = h[0]
     u = np.broadcast_to(np.asarray(u, float), t.shape)
     n = A.shape[0]
-    I = np.eye(n)
-    lhs = np.linalg.inv(I - h * A / 2)
-    Phi, Gam = lhs @ (I + h * A / 2), lhs @ B[:, 0] * h / 2
+    eye = np.eye(n)
+    lhs = np.linalg.inv(eye - h * A / 2)
+    Phi, Gam = lhs @ (eye + h * A / 2), lhs @ B[:, 0] * h / 2
     X = np.zeros((n, t.size))
     for k in range(t.size - 1):
         X[:, k + 1] = Phi @ X[:, k] + Gam * (u[k] + u[k + 1])
