@@ -1,8 +1,8 @@
-"""Constrained automatic tuning (task 14): the fastest gains within the limits, by a vectorised
-sweep — this problem's counterpart of MATLAB's ``pidtune``.
+"""Constrained automatic tuning (task 14): the fastest gains within the limits.
 
-For each loop, a grid of gain pairs is simulated at once and every pair is judged against the
-same limits as the sliders: no overshoot (or a stated bound), never more than 24 V (for the PI
+The tuning is a vectorised sweep — this problem's counterpart of MATLAB's ``pidtune``. For each
+loop, a grid of gain pairs is simulated at once and every pair is judged against the same
+limits as the sliders: no overshoot (or a stated bound), never more than 24 V (for the PI
 loops: the voltage never reaches its limit, so the controller never saturates), never more than
 the current limit, plus what the task asks (task 9: the torque target reached, the nut speed at
 switch-off within 10 % of the target). Among the feasible pairs the fastest wins; a second,
@@ -42,8 +42,9 @@ def search_bounds(task: str) -> tuple:
 
 
 def min_damping(fam, k_p, k_i, k_nut):
-    """Smallest damping ratio ``-Re(s)/|s|`` of the linear closed loop's poles, per gain pair
-    (poles at the origin — the rundown's free nut angle, the exosystem — are left out).
+    """Smallest damping ratio ``-Re(s)/|s|`` of the linear closed loop's poles, per gain pair.
+
+    Poles at the origin — the rundown's free nut angle, the exosystem — are left out.
     """
     c0, cp, ci, cn, _ = fam.drive[1]
     d = fam.n + 1
@@ -53,8 +54,9 @@ def min_damping(fam, k_p, k_i, k_nut):
 
 
 def damping_ratio(poles):
-    """Smallest damping ratio ``-Re(s)/|s|`` of poles (last axis), leaving out those at the
-    origin (below 1e-6 of the largest).
+    """Smallest damping ratio ``-Re(s)/|s|`` of poles (last axis), except those at the origin.
+
+    A pole counts as at the origin if its magnitude is below 1e-6 of the largest.
     """
     lam = np.asarray(poles)
     big = np.abs(lam) > 1e-6 * np.max(np.abs(lam), axis=-1, keepdims=True)
@@ -83,9 +85,10 @@ def _axis(lo, hi, n, log):
 
 
 def _pick(A, B, vals, tie, prefer=None):
-    """Index of the choice: the best objective, or with ``tie > 0`` — where the objective is
-    flat — the point with the largest ``prefer`` (the best-damped) among the feasible points
-    within ``tie`` (relative) of the best.
+    """Index of the choice: the best objective, or with ``tie > 0`` the best-damped near it.
+
+    With ``tie > 0`` — where the objective is flat — the choice is the point with the largest
+    ``prefer`` (the best-damped) among the feasible points within ``tie`` (relative) of the best.
     """
     best = np.nanmin(vals)
     if tie == 0 or prefer is None:
@@ -95,8 +98,9 @@ def _pick(A, B, vals, tie, prefer=None):
 
 
 def refine(evaluate, names, bounds, logs, n=(100, 100), zoom=(40, 40), tie=0.0):
-    """Two-stage grid search: ``evaluate(a, b) -> (objective, feasible, prefer)`` on arrays; a
-    coarse grid over ``bounds``, then a finer one two coarse steps either side of the choice.
+    """Two-stage grid search of ``evaluate(a, b) -> (objective, feasible, prefer)`` on arrays.
+
+    A coarse grid over ``bounds``, then a finer one two coarse steps either side of the choice.
     The choice is the fastest, or with ``tie > 0`` the one with the largest ``prefer`` within
     ``tie`` of the fastest.
     """
@@ -111,7 +115,7 @@ def refine(evaluate, names, bounds, logs, n=(100, 100), zoom=(40, 40), tie=0.0):
     i, j = _pick(A, B, vals, tie, pref)
     coarse = ({names[0]: A, names[1]: B}, vals, ok)
     new_bounds = []
-    for c, (lo, hi), log, axis in zip((A[i, j], B[i, j]), bounds, logs, (a, b)):
+    for c, (lo, hi), log, axis in zip((A[i, j], B[i, j]), bounds, logs, (a, b), strict=True):
         step = np.max(np.diff(np.log(axis) if log else axis))
         if log:
             new_bounds.append((max(lo, c * np.exp(-2 * step)), min(hi, c * np.exp(2 * step))))
@@ -190,8 +194,9 @@ def pd_sweep(P: Parameters, k_p, k_d, t_end=6e-3, steps=1200):
 
 
 def tune_pd(P: Parameters, overshoot_pct=0.0, n=(100, 100)) -> Tuned:
-    """Task 3: the fastest PD gains (rise time) with overshoot <= the bound, u <= U_max and
-    i <= I_max.
+    """Task 3: the fastest PD gains (rise time) within the limits.
+
+    The limits: overshoot <= the bound ``overshoot_pct`` [%], u <= U_max and i <= I_max.
     """
     def evaluate(kp, kd):
         s = pd_sweep(P, kp, kd)
@@ -210,11 +215,14 @@ def tune_pd(P: Parameters, overshoot_pct=0.0, n=(100, 100)) -> Tuned:
 
 # --- tasks 7 and 9: the PI loops through the vectorised route ---------------------------------
 
-def tune_rundown(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=0.01, zeta_min=ZETA_MIN) -> Tuned:
-    """Task 7: the PI gains whose nut speed follows the ramp most closely (largest tracking
-    error), with no overshoot, no voltage saturation, i <= I_max and every closed-loop pole
-    damped by at least ``zeta_min``. The error levels off at high gains, so the choice is the
-    best-damped pair within ``tie`` (1 %) of the smallest error.
+def tune_rundown(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=0.01,
+                 zeta_min=ZETA_MIN) -> Tuned:
+    """Task 7: the PI gains whose nut speed follows the ramp most closely, within the limits.
+
+    "Most closely" is by the largest tracking error; the limits: no overshoot, no voltage
+    saturation, i <= I_max and every closed-loop pole damped by at least ``zeta_min``. The error
+    levels off at high gains, so the choice is the best-damped pair within ``tie`` (1 %) of the
+    smallest error.
     """
     fam = batch.tool_fixed_family(P)
     target = P.design.task07.omega_ref
@@ -236,12 +244,14 @@ def tune_rundown(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=0.01, zeta_
                  "largest nut tracking error [rad/s]", grid, vals, ok, count, coarse)
 
 
-def tune_clamp(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=1e-3, zeta_min=ZETA_MIN) -> Tuned:
-    """Task 9: the PI gains that reach the torque target soonest, with no overshoot of the nut
-    speed, no voltage saturation, i <= I_max and the nut speed at switch-off within 10 % of its
-    target (the slider's limits), every closed-loop pole damped by at least ``zeta_min``. The
-    time hardly depends on the gains once the speed holds, so the choice is the best-damped
-    pair within ``tie`` (0.1 %) of the soonest.
+def tune_clamp(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=1e-3,
+               zeta_min=ZETA_MIN) -> Tuned:
+    """Task 9: the PI gains that reach the torque target soonest, within the limits.
+
+    The limits: no overshoot of the nut speed, no voltage saturation, i <= I_max and the nut
+    speed at switch-off within 10 % of its target (the slider's limits), every closed-loop pole
+    damped by at least ``zeta_min``. The time hardly depends on the gains once the speed holds,
+    so the choice is the best-damped pair within ``tie`` (0.1 %) of the soonest.
     """
     fam = batch.tool_fixed_family(P)
     target = P.design.task09.omega_ref

@@ -77,6 +77,7 @@ class RatioPoint:
 
     @property
     def t_total(self) -> float:
+        """Time of a whole tightening [s]: the run-down plus the clamping phase."""
         return self.t_rundown + self.t_clamp
 
 

@@ -55,8 +55,9 @@ def _truncnormal(rng, n, cov):
 
 
 def sample_joints(P: Parameters, n: int | None = None, seed: int | None = None) -> Joints:
-    """Draw joints with ``numpy.random.default_rng(seed)`` (defaults: ``task13.samples`` and
-    ``task13.seed``): the same seed gives the same joints.
+    """Draw ``n`` joints with ``numpy.random.default_rng(seed)``: the same seed, the same joints.
+
+    The defaults are ``task13.samples`` and ``task13.seed`` of the design.
     """
     spec = P.design.task13
     n = spec.samples if n is None else int(n)
@@ -93,8 +94,10 @@ def _joint_physics(P: Parameters, j: Joints):
 
 
 def strategies(P: Parameters) -> dict:
-    """The three strategies with their settings from ``data/design.toml`` (the angle chosen for
-    the nominal joint's torque-control switch-off angle).
+    """The three strategies with their settings from ``data/design.toml``.
+
+    The angle strategy's angle is chosen as the nominal joint's torque-control switch-off angle
+    (beyond snug).
     """
     T_target = P.design.task10.T_target_reduced
     T_snug = P.design.task13.T_snug
@@ -136,7 +139,7 @@ def tighten(P: Parameters, joints: Joints, strategy: batch.Strategy, family=None
                           alpha=P.design.task13.plastic_ratio)
     if not np.all(run.outcome == "stopped"):
         bad = {str(k): int(v) for k, v in zip(*np.unique(run.outcome.astype(str),
-                                                          return_counts=True))}
+                                                          return_counts=True), strict=True)}
         raise RuntimeError(f"tighten: not every joint was tightened and stopped: {bad}")
     phi = run.angle_end
     alpha = P.design.task13.plastic_ratio

@@ -54,8 +54,9 @@ def rundown_reference(P: Parameters) -> SmoothRamp:
 
 def rundown_run(P: Parameters, gains: PIGains | None = None, t_end=None, anti_windup=True,
                 reference: SmoothRamp | None = None, method: str = "solver") -> LoopRun:
-    """Closed-loop rundown with the PI controller (default: the task 7 design); ``method`` as
-    in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
+    """Closed-loop rundown with the PI controller (default: the task 7 design).
+
+    ``method`` is as in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
     """
     ref = reference or rundown_reference(P)
     loop = make_speed_loop(P.motor, P.drivetrain, gains or P.rundown_gains, ref, P.U_max,
@@ -79,6 +80,11 @@ class RundownReport:
 
     @property
     def violations(self) -> list[str]:
+        """The limits the run breaks, one message each (empty if it respects them all).
+
+        Any overshoot of the nut speed, a saturated voltage, a current above the limit and a
+        steady-state error larger than the PI loop may leave.
+        """
         out = []
         if limits.overshoots(self.overshoot_pct):
             out.append(f"overshoot {self.overshoot_pct:.3g} %")
@@ -91,6 +97,14 @@ class RundownReport:
         return out
 
     def rows(self):
+        """The metrics as ``(name, value with its unit)`` pairs, for tables and the tuner.
+
+        Returns
+        -------
+        list of (str, str)
+            The gains, the nut speed's overshoot, steady-state and largest tracking errors, and
+            the peak voltage and current with their limits.
+        """
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
                 ("overshoot (nut speed)", f"{self.overshoot_pct:.3g} %"),
                 ("steady-state error (nut)", f"{self.ss_error:.2e} rad/s"
@@ -126,8 +140,8 @@ def clamp_run(P: Parameters, gains: PIGains, mu: float = 0.0, T_target: float | 
 
     ``mu`` is the thread friction (0: task 9; the design value: task 10). The reference is the
     same smooth ramp to the tightening speed as in the rundown. ``energy=True`` integrates the
-    energy ledger as extra states (:meth:`~nutrunner_lib.sim.results.LoopRun.ledger`); ``method`` as in
-    :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
+    energy ledger as extra states (:meth:`~nutrunner_lib.sim.results.LoopRun.ledger`);
+    ``method`` as in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
     """
     T_target = P.design.task09.T_target if T_target is None else T_target
     b = dataclasses.replace(P.bolt, mu=mu)
@@ -285,7 +299,8 @@ def final_clamp_run(P: Parameters, energy: bool = False) -> LoopRun:
                      T_target=P.design.task10.T_target_reduced, energy=energy)
 
 
-def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001, mu: float | None = None):
+def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001,
+            mu: float | None = None):
     """The held tool after the switch-off: overrun of the nut, then the tool's return.
 
     At the switch-off the drive shorts the winding (u = 0). Phase 1: the full 6th-order model
@@ -332,8 +347,9 @@ def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001, mu: 
 
 def stop_violations(reached: bool, u_max: float, i_max: float, U_limit: float,
                     I_limit: float) -> list[str]:
-    """The limits a torque-stopped run breaks: target not reached, voltage at its limit,
-    current above its limit (plain-language, for tables and the tuners' flags).
+    """The limits a torque-stopped run breaks, in plain language (for tables and tuners' flags).
+
+    They are: the target not reached, the voltage at its limit, the current above its limit.
     """
     out = []
     if not reached:
@@ -363,9 +379,18 @@ class HeldReport:
 
     @property
     def violations(self) -> list[str]:
+        """The limits the run breaks, one message each: those of :func:`stop_violations`."""
         return stop_violations(self.reached, self.u_max, self.i_max, self.U_limit, self.I_limit)
 
     def rows(self):
+        """The metrics as ``(name, value with its unit)`` pairs, for tables and the tuner.
+
+        Returns
+        -------
+        list of (str, str)
+            The gains, the largest tool angle (also as the travel at the operator's hand), the
+            switch-off time and nut speed, the largest twist, and the peak voltage and current.
+        """
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
                 ("tool angle, largest", f"{np.degrees(self.tool_angle_max):.3g}° "
                                         f"({self.tool_angle_max * self.r_operator * 1e3:.3g} mm "
@@ -395,10 +420,12 @@ def held_final_equivalent_stress(P: Parameters, T_target: float, mu: float) -> f
     return boltm.equivalent_stress(b, boltm.force_from_angle(b, after.info["phi_n_final"]))
 
 
-def held_target_for_criterion(P: Parameters, mu: float | None = None, tol: float = 1e-3) -> float:
-    """Torque target [N·m] at which the held tool, overrun included, just meets the task 10
-    criterion (the yield fraction of the equivalent stress) at the friction ``mu`` (default: the
-    lowest of the range). Bisection on simulations.
+def held_target_for_criterion(P: Parameters, mu: float | None = None,
+                              tol: float = 1e-3) -> float:
+    """Torque target [N·m] at which the held tool, overrun included, just meets the criterion.
+
+    The task 10 criterion is the yield fraction of the equivalent stress, here at the friction
+    ``mu`` (default: the lowest of the range). Bisection on simulations, to ``tol`` [N·m].
     """
     mu = P.design.friction.low if mu is None else mu
     limit = P.design.task10.yield_fraction * P.bolt.R_p02
