@@ -101,10 +101,11 @@ def clamp_routes(repeat: int = 15) -> dict:
 
 
 def tuner_latency(moves: int = 25) -> list[dict]:
-    """Median and 95th percentile [ms] of a slider move in each tuner: simulate, measure,
-    update the lines and render the PNG the image widget sends (a drag of k_p from 0.7 to 1.4
-    times its design value in ``moves`` steps; ``redraws`` counts the moves that rescaled the
-    axes and so redrew the whole figure).
+    """Median and 95th percentile [ms] of a slider move in each tuner.
+
+    A move is: simulate, measure, update the lines and render the PNG the image widget sends. The
+    drag moves k_p from 0.7 to 1.4 times its design value in ``moves`` steps; ``redraws`` counts
+    the moves that rescaled the axes and so redrew the whole figure.
     """
     matplotlib.use("Agg")
     P = load()
@@ -130,9 +131,12 @@ def tuner_latency(moves: int = 25) -> list[dict]:
 
 
 def sweep_throughput(n: int = 10_000, repeat: int = 3) -> list[dict]:
-    """Closed-loop clamping runs per second, vectorised: a k_p x k_i grid (task 9 loop, stop at
-    25 N·m, saturating pairs flagged) and a Monte Carlo of joints (task 10 design, thread
-    friction and bolt stiffness scattered, stop at the reduced target, with the overrun).
+    """Closed-loop clamping runs per second, vectorised, for a gain grid and a Monte Carlo.
+
+    The cases: a k_p x k_i grid of about ``n`` pairs (task 9 loop, stop at 25 N·m, saturating
+    pairs flagged) and a Monte Carlo of ``n`` joints (task 10 design, thread friction and bolt
+    stiffness scattered, stop at the reduced target, with the overrun); each timed as the median
+    of ``repeat`` runs.
     """
     P = load()
     fam = batch.tool_fixed_family(P)
@@ -157,7 +161,8 @@ def sweep_throughput(n: int = 10_000, repeat: int = 3) -> list[dict]:
     for name, go, count in cases:
         res = go()
         dt = _median_time(go, repeat)
-        outcomes = dict(zip(*np.unique(res.outcome.astype(str), return_counts=True)))
+        outcomes = dict(zip(*np.unique(res.outcome.astype(str), return_counts=True),
+                            strict=True))
         rows.append({"case": name, "runs": int(count), "seconds": dt,
                      "runs_per_s": count / dt, "outcomes": {k: int(v) for k, v in
                                                             outcomes.items()}})
@@ -188,6 +193,14 @@ def workbook_time(workers: int = 1) -> float:
 
 
 def machine() -> dict:
+    """What the benchmarks ran on: CPU, cores, the versions of Python and the libraries, date.
+
+    Returns
+    -------
+    dict
+        ``cpu``, ``cores``, ``python``, ``numpy``, ``scipy``, ``control`` and ``date``
+        (YYYY-MM-DD).
+    """
     cpu = platform.processor() or platform.machine()
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -202,6 +215,22 @@ def machine() -> dict:
 
 
 def run_all(quick: bool = False, moves: int = 25) -> dict:
+    """Run every benchmark.
+
+    Parameters
+    ----------
+    quick : bool
+        Skip the workbook under nbval (the slow part).
+    moves : int
+        Slider moves per tuner (:func:`tuner_latency`).
+
+    Returns
+    -------
+    dict
+        ``machine``, ``clamping`` (:func:`clamp_routes`), ``tuner_latency``, ``sweep``
+        (:func:`sweep_throughput`), ``import_s`` [s] and, unless ``quick``, ``workbook_s`` [s]
+        serially and with two workers.
+    """
     out = {"machine": machine(), "clamping": clamp_routes(), "tuner_latency":
            tuner_latency(moves), "sweep": sweep_throughput(), "import_s": import_time()}
     if not quick:
@@ -249,6 +278,19 @@ def table(res: dict) -> str:
 
 
 def main(args) -> int:
+    """The ``bench`` command: run the benchmarks and print them.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed command line: ``quick``, ``moves`` and ``json`` (print JSON instead of the
+        markdown table of :func:`table`).
+
+    Returns
+    -------
+    int
+        The exit status, 0.
+    """
     res = run_all(quick=args.quick, moves=args.moves)
     print(json.dumps(res, indent=2) if args.json else table(res))
     return 0

@@ -16,6 +16,18 @@ from . import bench, notebooks, report
 
 
 def main(argv=None) -> int:
+    """Parse the command line and run the command (see the module docstring).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit status: 0 on success, 1 if a notebook failed (``refresh``, ``report``).
+    """
     parser = argparse.ArgumentParser(prog="python -m nutrunner_lib",
                                      description="Nut-runner design workbook")
     sub = parser.add_subparsers(dest="command", required=True)

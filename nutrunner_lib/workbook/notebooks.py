@@ -26,8 +26,10 @@ def optional(module: str, extra: str = "report"):
 
 
 def notebook_client(nb, path: Path, timeout: int = 600):
-    """A client that runs ``nb`` top to bottom in a fresh kernel, in the notebook's folder,
-    without timing metadata (so the same inputs give the same file).
+    """A client that runs ``nb`` top to bottom in a fresh kernel, in the notebook's folder.
+
+    It records no timing metadata, so the same inputs give the same file; ``timeout`` [s] is
+    per cell.
     """
     return optional("nbclient").NotebookClient(
         nb, timeout=timeout, kernel_name="python3",
