@@ -213,7 +213,7 @@ def lab(tmp_path):
     n_code = _prepare_notebooks(root)
     env = _isolated_jupyter_env(tmp_path / "jupyter-home")
     server = None
-    for attempt in range(3):  # a free port can be taken between the probe and the bind
+    for _attempt in range(3):  # a free port can be taken between the probe and the bind
         try:
             server = _start_lab(root, env, log_path)
             break

@@ -49,7 +49,7 @@ def test_mdk_structure_and_lagrange(P):
         checks = dt.check_mdk(M, D, K)
         assert all(checks.values()), checks
         Ms, Ds, Ks, Bs, _ = symbolic.drivetrain_lagrange()
-        for sym, num in zip((Ms, Ds, Ks, Bs), (M, D, K, B)):
+        for sym, num in zip((Ms, Ds, Ks, Bs), (M, D, K, B), strict=True):
             np.testing.assert_allclose(symbolic.drivetrain_numeric(sym, P.motor, P.drivetrain,
                                                                    k_nut), num, rtol=1e-12)
     # rundown: K is singular (free rigid-body rotation), clamping: definite

@@ -48,7 +48,7 @@ def _agree(a, b, rel):
 
 def test_clamping_pi_and_p_agree_with_the_solver(P):
     for gains in (P.clamp_pi_gains, P.clamp_p_gains):
-        a, b = _both(lambda **kw: tg.clamp_run(P, gains, mu=0.0, **kw))
+        a, b = _both(lambda gains=gains, **kw: tg.clamp_run(P, gains, mu=0.0, **kw))
         _agree(a, b, 1e-6)
         assert b.stop.reached
         assert tg.clamp_report(P, b).T_sensed == pytest.approx(P.si("task09.T_target"),

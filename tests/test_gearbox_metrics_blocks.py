@@ -54,8 +54,8 @@ def test_step_metrics_second_order_overshoot():
     y = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2)
                                       * np.sin(wd * t))
     m = step_metrics(t, y, final=1.0)
-    assert m.overshoot_pct == pytest.approx(100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)),
-                                            rel=1e-4)
+    assert m.overshoot_pct == pytest.approx(
+        100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)), rel=1e-4)
 
 
 def test_step_metrics_bad_input():

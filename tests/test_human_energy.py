@@ -27,7 +27,7 @@ def test_six_reduces_exactly_to_four_with_the_tool_fixed(P):
     for k_nut in (0.0, 12.2):
         six = human.tool_fixed_reduction(*human.mdk(P.motor, P.drivetrain, P.hold, k_nut))
         four = dt.mdk(P.motor, P.drivetrain, k_nut)
-        for a, b in zip(six, four):
+        for a, b in zip(six, four, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-14)
 
 
@@ -42,7 +42,7 @@ def test_a_very_stiff_operator_approaches_the_fixed_tool(P):
 
 def test_lagrange_and_structure(P):
     num = human.mdk(P.motor, P.drivetrain, P.hold, 12.0)
-    for sym, n in zip(symbolic.hold_lagrange(), num):
+    for sym, n in zip(symbolic.hold_lagrange(), num, strict=True):
         np.testing.assert_allclose(symbolic.hold_numeric(sym, P.motor, P.drivetrain, P.hold,
                                                          12.0), n, rtol=1e-12)
     checks = dt.check_mdk(*num[:3], coupling_signs=human.coupling_signs(P.drivetrain))

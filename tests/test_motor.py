@@ -79,10 +79,13 @@ def test_poles_vieta(P):
 # --- the four forms give one response -----------------------------------------------------------
 
 def _tf_step_by_residues(tf, t, amplitude):
-    """Step response from partial fractions: y(t) = sum r_k/p_k (e^{p_k t} - 1) (distinct poles)."""
+    """Step response from partial fractions (distinct poles).
+
+    y(t) = sum r_k/p_k (e^{p_k t} - 1).
+    """
     num, den = np.asarray(tf.num[0][0]), np.asarray(tf.den[0][0])
     r, p, _ = signal.residue(num, den)
-    y = sum(rk / pk * (np.exp(pk * t) - 1) for rk, pk in zip(r, p))
+    y = sum(rk / pk * (np.exp(pk * t) - 1) for rk, pk in zip(r, p, strict=True))
     return amplitude * np.real(y)
 
 
@@ -110,11 +113,11 @@ def test_block_diagram_equals_state_space_matrices(P):
         np.testing.assert_allclose(bd(1j * w), ss(1j * w), rtol=1e-10)
 
 
-# --- symbolic derivation against the hand-written numeric model ------------------------------------
+# --- symbolic derivation against the hand-written numeric model -----------------------------------
 
 def test_symbolic_state_space_matches_numeric(P):
     A, B, C, D = symbolic.motor_state_space()
-    for sym, num in zip((A, B, C, D), motor.matrices(P.motor)):
+    for sym, num in zip((A, B, C, D), motor.matrices(P.motor), strict=True):
         np.testing.assert_allclose(symbolic.numeric(sym, P.motor), num, rtol=1e-12)
 
 

@@ -77,7 +77,7 @@ def test_mdk_structure_and_passivity(m, d, k_nut):
 @given(motors, trains, holds, st.floats(0, 50))
 def test_six_contains_four_and_is_passive(m, d, h, k_nut):
     six = human.mdk(m, d, h, k_nut)
-    for a, b in zip(human.tool_fixed_reduction(*six), dt.mdk(m, d, k_nut)):
+    for a, b in zip(human.tool_fixed_reduction(*six), dt.mdk(m, d, k_nut), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=0)
     checks = dt.check_mdk(*six[:3], coupling_signs=human.coupling_signs(d))
     assert all(checks.values()), checks
