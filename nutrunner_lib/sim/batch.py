@@ -35,15 +35,18 @@ runs here take seconds, the ramp 50 ms.
 """
 from __future__ import annotations
 
+import dataclasses
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..checks import ParameterError
+from ..controllers import limits
 from ..controllers.pi import PIGains, SpeedLoop, make_held_speed_loop, make_speed_loop
 from ..params import Parameters
-from .exact import augment, expm
+from .exact import HERMITE_SAFETY, REFINE, _hermite, augment, expm, hermite_peak
 
 __all__ = ["Strategy", "Batch", "Family", "clamp_family", "tool_fixed_family", "held_family",
            "run_batch", "STEP", "COAST_STEP"]
@@ -53,6 +56,14 @@ STEP = 1e-2
 #: Sample step [s] of the coast stage (the overrun lasts ~8 ms; the torsional mode rings at
 #: ~1.7 kHz, and 1e-4 s reproduces the solver route's overrun to 1e-11 rad).
 COAST_STEP = 1e-4
+
+#: The reference's ramp is run in lockstep in steps of at most this [s], at least this many.
+RAMP_STEP, RAMP_MIN_STEPS = 1e-3, 10
+#: Finished samples are dropped from the working arrays once they are half of them, above this
+#: many.
+COMPACT_MIN = 256
+#: Bounds on the work of one call: samples, and drive steps per sample (t_max / step).
+MAX_SAMPLES, MAX_STEPS = 1_000_000, 1_000_000
 
 _DRIVE, _COAST, _DONE = 0, 1, 2
 _SLOTS = ("stop", "upper limit", "lower limit", "yield", "snug", "nut stops")
@@ -100,8 +111,9 @@ class Strategy:
 
 @dataclass(frozen=True)
 class Family:
-    """Stacks of loop matrices affine in ``(k_p, k_i, k_nut, T_0)``, for both reference
-    phases, plus the rows of the signals the events use.
+    """Stacks of loop matrices affine in ``(k_p, k_i, k_nut, T_0)``.
+
+    For both reference phases, plus the rows of the signals the events use.
     """
 
     drive: tuple        # per phase: (intercept, d/dk_p, d/dk_i, d/dk_nut, d/dT_0), each (d, d)
@@ -120,9 +132,11 @@ class Family:
 
 def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
                  ratio: float = 1.0) -> Family:
-    """Build the affine family from ``make_loop(k_p, k_i, k_nut) -> SpeedLoop`` (the clamping
-    loop with those gains and nut stiffness; the rest fixed). ``ratio``: the total gear ratio,
-    for the nut's tracking error (the reference is at the motor).
+    """The affine family of ``make_loop(k_p, k_i, k_nut) -> SpeedLoop``.
+
+    ``make_loop`` builds the clamping loop with those gains and nut stiffness, the rest fixed.
+    ``ratio``: the total gear ratio, for the nut's tracking error (the reference is at the
+    motor).
     """
     base = (0.1, 1.0, 100.0)
     augs = [augment(make_loop(*base))]
@@ -140,13 +154,13 @@ def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
     for phase in (0, 1):
         M = [a.A["linear", phase] for a in augs]
         dirs = [M[j + 1] - M[0] for j in range(3)]
-        intercept = M[0] - sum(t * D for t, D in zip(base, dirs))
+        intercept = M[0] - sum(t * D for t, D in zip(base, dirs, strict=True))
         dT0 = np.zeros((d, d))
         dT0[w_nut, ic] = dirs[2][w_nut, phi_nut]       # -1/J_nut: a torque T_0 against the nut
         # affine check at another point (a misuse, e.g. a nonlinear builder, fails here)
         probe = (0.37, 11.0, 250.0)
         want = augment(make_loop(*probe)).A["linear", phase]
-        got = intercept + sum(t * D for t, D in zip(probe, dirs))
+        got = intercept + sum(t * D for t, D in zip(probe, dirs, strict=True))
         if not np.allclose(got, want, rtol=1e-9, atol=1e-9 * np.max(np.abs(want))):
             raise ParameterError("clamp_family: the loop matrices are not affine in "
                                  "(k_p, k_i, k_nut)")
@@ -160,7 +174,7 @@ def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
             coast = (C, dirs[2], dT0)
         rows = [a.u_c[phase] for a in augs]
         du = [rows[j + 1] - rows[0] for j in range(3)]
-        uc.append((rows[0] - sum(t * D for t, D in zip(base, du)), du[0], du[1]))
+        uc.append((rows[0] - sum(t * D for t, D in zip(base, du, strict=True)), du[0], du[1]))
     k = L0.output_names.index("i")
     i_row = (np.concatenate([L0.C[k], np.zeros(d - n)]), float(L0.D[k, 0]))
     track = tuple(a0.r[phase] / ratio - np.eye(d)[w_nut] for phase in (0, 1))
@@ -191,38 +205,39 @@ class Batch:
         return self.outcome.size
 
 
-def _hermite_root(g0, g1, s0, s1, h):
-    """Root in (0, h] of the cubic Hermite through (0, g0, s0), (h, g1, s1), g0 < 0 <= g1:
-    safeguarded Newton, vectorised.
+def _hermite_root(g0, g1, s0, s1, hi=1.0):
+    """The root in ``(0, hi]`` of the unit-interval cubic Hermite, ``g(0) < 0 <= g(hi)``.
+
+    Slopes scaled to the unit interval; safeguarded Newton, vectorised.
     """
-    lo, hi = np.zeros_like(g0), np.full_like(g0, h)
-    tau = h * g0 / (g0 - g1)                      # the secant's root
+    hi = np.broadcast_to(np.asarray(hi, float), np.shape(g0)).copy()
+    lo = np.zeros_like(hi)
+    g_hi, _ = _hermite(g0, g1, s0, s1, hi)
+    tau = hi * g0 / (g0 - g_hi)                     # the secant's root
     for _ in range(30):
-        s = tau / h
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        val = h00 * g0 + h10 * h * s0 + h01 * g1 + h11 * h * s1
-        der = ((6 * s**2 - 6 * s) * g0 + (3 * s**2 - 4 * s + 1) * h * s0
-               + (-6 * s**2 + 6 * s) * g1 + (3 * s**2 - 2 * s) * h * s1) / h
+        val, der = _hermite(g0, g1, s0, s1, tau)
         lo, hi = np.where(val < 0, tau, lo), np.where(val >= 0, tau, hi)
         with np.errstate(divide="ignore", invalid="ignore"):
             new = tau - val / der
-        bad = ~((new > lo) & (new < hi))
-        new = np.where(bad, (lo + hi) / 2, new)
-        if np.all(np.abs(new - tau) <= 1e-14 * h):
+        new = np.where((new > lo) & (new < hi), new, (lo + hi) / 2)
+        if np.all(np.abs(new - tau) <= 1e-14):
             return new
         tau = new
     return tau
 
 
-def _newton_on_exact(A, y, rows, tau, h):
-    """Refine the event times ``tau`` (one per sample, in ``[0, h]``) where ``rows @
-    expm(A tau) y`` crosses zero upwards: Newton steps on the exact solution, bisection when a
-    step leaves the bracket, until the value is within rounding of its terms or the step below
-    1e-12 h; returns the times and the states there.
+def _newton_on_exact(A, y, rows, tau, lo, hi):
+    """Refine the event times ``tau`` where ``rows @ expm(A tau) y`` crosses zero upwards.
+
+    One time per sample, in ``[lo, hi]`` with the row below zero at ``lo`` and not below at
+    ``hi``: Newton steps on the exact solution, bisection when a step leaves the bracket, until the
+    value is within rounding of its terms or the step below 1e-12 of the bracket. Returns the
+    times, the states there, and whether each converged on a crossing.
     """
-    lo, hi = np.zeros_like(tau), h.copy()
+    lo, hi = lo.copy(), hi.copy()
+    width = hi - lo
     Y = np.empty_like(y)
+    ok = np.zeros(tau.size, bool)
     todo = np.arange(tau.size)
     for _ in range(60):
         Yt = np.einsum("nij,nj->ni", expm(A[todo] * tau[todo, None, None]), y[todo])
@@ -235,19 +250,448 @@ def _newton_on_exact(A, y, rows, tau, h):
         with np.errstate(divide="ignore", invalid="ignore"):
             new = tau[todo] - val / der
         new = np.where((new > lo[todo]) & (new < hi[todo]), new, (lo[todo] + hi[todo]) / 2)
-        done = (np.abs(val) <= 1e-13 * np.einsum("ni,ni->n", np.abs(r), np.abs(Yt))) | \
-            (np.abs(new - tau[todo]) <= 1e-12 * h[todo])
+        small = np.abs(val) <= 1e-13 * np.einsum("ni,ni->n", np.abs(r), np.abs(Yt))
+        done = small | (np.abs(new - tau[todo]) <= 1e-12 * width[todo])
+        ok[todo[done]] = small[done] | (val[done] >= 0)
         tau[todo[~done]] = new[~done]
         todo = todo[~done]
         if not todo.size:
             break
-    return tau, Y
+    return tau, Y, ok
+
+
+@dataclass
+class _Samples:
+    """The working state of :func:`run_batch`: one row per sample still running.
+
+    Finished samples are dropped by :meth:`compact`; ``ids`` maps rows to the caller's samples.
+    """
+
+    ids: np.ndarray          # caller's index of each row
+    Y: np.ndarray            # reduced state (plant, z, c)
+    t: np.ndarray            # own clock [s]
+    stage: np.ndarray        # _DRIVE, _COAST or _DONE
+    plastic: np.ndarray      # past the yield angle?
+    snug: np.ndarray         # nut angle at the snug torque (nan before)
+    A: np.ndarray            # current matrix
+    h: np.ndarray            # current step [s]
+    Phi: np.ndarray          # expm(A h)
+    u_row: np.ndarray        # commanded-voltage row
+    R: np.ndarray            # event rows, one per slot
+    RA: np.ndarray           # R A: the rows' slopes
+    RA4: np.ndarray          # R A^4: their fourth derivatives (the cubic's error bound)
+    g0: np.ndarray           # the rows at the current state
+    s0: np.ndarray           # their slopes there
+    k_p: np.ndarray
+    k_i: np.ndarray
+    k_nut: np.ndarray
+    phi_y: np.ndarray        # yield angle (inf: none)
+    u_max: np.ndarray        # extremes of the drive stage
+    i_max: np.ndarray
+    w_max: np.ndarray
+    e_max: np.ndarray
+
+    def compact(self, keep: np.ndarray, out: dict) -> None:
+        """Keep only the rows ``keep``, after flushing the extremes of every row to ``out``."""
+        for name in ("snug", "plastic", "u_max", "i_max", "w_max", "e_max"):
+            out[name][self.ids] = getattr(self, name)
+        for f in dataclasses.fields(self):
+            setattr(self, f.name, getattr(self, f.name)[keep])
+
+
+class _BatchRun:
+    """:func:`run_batch`, step by step: the ramp in lockstep, then per-sample clocks."""
+
+    def __init__(self, fam: Family, k_p, k_i, k_nut, strategy: Strategy, phi_y, alpha: float,
+                 step: float, coast_step: float, coast: bool):
+        self.fam, self.strategy, self.alpha = fam, strategy, alpha
+        self.step, self.coast_step, self.coast = step, coast_step, coast
+        self.k_p, self.k_i, self.k_nut, self.phi_y = k_p, k_i, k_nut, phi_y
+        self.N = k_p.size
+        self.d = fam.n + 2                       # reduced state after the ramp: (x, z, c)
+        e_c = np.zeros(self.d)
+        e_c[fam.n + 1] = 1.0
+        self.e_c, self.never = e_c, -e_c         # an inactive slot: g = -1 always
+        self.e_phi, self.e_w = np.eye(self.d)[fam.phi_nut], np.eye(self.d)[fam.w_nut]
+        self.steps = 0
+        self.outcome = np.full(self.N, "not reached", dtype=object)
+        self.out = {name: np.full(self.N, np.nan) for name in
+                    ("t_stop", "T_stop", "angle_stop", "t_end", "angle_end", "snug")}
+        self.out["x_stop"] = np.full((self.N, fam.n + 1), np.nan)
+        self.out.update({name: np.zeros(self.N) for name in ("u_max", "i_max", "w_max",
+                                                             "e_max")})
+        self.out["plastic"] = np.zeros(self.N, bool)
+
+    # --- the matrices of a stage, affine in the gains and the bolt ---------------------------
+    def _nut_terms(self, S: _Samples, idx, plastic, cn, cT):
+        """The bolt's part of the matrices: elastic, or bilinear past the yield angle.
+
+        Past it: the stiffness alpha k_nut plus the constant torque (1 - alpha) k_nut phi_y.
+        """
+        k = S.k_nut[idx]
+        phi_y = np.where(np.isfinite(S.phi_y[idx]), S.phi_y[idx], 0.0)
+        kn = np.where(plastic, self.alpha * k, k)
+        T0 = np.where(plastic, (1 - self.alpha) * k * phi_y, 0.0)
+        return kn[:, None, None] * cn + T0[:, None, None] * cT
+
+    def _drive_A(self, S: _Samples, phase: int, idx, plastic):
+        c0, cp, ci, cn, cT = self.fam.drive[phase]
+        return (c0 + S.k_p[idx, None, None] * cp + S.k_i[idx, None, None] * ci
+                + self._nut_terms(S, idx, plastic, cn, cT))
+
+    def _coast_A(self, S: _Samples, idx, plastic):
+        c0, cn, cT = self.fam.coast
+        return c0 + self._nut_terms(S, idx, plastic, cn, cT)
+
+    def _uc_row(self, S: _Samples, phase: int, idx):
+        r0, rp, ri = self.fam.u_c[phase]
+        return r0 + S.k_p[idx, None] * rp + S.k_i[idx, None] * ri
+
+    # --- the ramp ------------------------------------------------------------------------------
+    def ramp(self) -> _Samples:
+        """Run all samples in lockstep through the reference's ramp, in the linear mode.
+
+        No event may happen there (checked). Returns the working state for the stages after
+        it.
+        """
+        fam, N = self.fam, self.N
+        idx = np.arange(N)
+        S = _Samples(idx.copy(), None, np.full(N, fam.t_acc), np.full(N, _DRIVE),
+                     np.zeros(N, bool), np.full(N, np.nan), None, np.full(N, self.step), None,
+                     None, None, None, None, None, None, self.k_p, self.k_i, self.k_nut,
+                     self.phi_y, np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N))
+        m0 = max(RAMP_MIN_STEPS, int(np.ceil(fam.t_acc / RAMP_STEP)))
+        Phi0 = expm(self._drive_A(S, 0, idx, S.plastic) * (fam.t_acc / m0))
+        Y = np.broadcast_to(fam.y0, (N, fam.y0.size)).copy()
+        u_row0 = self._uc_row(S, 0, idx)
+        for _ in range(m0):
+            Y = np.einsum("nij,nj->ni", Phi0, Y)
+            uc = np.einsum("ni,ni->n", u_row0, Y)
+            S.u_max = np.maximum(S.u_max, np.abs(uc))
+            S.i_max = np.maximum(S.i_max, np.abs(Y[:, :fam.n] @ fam.i_row[0][:fam.n]
+                                                 + fam.i_row[1] * uc))
+            S.w_max = np.maximum(S.w_max, Y[:, fam.w_nut])
+            S.e_max = np.maximum(S.e_max, np.abs(Y @ fam.track[0]))
+        first = {"torque": self.strategy.T_target, "angle": self.strategy.T_snug,
+                 "gradient": self.strategy.T_snug}[self.strategy.kind]
+        saturated = limits.voltage_reached(S.u_max, fam.U_max)
+        early = ~saturated & ((Y @ fam.T >= first) | (Y[:, fam.phi_nut] >= self.phi_y))
+        if np.any(early):
+            raise ParameterError(f"run_batch: in {np.count_nonzero(early)} of {N} samples the "
+                                 f"first torque threshold ({first:g} N·m) or the yield angle is "
+                                 f"passed within the reference ramp (the first {fam.t_acc:g} "
+                                 f"s); raise the threshold, or use exact.simulate_exact for "
+                                 f"such a run")
+        d = self.d
+        S.Y = Y[:, :d].copy()
+        S.A = self._drive_A(S, 1, idx, S.plastic)[:, :d, :d]
+        S.Phi = expm(S.A * self.step)
+        S.u_row = self._uc_row(S, 1, idx)[:, :d]
+        S.R = np.broadcast_to(self.never, (N, len(_SLOTS), d)).copy()
+        self._set_drive_rows(S, idx)
+        self.outcome[saturated] = "saturated"
+        self._finish(S, np.flatnonzero(saturated))
+        self._update_slopes(S, idx)
+        return S
+
+    # --- event rows ----------------------------------------------------------------------------
+    def _yield_row(self, S: _Samples, idx):
+        off = (S.plastic[idx] | ~np.isfinite(S.phi_y[idx]))[:, None]
+        phi_y = np.where(np.isfinite(S.phi_y[idx]), S.phi_y[idx], 0.0)
+        return np.where(off, self.never, self.e_phi - phi_y[:, None] * self.e_c)
+
+    def _set_drive_rows(self, S: _Samples, idx) -> None:
+        st, T_row, never = self.strategy, self.fam.T[:self.d], self.never
+        if st.kind == "torque":
+            S.R[idx, 0] = T_row - st.T_target * self.e_c
+        else:
+            before = np.isnan(S.snug[idx])
+            S.R[idx[before], 4] = T_row - st.T_snug * self.e_c
+            S.R[idx[~before], 4] = never
+            S.R[idx[before], 0] = never          # the stop is watched after the snug torque
+            after = idx[~before]
+            if st.kind == "angle":
+                S.R[after, 0] = self.e_phi - (S.snug[after, None] + st.angle) * self.e_c
+            else:
+                # frac * k_el * omega_nut - dT/dt >= 0 (dT/dt = T_row A Y)
+                TA = np.einsum("j,njk->nk", T_row, S.A[after])
+                S.R[after, 0] = st.gradient_fraction * S.k_nut[after, None] * self.e_w - TA
+        U = self.fam.U_max * self.e_c
+        S.R[idx, 1] = S.u_row[idx] - U
+        S.R[idx, 2] = -S.u_row[idx] - U
+        S.R[idx, 3] = self._yield_row(S, idx)
+
+    def _set_coast_rows(self, S: _Samples, idx) -> None:
+        S.R[idx] = self.never
+        S.R[idx, 5] = -self.e_w                  # the nut stops: -omega_nut >= 0
+        S.R[idx, 3] = self._yield_row(S, idx)
+
+    def _update_slopes(self, S: _Samples, idx) -> None:
+        """The rows' values, slopes and fourth derivatives at the current state."""
+        A = S.A[idx]
+        A2 = A @ A
+        S_RA = np.einsum("nej,njk->nek", S.R[idx], A)
+        if S.RA is None:
+            S.RA = np.empty_like(S.R)
+            S.RA4 = np.empty_like(S.R)
+            S.g0 = np.empty(S.R.shape[:2])
+            S.s0 = np.empty(S.R.shape[:2])
+        S.RA[idx] = S_RA
+        S.RA4[idx] = np.einsum("nej,njk->nek", S_RA, A2 @ A)
+        S.g0[idx] = np.einsum("nej,nj->ne", S.R[idx], S.Y[idx])
+        S.s0[idx] = np.einsum("nej,nj->ne", S.RA[idx], S.Y[idx])
+
+    def _finish(self, S: _Samples, idx) -> None:
+        S.stage[idx] = _DONE
+        S.R[idx] = self.never
+        S.Phi[idx] = np.eye(self.d)
+
+    def _record(self, S: _Samples, mask, X) -> None:
+        """Extremes of the drive stage over the states ``X`` of the rows in ``mask``."""
+        fam = self.fam
+        uc = np.einsum("ni,ni->n", S.u_row, X)
+        ii = np.abs(X @ fam.i_row[0][:self.d] + fam.i_row[1] * uc)
+        np.maximum(S.u_max, np.where(mask, np.abs(uc), 0.0), out=S.u_max)
+        np.maximum(S.i_max, np.where(mask, ii, 0.0), out=S.i_max)
+        np.maximum(S.w_max, np.where(mask, X[:, fam.w_nut], 0.0), out=S.w_max)
+        np.maximum(S.e_max, np.where(mask, np.abs(X @ fam.track[1][:self.d]), 0.0),
+                   out=S.e_max)
+
+    # --- one step --------------------------------------------------------------------------------
+    def _grazes(self, S: _Samples, g1, s1, quiet):
+        """The event rows that may touch zero between the samples of this step.
+
+        Below zero at both ends, but the cubic through the ends' values and exact slopes, plus
+        its error bound, reaches zero in between: ``(row index, slot)`` pairs to re-examine.
+        """
+        cand = quiet[:, None] & (S.g0 < 0) & (g1 < 0) & (S.s0 > 0) & (s1 < 0)
+        if not cand.any():
+            return np.zeros(0, int), np.zeros(0, int)
+        r, e = np.nonzero(cand)
+        h = S.h[r]
+        _, peak = hermite_peak(S.g0[r, e], g1[r, e], S.s0[r, e] * h, s1[r, e] * h)
+        d4_0 = np.abs(np.einsum("nj,nj->n", S.RA4[r, e], S.Y[r]))
+        Yn = np.einsum("nij,nj->ni", S.Phi[r], S.Y[r])
+        d4_1 = np.abs(np.einsum("nj,nj->n", S.RA4[r, e], Yn))
+        bound = HERMITE_SAFETY * h ** 4 / 384 * np.maximum(d4_0, d4_1)
+        near = peak + bound >= 0
+        return r[near], e[near]
+
+    def _refine(self, S: _Samples, r, e):
+        """Re-examine the steps of rows ``r`` for a crossing of slot ``e`` on exact sub-steps.
+
+        On ``REFINE`` sub-steps: the first sub-interval with a sign change or a peak above
+        zero. Returns the rows with a crossing, and a bracket ``(lo, hi)`` of it [s].
+        """
+        h = S.h[r]
+        frac = np.arange(1, REFINE + 1) / REFINE
+        E = expm(S.A[r][:, None] * (h[:, None] * frac)[:, :, None, None])
+        Ys = np.concatenate([S.Y[r][:, None], np.einsum("nkij,nj->nki", E, S.Y[r])], axis=1)
+        g = np.einsum("nj,nkj->nk", S.R[r, e], Ys)
+        s = np.einsum("nj,nkj->nk", S.RA[r, e], Ys) * (h[:, None] / REFINE)
+        lo = np.full(r.size, np.nan)
+        hi = np.full(r.size, np.nan)
+        for k in range(REFINE):
+            open_ = np.isnan(lo)
+            up = open_ & (g[:, k] < 0) & (g[:, k + 1] >= 0)
+            lo[up], hi[up] = k, k + 1
+            bulge = open_ & ~up & (g[:, k] < 0) & (g[:, k + 1] < 0) & (s[:, k] > 0) & \
+                (s[:, k + 1] < 0)
+            if bulge.any():
+                sp, pk = hermite_peak(g[bulge, k], g[bulge, k + 1], s[bulge, k],
+                                      s[bulge, k + 1])
+                over = np.flatnonzero(bulge)[pk >= 0]
+                lo[over], hi[over] = k, k + sp[pk >= 0]
+        found = ~np.isnan(lo)
+        step = h[found] / REFINE
+        return found, lo[found] * step, hi[found] * step
+
+    def advance(self, S: _Samples, t_max: float) -> bool:
+        """Advance every running sample by one step, or to its earliest event.
+
+        Returns False once every sample is done.
+        """
+        over = (S.stage == _DRIVE) & (S.t >= t_max)
+        if np.any(over):
+            self._finish(S, np.flatnonzero(over))
+        live = S.stage != _DONE
+        if not np.any(live):
+            return False
+        if live.size > COMPACT_MIN and np.count_nonzero(live) < live.size // 2:
+            S.compact(np.flatnonzero(live), self.out)
+            live = live[np.flatnonzero(live)]
+        self.steps += 1
+        Yn = np.einsum("nij,nj->ni", S.Phi, S.Y)
+        g1 = np.einsum("nej,nj->ne", S.R, Yn)
+        s1 = np.einsum("nej,nj->ne", S.RA, Yn)
+        hit = (S.g0 < 0) & (g1 >= 0)
+        quiet = ~hit.any(axis=1)
+        # events that touch zero between the samples: re-examined on exact sub-steps
+        gr, ge = self._grazes(S, g1, s1, quiet)
+        graze = np.zeros(0, int)
+        if gr.size:
+            found, lo, hi = self._refine(S, gr, ge)
+            graze = gr[found]
+            quiet[graze] = False
+        self._record(S, quiet & (S.stage == _DRIVE), Yn)
+        S.Y = np.where(quiet[:, None], Yn, S.Y)
+        S.g0 = np.where(quiet[:, None], g1, S.g0)
+        S.s0 = np.where(quiet[:, None], s1, S.s0)
+        S.t += np.where(quiet & live, S.h, 0.0)
+        j_hit = np.flatnonzero(hit.any(axis=1))
+        if j_hit.size or graze.size:
+            self._locate_and_apply(S, j_hit, hit, Yn, g1, s1, graze,
+                                   ge[found] if gr.size else None,
+                                   lo if gr.size else None, hi if gr.size else None)
+        return True
+
+    def _locate_and_apply(self, S: _Samples, j, hit, Yn, g1, s1, graze, graze_slot, lo, hi):
+        """Locate the earliest event of each hit row on the exact solution, then apply it.
+
+        ``j``: the rows with a sign change in the step (``hit``: which slots); ``graze``: the
+        rows whose sub-steps found a crossing between the samples, of slot ``graze_slot`` in
+        ``[lo, hi]`` [s]. A graze that the exact solution does not confirm moves on like a
+        quiet step.
+        """
+        hj = S.h[j]
+        ok = hit[j]
+        # sign changes: the earliest root of the cubics of the hit slots, in the step's time
+        tau = np.full(ok.shape, np.inf)
+        hb = np.broadcast_to(hj[:, None], ok.shape)
+        tau[ok] = _hermite_root(S.g0[j][ok], g1[j][ok], S.s0[j][ok] * hb[ok],
+                                s1[j][ok] * hb[ok]) * hb[ok]
+        slot = np.argmin(tau, axis=1)
+        tk = tau[np.arange(j.size), slot]
+        lo_j, hi_j = np.zeros(j.size), hj.copy()
+        n_sign = j.size
+        if graze.size:
+            j = np.concatenate([j, graze])
+            slot = np.concatenate([slot, graze_slot])
+            tk = np.concatenate([tk, (lo + hi) / 2])
+            lo_j, hi_j = np.concatenate([lo_j, lo]), np.concatenate([hi_j, hi])
+        tk, Ys, converged = _newton_on_exact(S.A[j], S.Y[j], S.R[j, slot], tk, lo_j, hi_j)
+        real = converged | (np.arange(j.size) < n_sign)
+        miss = j[~real]
+        if miss.size:                       # the cubic promised a crossing that is not there
+            quiet = np.zeros(S.stage.size, bool)
+            quiet[miss] = True
+            self._record(S, quiet & (S.stage == _DRIVE), Yn)
+            S.Y[miss], S.g0[miss], S.s0[miss] = Yn[miss], g1[miss], s1[miss]
+            S.t[miss] += S.h[miss]
+            j, slot, tk, Ys = j[real], slot[real], tk[real], Ys[real]
+        S.Y[j] = Ys
+        S.t[j] += tk
+        mask = np.zeros(S.stage.size, bool)
+        mask[j[S.stage[j] == _DRIVE]] = True
+        self._record(S, mask, S.Y)
+        self._apply(S, j, slot)
+
+    def _apply(self, S: _Samples, j, slot) -> None:
+        """Apply each located event: stop (then coast or finish), saturation, nut stop, ...
+
+        The events: the stop, the voltage limits (saturated), the nut stopping, yield, snug.
+        """
+        fam, out, changed = self.fam, self.out, []
+        for s_idx, name in enumerate(_SLOTS):
+            js = j[slot == s_idx]
+            if not js.size:
+                continue
+            ids = S.ids[js]
+            if name == "stop":
+                out["t_stop"][ids] = S.t[js]
+                out["x_stop"][ids] = S.Y[js, :fam.n + 1]
+                out["T_stop"][ids] = S.Y[js] @ fam.T[:self.d]
+                out["angle_stop"][ids] = S.Y[js, fam.phi_nut]
+                self.outcome[ids] = "stopped"
+                if self.coast:
+                    S.stage[js] = _COAST
+                    S.h[js] = self.coast_step
+                    changed.append(js)
+                else:
+                    self._finish(S, js)
+            elif name in ("upper limit", "lower limit"):
+                self.outcome[ids] = "saturated"
+                self._finish(S, js)
+            elif name == "nut stops":
+                out["t_end"][ids] = S.t[js]
+                out["angle_end"][ids] = S.Y[js, fam.phi_nut]
+                self._finish(S, js)
+            elif name == "yield":
+                S.plastic[js] = True
+                changed.append(js)
+            elif name == "snug":
+                S.snug[js] = S.Y[js, fam.phi_nut]
+                changed.append(js)
+        if changed:
+            js = np.unique(np.concatenate(changed))
+            drv, cst = js[S.stage[js] == _DRIVE], js[S.stage[js] == _COAST]
+            if drv.size:
+                S.A[drv] = self._drive_A(S, 1, drv, S.plastic[drv])[:, :self.d, :self.d]
+                self._set_drive_rows(S, drv)
+            if cst.size:
+                S.A[cst] = self._coast_A(S, cst, S.plastic[cst])[:, :self.d, :self.d]
+                self._set_coast_rows(S, cst)
+            S.Phi[js] = expm(S.A[js] * S.h[js, None, None])
+        self._update_slopes(S, j)
+
+    def result(self, S: _Samples) -> Batch:
+        S.compact(np.zeros(0, int), self.out)
+        o = self.out
+        return Batch(self.outcome, o["t_stop"], o["x_stop"], o["T_stop"], o["angle_stop"],
+                     o["t_end"], o["angle_end"], o["snug"], o["plastic"], o["w_max"],
+                     o["u_max"], o["i_max"], o["e_max"], self.steps)
+
+
+def _check_inputs(fam: Family, k_p, k_i, k_nut, t_max, yield_angle, alpha, step, coast_step):
+    """The inputs of :func:`run_batch` as 1-D arrays of one length, or a named error."""
+    arrays = [np.asarray(v, float) for v in (k_p, k_i, k_nut)]
+    if any(a.size == 0 for a in arrays):
+        raise ParameterError("run_batch: k_p, k_i and k_nut must each hold at least one value")
+    try:
+        k_p, k_i, k_nut = (a.ravel() for a in np.broadcast_arrays(*arrays))
+    except ValueError:
+        raise ParameterError(f"run_batch: k_p, k_i and k_nut have shapes "
+                             f"{[a.shape for a in arrays]}, which do not broadcast to one "
+                             f"length") from None
+    N = k_p.size
+    if N > MAX_SAMPLES:
+        raise ParameterError(f"run_batch: {N:,} samples; expected at most {MAX_SAMPLES:,}")
+    if not np.all(np.isfinite(k_p) & (k_p > 0)):
+        raise ParameterError("run_batch: k_p must be finite and > 0 [V·s/rad] for every sample")
+    for name, v in (("k_i", k_i), ("k_nut", k_nut)):
+        if not np.all(np.isfinite(v) & (v >= 0)):
+            raise ParameterError(f"run_batch: {name} must be finite and >= 0 for every sample "
+                                 f"(k_nut = 0: the run-down)")
+    if not (np.isfinite(t_max) and t_max > fam.t_acc):
+        raise ParameterError(f"run_batch: t_max = {t_max!r}: expected a time [s] longer than "
+                             f"the reference ramp ({fam.t_acc} s)")
+    for name, h in (("step", step), ("coast_step", coast_step)):
+        if not (isinstance(h, numbers.Real) and np.isfinite(h) and 0 < h <= t_max):
+            raise ParameterError(f"run_batch: {name} = {h!r}: expected a time step > 0 [s], "
+                                 f"at most t_max")
+    if t_max / step > MAX_STEPS:
+        raise ParameterError(f"run_batch: t_max / step = {t_max / step:.3g} steps; expected at "
+                             f"most {MAX_STEPS:,} (a shorter t_max or a longer step)")
+    phi_y = np.full(N, np.inf) if yield_angle is None else \
+        np.broadcast_to(np.asarray(yield_angle, float), (N,)).copy()
+    if np.any(~(phi_y > 0)):
+        raise ParameterError("run_batch: yield_angle must be > 0 [rad] for every sample")
+    if not 0 <= alpha < 1:
+        raise ParameterError(f"run_batch: alpha = {alpha!r}: expected 0 <= alpha < 1")
+    return k_p, k_i, k_nut, phi_y
 
 
 def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 20.0, *,
               yield_angle=None, alpha: float = 0.05, coast: bool = True,
               step: float = STEP, coast_step: float = COAST_STEP) -> Batch:
     """Run N clamping loops at once (arrays broadcast to a common length N).
+
+    The reference's ramp runs in lockstep for all samples; after it each sample has its own
+    clock and stage (drive, coast, done). A step moves every running sample on by its exact
+    step matrix; a sample whose event rows cross zero in the step — a sign change, or a graze
+    between the samples (the cubic through the ends' exact values and slopes, with its error
+    bound, re-examined on exact sub-steps) — stops at the earliest crossing, located on the
+    exact solution, and the event is applied.
 
     Parameters
     ----------
@@ -267,263 +711,21 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
         Plastic stiffness as a fraction of the elastic one (with ``yield_angle``).
     coast : bool
         Simulate the overrun after the switch-off.
+    step, coast_step : float
+        Sample steps [s] of the drive and coast stages (the event watch).
+
+    Returns
+    -------
+    Batch
+        Per-sample results.
     """
-    k_p, k_i, k_nut = np.broadcast_arrays(*(np.asarray(v, float) for v in (k_p, k_i, k_nut)))
-    N = k_p.size
-    k_p, k_i, k_nut = k_p.ravel(), k_i.ravel(), k_nut.ravel()
-    if not np.all(np.isfinite(k_p) & (k_p > 0)):
-        raise ParameterError("run_batch: k_p must be finite and > 0 [V·s/rad] for every sample")
-    for name, v in (("k_i", k_i), ("k_nut", k_nut)):
-        if not np.all(np.isfinite(v) & (v >= 0)):
-            raise ParameterError(f"run_batch: {name} must be finite and >= 0 for every sample "
-                                 f"(k_nut = 0: the run-down)")
-    if not (np.isfinite(t_max) and t_max > fam.t_acc):
-        raise ParameterError(f"run_batch: t_max = {t_max!r}: expected a time [s] longer than "
-                             f"the reference ramp ({fam.t_acc} s)")
-    phi_y = np.full(N, np.inf) if yield_angle is None else \
-        np.broadcast_to(np.asarray(yield_angle, float), (N,)).copy()
-    if np.any(~(phi_y > 0)):
-        raise ParameterError("run_batch: yield_angle must be > 0 [rad] for every sample")
-    if not 0 <= alpha < 1:
-        raise ParameterError(f"run_batch: alpha = {alpha!r}: expected 0 <= alpha < 1")
-    has_yield = np.isfinite(phi_y)
-    phi_y_row = np.where(has_yield, phi_y, 0.0)          # finite stand-in where no yield
-    n, ic = fam.n, fam.n + 1
-
-    def nut_terms(idx, plastic, cn, cT):
-        """The bolt's part of the matrices: elastic, or bilinear past the yield angle
-        (stiffness alpha k_nut plus the constant torque (1 - alpha) k_nut phi_y).
-        """
-        kn = np.where(plastic, alpha * k_nut[idx], k_nut[idx])
-        T0 = np.where(plastic, (1 - alpha) * k_nut[idx] * phi_y_row[idx], 0.0)
-        return kn[:, None, None] * cn + T0[:, None, None] * cT
-
-    def drive_A(phase, idx, plastic):
-        c0, cp, ci, cn, cT = fam.drive[phase]
-        return (c0 + k_p[idx, None, None] * cp + k_i[idx, None, None] * ci
-                + nut_terms(idx, plastic, cn, cT))
-
-    def coast_A(idx, plastic):
-        c0, cn, cT = fam.coast
-        return c0 + nut_terms(idx, plastic, cn, cT)
-
-    def uc_row(phase, idx):
-        r0, rp, ri = fam.u_c[phase]
-        return r0 + k_p[idx, None] * rp + k_i[idx, None] * ri
-
-    # --- the ramp: all samples in lockstep, linear mode, no event allowed -----------------
-    all_idx = np.arange(N)
-    elastic = np.zeros(N, bool)
-    m0 = max(10, int(np.ceil(fam.t_acc / 1e-3)))
-    h0 = fam.t_acc / m0
-    A0 = drive_A(0, all_idx, elastic)
-    Phi0 = expm(A0 * h0)
-    Y = np.broadcast_to(fam.y0, (N, fam.y0.size)).copy()
-    u_row0 = uc_row(0, all_idx)
-    u_max = np.zeros(N)
-    i_max = np.zeros(N)
-    w_max = np.zeros(N)
-    e_max = np.zeros(N)
-    for _ in range(m0):
-        Y = np.einsum("nij,nj->ni", Phi0, Y)
-        uc = np.einsum("ni,ni->n", u_row0, Y)
-        u_max = np.maximum(u_max, np.abs(uc))
-        i_max = np.maximum(i_max, np.abs(Y[:, :n] @ fam.i_row[0][:n] + fam.i_row[1] * uc))
-        w_max = np.maximum(w_max, Y[:, fam.w_nut])
-        e_max = np.maximum(e_max, np.abs(Y @ fam.track[0]))
-    T_now = Y @ fam.T
-    first = {"torque": strategy.T_target, "angle": strategy.T_snug,
-             "gradient": strategy.T_snug}[strategy.kind]
-    saturated_early = u_max >= fam.U_max
-    early = ~saturated_early & ((T_now >= first) | (Y[:, fam.phi_nut] >= phi_y))
-    if np.any(early):
-        raise ParameterError(f"run_batch: in {np.count_nonzero(early)} of {N} samples the "
-                             f"first torque threshold ({first:g} N·m) or the yield angle is "
-                             f"passed within the reference ramp (the first {fam.t_acc:g} s); "
-                             f"raise the threshold, or use exact.simulate_exact for such a run")
-    # --- after the ramp: per-sample clocks, stages and event rows (reduced state) ---------
-    # Every array stays full length: a finished sample gets the identity step and no active
-    # event, which is cheaper than gathering the live ones on every step.
-    d = n + 2
-    Y = Y[:, :d].copy()
-    t = np.full(N, fam.t_acc)
-    stage = np.full(N, _DRIVE)
-    plastic = np.zeros(N, bool)
-    A_cur = drive_A(1, all_idx, plastic)[:, :d, :d]
-    h_cur = np.full(N, step)
-    Phi = expm(A_cur * step)
-    u_row = uc_row(1, all_idx)[:, :d]
-    i_row = fam.i_row[0][:d]
-    track_row = fam.track[1][:d]
-    T_row = fam.T[:d]
-    e_c = np.zeros(d)
-    e_c[ic] = 1.0
-    never = -e_c                                   # an inactive slot: g = -1 always
-    R = np.broadcast_to(never, (N, len(_SLOTS), d)).copy()
-    e_phi, e_w = np.eye(d)[fam.phi_nut], np.eye(d)[fam.w_nut]
-    U = fam.U_max * e_c
-    snug = np.full(N, np.nan)
-
-    def yield_row(idx):
-        off = (plastic[idx] | ~has_yield[idx])[:, None]
-        return np.where(off, never, e_phi - phi_y_row[idx, None] * e_c)
-
-    def set_gradient_row(idx):
-        # frac * k_el * omega_nut - dT/dt >= 0 (dT/dt = T_row A Y), watched after the snug
-        TA = np.einsum("j,njk->nk", T_row, A_cur[idx])
-        R[idx, 0] = strategy.gradient_fraction * k_nut[idx, None] * e_w - TA
-
-    def set_drive_rows(idx):
-        if strategy.kind == "torque":
-            R[idx, 0] = T_row - strategy.T_target * e_c
-        else:
-            before = np.isnan(snug[idx])
-            R[idx[before], 4] = T_row - strategy.T_snug * e_c
-            R[idx[~before], 4] = never
-            R[idx[before], 0] = never              # the stop is watched after the snug torque
-            after = idx[~before]
-            if strategy.kind == "angle":
-                R[after, 0] = e_phi - (snug[after, None] + strategy.angle) * e_c
-            else:
-                set_gradient_row(after)
-        R[idx, 1] = u_row[idx] - U
-        R[idx, 2] = -u_row[idx] - U
-        R[idx, 3] = yield_row(idx)
-
-    def finish(idx):
-        stage[idx] = _DONE
-        R[idx] = never
-        Phi[idx] = np.eye(d)
-
-    set_drive_rows(all_idx)
-    outcome = np.full(N, "not reached", dtype=object)
-    outcome[saturated_early] = "saturated"
-    finish(np.flatnonzero(saturated_early))
-    RA = np.einsum("nej,njk->nek", R, A_cur)
-    g0 = np.einsum("nej,nj->ne", R, Y)
-    out = {"t_stop": np.full(N, np.nan), "x_stop": np.full((N, n + 1), np.nan),
-           "T_stop": np.full(N, np.nan), "angle_stop": np.full(N, np.nan),
-           "t_end": np.full(N, np.nan), "angle_end": np.full(N, np.nan)}
-    steps = 0
-    ids = np.arange(N)                    # the samples the working arrays hold
-    full = {"snug": snug, "plastic": plastic, "u_max": u_max, "i_max": i_max, "w_max": w_max,
-            "e_max": e_max}
-
-    def record(mask, X):
-        """Extremes of the drive stage over the states ``X`` of the samples in ``mask``."""
-        uc = np.einsum("ni,ni->n", u_row, X)
-        ii = np.abs(X @ i_row + fam.i_row[1] * uc)
-        np.maximum(u_max, np.where(mask, np.abs(uc), 0.0), out=u_max)
-        np.maximum(i_max, np.where(mask, ii, 0.0), out=i_max)
-        np.maximum(w_max, np.where(mask, X[:, fam.w_nut], 0.0), out=w_max)
-        np.maximum(e_max, np.where(mask, np.abs(X @ track_row), 0.0), out=e_max)
-
-    while True:
-        over = (stage == _DRIVE) & (t >= t_max)
-        if np.any(over):
-            finish(np.flatnonzero(over))
-        live = stage != _DONE
-        if not np.any(live):
-            break
-        if live.size > 256 and np.count_nonzero(live) < live.size // 2:
-            # compact: drop the finished samples from the working arrays (their results are
-            # already written through ids; the per-sample logic arrays are flushed first)
-            for name, arr in (("snug", snug), ("plastic", plastic), ("u_max", u_max),
-                              ("i_max", i_max), ("w_max", w_max), ("e_max", e_max)):
-                full[name][ids] = arr
-            keep = np.flatnonzero(live)
-            ids, Y, t, stage, plastic, snug = ids[keep], Y[keep], t[keep], stage[keep], \
-                plastic[keep], snug[keep]
-            A_cur, h_cur, Phi, u_row, R, RA, g0 = A_cur[keep], h_cur[keep], Phi[keep], \
-                u_row[keep], R[keep], RA[keep], g0[keep]
-            k_p, k_i, k_nut, phi_y, phi_y_row, has_yield = k_p[keep], k_i[keep], \
-                k_nut[keep], phi_y[keep], phi_y_row[keep], has_yield[keep]
-            u_max, i_max, w_max, e_max = u_max[keep], i_max[keep], w_max[keep], e_max[keep]
-            live = live[keep]
-        steps += 1
-        Yn = np.einsum("nij,nj->ni", Phi, Y)
-        g1 = np.einsum("nej,nj->ne", R, Yn)
-        hit = (g0 < 0) & (g1 >= 0)
-        any_hit = hit.any(axis=1)
-        quiet = ~any_hit
-        record(quiet & (stage == _DRIVE), Yn)
-        Yo = Y
-        Y = np.where(quiet[:, None], Yn, Y)
-        g0 = np.where(quiet[:, None], g1, g0)
-        t += np.where(quiet & live, h_cur, 0.0)
-        if not np.any(any_hit):
-            continue
-        # --- locate the earliest event of each hit sample --------------------------------
-        j = np.flatnonzero(any_hit)
-        s0 = np.einsum("nej,nj->ne", RA[j], Yo[j])
-        s1 = np.einsum("nej,nj->ne", RA[j], Yn[j])
-        hj = h_cur[j]
-        ok = hit[j]
-        tau = np.full(ok.shape, np.inf)
-        hb = np.broadcast_to(hj[:, None], ok.shape)
-        # the cubic in the step's own time s = tau/h: slopes times h
-        tau[ok] = _hermite_root(g0[j][ok], g1[j][ok], s0[ok] * hb[ok], s1[ok] * hb[ok], 1.0) \
-            * hb[ok]
-        slot = np.argmin(tau, axis=1)
-        tk = tau[np.arange(j.size), slot]
-        rows = R[j, slot]
-        Aj = A_cur[j]
-        tk, Ys = _newton_on_exact(Aj, Yo[j], rows, tk, hj)
-        Y[j] = Ys
-        t[j] += tk
-        mask = np.zeros(stage.size, bool)
-        mask[j[stage[j] == _DRIVE]] = True
-        record(mask, Y)
-        changed = []
-        for s_idx, name in enumerate(_SLOTS):
-            js = j[slot == s_idx]
-            if not js.size:
-                continue
-            if name == "stop":
-                out["t_stop"][ids[js]] = t[js]
-                out["x_stop"][ids[js]] = Y[js, :n + 1]
-                out["T_stop"][ids[js]] = Y[js] @ T_row
-                out["angle_stop"][ids[js]] = Y[js, fam.phi_nut]
-                outcome[ids[js]] = "stopped"
-                if coast:
-                    stage[js] = _COAST
-                    h_cur[js] = coast_step
-                    changed.append(js)
-                else:
-                    finish(js)
-            elif name in ("upper limit", "lower limit"):
-                outcome[ids[js]] = "saturated"
-                finish(js)
-            elif name == "nut stops":
-                out["t_end"][ids[js]] = t[js]
-                out["angle_end"][ids[js]] = Y[js, fam.phi_nut]
-                finish(js)
-            elif name == "yield":
-                plastic[js] = True
-                changed.append(js)
-            elif name == "snug":
-                snug[js] = Y[js, fam.phi_nut]
-                changed.append(js)
-        if changed:
-            js = np.unique(np.concatenate(changed))
-            drv_j, cst_j = js[stage[js] == _DRIVE], js[stage[js] == _COAST]
-            if drv_j.size:
-                A_cur[drv_j] = drive_A(1, drv_j, plastic[drv_j])[:, :d, :d]
-                set_drive_rows(drv_j)
-            if cst_j.size:
-                A_cur[cst_j] = coast_A(cst_j, plastic[cst_j])[:, :d, :d]
-                R[cst_j] = never
-                R[cst_j, 5] = -e_w                 # the nut stops: -omega_nut >= 0
-                R[cst_j, 3] = yield_row(cst_j)
-            Phi[js] = expm(A_cur[js] * h_cur[js, None, None])
-            RA[js] = np.einsum("nej,njk->nek", R[js], A_cur[js])
-        g0[j] = np.einsum("nej,nj->ne", R[j], Y[j])
-    for name, arr in (("snug", snug), ("plastic", plastic), ("u_max", u_max),
-                      ("i_max", i_max), ("w_max", w_max), ("e_max", e_max)):
-        full[name][ids] = arr
-    return Batch(outcome, out["t_stop"], out["x_stop"], out["T_stop"], out["angle_stop"],
-                 out["t_end"], out["angle_end"], full["snug"], full["plastic"], full["w_max"],
-                 full["u_max"], full["i_max"], full["e_max"], steps)
+    k_p, k_i, k_nut, phi_y = _check_inputs(fam, k_p, k_i, k_nut, t_max, yield_angle, alpha,
+                                           step, coast_step)
+    run = _BatchRun(fam, k_p, k_i, k_nut, strategy, phi_y, alpha, step, coast_step, coast)
+    samples = run.ramp()
+    while run.advance(samples, t_max):
+        pass
+    return run.result(samples)
 
 
 def tool_fixed_family(P: Parameters) -> Family:

@@ -33,7 +33,8 @@ from ..checks import ParameterError, check_kwargs
 from ..controllers.pi import SpeedLoop
 from .results import LoopRun, Stop
 
-__all__ = ["Augmented", "augment", "simulate_exact", "settled_below", "Settling", "event_rows", "expm", "balancing",
+__all__ = ["Augmented", "augment", "simulate_exact", "settled_below", "Settling", "event_rows",
+           "expm", "balancing",
            "STEP", "MAX_SWITCHES", "MAX_SAMPLES"]
 
 #: Sample step [s] at which the event functions are watched (the solution itself is exact).
@@ -98,7 +99,7 @@ def augment(L: SpeedLoop) -> Augmented:
     exo[ip, ic] = 1.0
     exo[is_, ico], exo[ico, is_] = w, -w
     A = {}
-    for phase, (r, u) in enumerate(zip(r_rows, u_rows)):
+    for phase, (r, u) in enumerate(zip(r_rows, u_rows, strict=True)):
         for mode in _MODES:
             M = exo.copy()
             M[:n, :n] = L.A
@@ -141,8 +142,9 @@ def balancing(A) -> np.ndarray:
 
 
 def expm(A, scale=None):
-    """Matrix exponential by scaling and squaring with a Padé(13) approximant (Higham 2005),
-    after a diagonal balancing similarity (LAPACK ``gebal``).
+    """Matrix exponential by scaling and squaring with a Padé(13) approximant (Higham 2005).
+
+    After a diagonal balancing similarity (LAPACK ``gebal``).
 
     Works on one matrix or a stack (``(..., d, d)``; a stack shares one balancing, taken from
     the entrywise largest magnitudes, and one scaling). Written here rather than calling
@@ -179,10 +181,11 @@ def expm(A, scale=None):
 
 
 def _rows_times(Y, M, chunk=2048):
-    """``Y @ M.T`` for a tall ``Y``, in blocks of at most ``chunk`` rows. OpenBLAS runs a
-    product on one thread while ``rows x cols x inner`` stays below ~262 000, and on two above;
-    with the other core busy (a browser, a notebook server) the second thread can wait a
-    scheduling slice. Blocks of 2048 rows of a 9-state loop stay on one thread.
+    """``Y @ M.T`` for a tall ``Y``, in blocks of at most ``chunk`` rows.
+
+    OpenBLAS runs a product on one thread while ``rows x cols x inner`` stays below ~262 000,
+    and on two above; with the other core busy (a browser, a notebook server) the second thread
+    can wait a scheduling slice. Blocks of 2048 rows of a 9-state loop stay on one thread.
     """
     if Y.shape[0] <= chunk:
         return Y @ M.T
@@ -203,36 +206,108 @@ def _propagate(A, y, h, m):
     return out
 
 
-def _bracket(g, dg, h):
-    """First sample interval where ``g`` crosses zero upwards: a sign change, or a cubic
-    Hermite interpolant (values and exact slopes) that rises above zero inside it.
+def _hermite(g0, g1, s0, s1, s):
+    """The unit-interval cubic Hermite interpolant at ``s``, and its derivative.
+
+    Through ``(0, g0)`` and ``(1, g1)`` with slopes ``s0``, ``s1`` (scaled to the unit
+    interval).
+    """
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    val = h00 * g0 + h10 * s0 + h01 * g1 + h11 * s1
+    der = ((6 * s**2 - 6 * s) * g0 + (3 * s**2 - 4 * s + 1) * s0
+           + (-6 * s**2 + 6 * s) * g1 + (3 * s**2 - 2 * s) * s1)
+    return val, der
+
+
+def hermite_peak(g0, g1, s0, s1):
+    """Where and how high the unit-interval cubic Hermite peaks inside the interval.
+
+    For intervals whose slopes say it rises then falls (``s0 > 0 > s1``: exactly one maximum),
+    by bisection on the derivative, vectorised. Returns ``(s_peak, value)``.
+    """
+    g0, g1, s0, s1 = (np.asarray(v, float) for v in (g0, g1, s0, s1))
+    lo, hi = np.zeros_like(g0), np.ones_like(g0)
+    for _ in range(45):
+        mid = (lo + hi) / 2
+        _, der = _hermite(g0, g1, s0, s1, mid)
+        lo, hi = np.where(der > 0, mid, lo), np.where(der > 0, hi, mid)
+    s = (lo + hi) / 2
+    return s, _hermite(g0, g1, s0, s1, s)[0]
+
+
+#: Safety factor on the cubic's error bound ``h^4 max|g^(4)| / 384``: the fourth derivative
+#: is known exactly at the two ends of a step only.
+HERMITE_SAFETY = 4.0
+#: A step in which an event may graze zero between its samples is re-examined on this many
+#: exact sub-steps.
+REFINE = 16
+
+
+def _grazing(g, dg, d4, h):
+    """Intervals where ``g`` is below zero at both samples but may touch zero between them.
+
+    The cubic through the ends' exact values and slopes peaks above minus its error bound
+    ``HERMITE_SAFETY h^4 max|g^(4)| / 384``.
+    """
+    cand = np.flatnonzero((g[:-1] < 0) & (g[1:] < 0) & (dg[:-1] > 0) & (dg[1:] < 0))
+    if not cand.size:
+        return cand
+    _, peak = hermite_peak(g[cand], g[cand + 1], h * dg[cand], h * dg[cand + 1])
+    bound = HERMITE_SAFETY * h ** 4 / 384 * np.maximum(np.abs(d4[cand]), np.abs(d4[cand + 1]))
+    return cand[peak + bound >= 0]
+
+
+def _fine_bracket(A, y, row, h):
+    """The first crossing of ``row @ Y`` within one step, on ``REFINE`` exact sub-steps.
+
+    A sign change, or a sub-interval whose cubic peaks at or above zero. Returns ``(lo, hi)``
+    [s] from the step's start, or None.
+    """
+    hs = h / REFINE
+    Ys = _propagate(A, y, hs, REFINE)
+    g, dg = Ys @ row, Ys @ (A.T @ row)
+    for k in range(REFINE):
+        if g[k] < 0 <= g[k + 1]:
+            return k * hs, (k + 1) * hs
+        if g[k] < 0 and g[k + 1] < 0 and dg[k] > 0 > dg[k + 1]:
+            sp, pk = hermite_peak(g[k], g[k + 1], hs * dg[k], hs * dg[k + 1])
+            if pk >= 0:
+                return k * hs, (k + float(sp)) * hs
+    return None
+
+
+def _bracket(A, Y, row, g, dg, d4, h):
+    """The first sample interval where ``g = Y @ row`` crosses zero upwards.
+
+    A sign change, or a graze between the samples confirmed on exact sub-steps. Returns
+    ``(k, lo, hi)`` with the crossing in ``[lo, hi]`` [s] from sample ``k``, or None.
     """
     up = np.flatnonzero((g[:-1] < 0) & (g[1:] >= 0))
     first = up[0] if up.size else None
-    # hidden crossings: both ends below zero, but the slopes say the curve bulges above it
-    cand = np.flatnonzero((g[:-1] < 0) & (g[1:] < 0) & (dg[:-1] > 0) & (dg[1:] < 0))
-    if first is not None:
-        cand = cand[cand < first]
-    for k in cand:
-        s = np.linspace(0.0, 1.0, 33)
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        cub = h00 * g[k] + h10 * h * dg[k] + h01 * g[k + 1] + h11 * h * dg[k + 1]
-        j = np.flatnonzero(cub >= 0)
-        if j.size:
-            return k, s[j[0]] * h
-    return (first, None) if first is not None else (None, None)
+    for k in _grazing(g, dg, d4, h):
+        if first is not None and k >= first:
+            break
+        found = _fine_bracket(A, Y[k], row, h)
+        if found is not None:
+            return k, *found
+    return None if first is None else (first, 0.0, h)
 
 
-def _locate(A, y, row, h, guess=None):
-    """Time ``tau`` in ``[0, h]`` where ``row @ expm(A tau) y`` crosses zero upwards
-    (safeguarded Newton: bisection whenever a step leaves the bracket). Converged when the
-    value is within rounding of its terms (``1e-14 |row| @ |Y|``) or the step below 1e-13 h.
+def _locate(A, y, row, lo, hi):
+    """The time ``tau`` in ``[lo, hi]`` where ``row @ expm(A tau) y`` crosses zero upwards.
+
+    The row is below zero at ``lo`` and not at ``hi``; safeguarded Newton, bisection whenever
+    a step leaves the bracket. Converged when the value is within rounding of its terms
+    (``1e-14 |row| @ |Y|``) or the step below 1e-13 of the bracket. Returns ``(tau, Y(tau),
+    converged on a crossing)``.
     """
-    lo, hi = 0.0, h
-    tau = h / 2 if guess is None else guess
-    absrow = np.abs(row)
+    width = hi - lo
     scale = balancing(A)
+    g_lo, g_hi = (row @ (expm(A * t, scale) @ y) for t in (lo, hi))
+    tau = lo + width * g_lo / (g_lo - g_hi) if g_hi != g_lo else (lo + hi) / 2
+    absrow = np.abs(row)
+    val = np.nan
     for _ in range(60):
         Y = expm(A * tau, scale) @ y
         val, slope = row @ Y, row @ (A @ Y)
@@ -241,14 +316,14 @@ def _locate(A, y, row, h, guess=None):
         else:
             lo = tau
         if abs(val) <= 1e-14 * (absrow @ np.abs(Y)):
-            return tau, Y
+            return tau, Y, True
         new = tau - val / slope if slope != 0 else np.nan
         if not lo <= new <= hi:
             new = (lo + hi) / 2
-        if abs(new - tau) <= 1e-13 * h:
-            return tau, Y
+        if abs(new - tau) <= 1e-13 * width:
+            return tau, Y, bool(val >= 0)
         tau = new
-    return tau, Y
+    return tau, Y, bool(val >= 0)
 
 
 def _crossings(g):
@@ -257,8 +332,10 @@ def _crossings(g):
 
 
 def event_rows(aug: Augmented, mode: str, phase: int, dims: int, T_target: float) -> dict:
-    """The event functions of ``mode`` as rows on ``Y[:dims]``, each crossing zero upwards:
-    the torque stop (``T - T_target``) and the voltage limits the mode can switch at."""
+    """The event functions of ``mode`` as rows on ``Y[:dims]``, each crossing zero upwards.
+
+    The torque stop (``T - T_target``) and the voltage limits the mode can switch at.
+    """
     ic = aug.n + 1                       # the exosystem's constant c = 1
     rows = {}
     if np.isfinite(T_target):
@@ -277,31 +354,32 @@ def event_rows(aug: Augmented, mode: str, phase: int, dims: int, T_target: float
 
 
 def _first_event(A, Y, rows: dict, h: float, t: float):
-    """The earliest event within the propagated samples ``Y`` (from time ``t``, step ``h``):
-    ``(time, sample index, state there, name)``, or None."""
+    """The earliest event within the propagated samples ``Y`` (from time ``t``, step ``h``).
+
+    Returns ``(time, sample index, state there, name)``, or None.
+    """
     names = list(rows)
     R = np.vstack(list(rows.values()))
-    G = _rows_times(Y, np.vstack([R, R @ A]))    # every event function and its slope, at once
+    A4 = np.linalg.matrix_power(A, 4)
+    # every event function, its slope and its fourth derivative, at once
+    G = _rows_times(Y, np.vstack([R, R @ A, R @ A4]))
+    m = len(names)
     found = []
     for e, name in enumerate(names):
-        g, dg = G[:, e].copy(), G[:, len(names) + e]
+        g = G[:, e].copy()
         if name != "stop":
             g[0] = min(g[0], -1e-300)    # a mode just entered starts on its boundary
-        k, guess = _bracket(g, dg, h)
-        if k is None:
-            continue
-        if guess is None:                # a sign change: start from the secant's root
-            guess = h * g[k] / (g[k] - g[k + 1])
-        found.append((k, guess, name))
-    # locate only the events of the earliest bracketed interval (later ones cannot win)
-    first_k = min((f[0] for f in found), default=None)
+        where = _bracket(A, Y, R[e], g, G[:, m + e], G[:, 2 * m + e], h)
+        if where is not None:
+            found.append((*where, name))
+    # locate the events of the earliest bracketed interval (later ones cannot win)
     best = None
-    for k, guess, name in found:
-        if k != first_k:
-            continue
-        tau, Ystar = _locate(A, Y[k], rows[name], h, guess)
+    for k, lo, hi, name in sorted(found, key=lambda f: (f[0], f[1])):
+        if best is not None and k > best[1]:
+            break
+        tau, Ystar, ok = _locate(A, Y[k], rows[name], lo, hi)
         tk = t + k * h + tau
-        if best is None or tk < best[0]:
+        if ok and (best is None or tk < best[0]):
             best = (tk, k, Ystar, name)
     return best
 
@@ -344,8 +422,10 @@ class Settling:
             self.absR = np.abs(R[:, self.idx])
 
     def margin(self, y) -> float:
-        """The largest value any row can still reach from ``y``, plus a rounding margin
-        (below zero: no event can happen any more; +inf when the mode is not judged)."""
+        """The largest value any row can still reach from ``y``, plus a rounding margin.
+
+        Below zero: no event can happen any more; +inf when the mode is not judged.
+        """
         if not self.judged:
             return np.inf
         yy = np.asarray(y, float)[self.idx]
@@ -361,8 +441,11 @@ class Settling:
 
 
 def settled_below(A, y, rows: dict) -> float | None:
-    """The value ``T - T_target`` at which the loop settles from ``y`` if no event of ``rows``
-    can ever happen under ``Y' = A Y`` (a stall), else None; see :class:`Settling`."""
+    """The value ``T - T_target`` the loop settles at from ``y``, if it certainly stalls.
+
+    That is, if no event of ``rows`` can ever happen under ``Y' = A Y``; else None. See
+    :class:`Settling`.
+    """
     cert = Settling(A, rows)
     if "stop" not in rows or not cert.margin(y) < 0:
         return None
@@ -370,9 +453,11 @@ def settled_below(A, y, rows: dict) -> float | None:
 
 
 def _window(aug: Augmented, t: float, t_max: float, step: float, window: float):
-    """The next stretch to propagate: ``(phase, t_end, h, m)``. The reference's acceleration
-    (phase 0) is sampled finely, in one go; after it, windows double from ``window`` so that a
-    run that stops early does not pay for ``t_max``."""
+    """The next stretch to propagate: ``(phase, t_end, h, m)``.
+
+    The reference's acceleration (phase 0) is sampled finely, in one go; after it, windows
+    double from ``window`` so that a run that stops early does not pay for ``t_max``.
+    """
     phase = 0 if t < aug.t_acc * (1 - 1e-12) else 1
     if phase == 0:
         t_end, h = min(aug.t_acc, t_max), min(step / RAMP_REFINE, aug.t_acc / RAMP_SAMPLES)

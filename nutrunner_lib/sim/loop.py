@@ -80,17 +80,21 @@ def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001,
 
 
 def _drive_at_rest(t, x, L: SpeedLoop):
-    """Crosses zero upwards where the measured speed falls below ``REST_FRACTION`` of its
-    reference, after the reference's ramp (before it, the drive starts from rest)."""
+    """Cross zero upwards where the measured speed falls below ``REST_FRACTION`` of its target.
+
+    Only after the reference's ramp (before it, the drive starts from rest).
+    """
     if t <= L.reference.t_acc:
         return -1.0
     return REST_FRACTION * abs(L.reference.final) - abs(x[L.speed_index])
 
 
 class _StallWatch:
-    """The stall certificate of :class:`~nutrunner_lib.sim.exact.Settling` for the loop state
-    of the solver route: per mode, whether the loop can no longer reach its target, and the
-    torque it settles at."""
+    """The stall certificate (:class:`~nutrunner_lib.sim.exact.Settling`) on solver states.
+
+    Per mode, whether the loop can no longer reach its target, and the
+    torque it settles at.
+    """
 
     def __init__(self, L: SpeedLoop):
         self.L, self.aug = L, augment(L)
@@ -100,8 +104,10 @@ class _StallWatch:
                       for mode in ("linear", "upper limit", "lower limit")}
 
     def settles_at(self, t, x) -> float | None:
-        """The torque [N·m] the loop settles at from the state ``x`` at ``t`` if it certainly
-        cannot reach its target any more, else None."""
+        """The torque [N·m] the loop settles at from ``x`` at ``t``, if it certainly stalls.
+
+        None if the loop may still reach its target.
+        """
         if t < self.L.reference.t_acc:
             return None
         n = self.aug.n
@@ -118,11 +124,13 @@ class _StallWatch:
 
 
 def _solver_run_with_stop(L: SpeedLoop, t_max: float, n_out: int) -> LoopRun:
-    """The solver route of a run with a torque stop: to the target, to ``t_max``, or to a
-    certain stall. Where the drive comes to rest (a terminal solver event), the stall
+    """The solver route of a run with a torque stop: to the target, ``t_max`` or a stall.
+
+    Where the drive comes to rest (a terminal solver event), the stall
     certificate is checked; if it is not yet certain, the run goes on in windows, checked at
     each window's end — without the reversal watch, as a nut at rest changes sign on rounding
-    noise and would make the solver chatter."""
+    noise and would make the solver chatter.
+    """
     names = L.loop_state_names
     watch = _StallWatch(L)
     res, stop = simulate_until(speed_loop_rhs, np.zeros(len(names)), t_max, L, names,

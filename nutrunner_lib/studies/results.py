@@ -187,8 +187,11 @@ def _drivetrain_results(P: Parameters, params: dict, res: dict, notes: dict) -> 
 
 
 def _reached(res: dict, run: str, report, notes: dict) -> bool:
-    """Record whether the torque-stopped run ``run`` reached its target (``<run>.reached``: 1
-    or 0; ``notes[run]`` says why not); the keys of its switch-off exist only where it did."""
+    """Record whether the torque-stopped run ``run`` reached its target.
+
+    ``<run>.reached`` is 1 or 0 and ``notes[run]`` says why not; the keys of its switch-off
+    exist only where it did.
+    """
     res[f"{run}.reached"] = 1.0 if report.reached else 0.0
     if not report.reached:
         notes[run] = report.outcome
