@@ -14,18 +14,32 @@ parameter dataclasses, so it imports them; nothing below it imports the loader.
 """
 from __future__ import annotations
 
+import codecs
 import difflib
 import functools
 import math
 import numbers
 import os
+import re
+import stat
+import tempfile
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+import filelock
 import pint
+import tomlkit
 
-from .checks import CONDITIONS, ParameterError, check_dataclass, checked, field_condition
+from .checks import (
+    CONDITIONS,
+    INTEGER_CONDITIONS,
+    ParameterError,
+    check_dataclass,
+    checked,
+    field_condition,
+    require,
+)
 from .controllers.pd import PDGains
 from .controllers.pi import PIGains, SmoothRamp
 from .models.bolt import BoltParams
@@ -67,7 +81,7 @@ _UREG.define("Nm = newton * meter")        # data sheets print "mNm" and "Nm"
 class Task02Spec:
     """Task 2: the voltage step that verifies the motor model."""
 
-    u_step: float = checked("positive")          # [V]
+    u_step: float = checked("positive", sane=(0.0, 100.0))  # [V]
 
     def __post_init__(self):
         check_dataclass(self)
@@ -89,7 +103,7 @@ class Task07Spec:
     """Task 7: the rundown speed target at the nut, its acceleration time and the PI gains."""
 
     omega_ref: float = checked("positive")       # nut speed target [rad/s]
-    t_acc: float = checked("positive")           # duration of the smooth acceleration [s]
+    t_acc: float = checked("positive", sane=(1e-3, 10.0))  # smooth acceleration [s]
     gains: PIGains = None
 
     def __post_init__(self):
@@ -141,8 +155,10 @@ class Task13Spec:
     samples: int = checked("count")               # Monte Carlo sample size
     seed: int = checked("seed")                   # of numpy's default_rng
     plastic_ratio: float = checked("fraction")    # bolt stiffness beyond yield / elastic [-]
-    stiffness_cov: float = checked("fraction")    # coefficient of variation, axial stiffness
-    yield_cov: float = checked("fraction")        # coefficient of variation, proof strength
+    # coefficients of variation of the axial stiffness and of the proof strength: the normal
+    # draws are truncated at 3 sigma, which must stay well above zero
+    stiffness_cov: float = checked("fraction", sane=(0.0, 0.3))
+    yield_cov: float = checked("fraction", sane=(0.0, 0.3))
     turns_low: float = checked("positive")        # run-down angle, fewest turns [rad]
     turns_high: float = checked("positive")       # run-down angle, most turns [rad]
 
@@ -287,7 +303,7 @@ SCHEMA: dict[str, tuple[str, str, tuple[type, str]]] = {
 
 REQUIRED_FIELDS = {"facts": ("value", "unit", "symbol", "description", "source"),
                    "design": ("value", "unit", "symbol", "description", "reasoning")}
-OPTIONAL_FIELDS = {"facts": ("reasoning",), "design": ("source", "previous")}
+OPTIONAL_FIELDS = {"facts": ("reasoning",), "design": ("source", "previous", "history")}
 
 
 @dataclass(frozen=True)
@@ -412,16 +428,52 @@ def _unknown_key_message(key, known):
     return f"unknown key {key!r}{hint}"
 
 
-def _flatten(table: dict, prefix: str = ""):
+_FIELD_NAMES = ("value", "unit", "symbol", "description", "source", "reasoning", "previous",
+                "history")
+
+
+def _flatten(table: dict, where_file: str, prefix: str = ""):
+    """The entries of a parsed data file: ``(key, item)`` for every table with a ``value``.
+
+    A table that holds entry fields (``unit``, ``symbol``, ...) but no ``value`` is an entry
+    with a misspelt or missing value, not a group of entries: that is an error naming it.
+    """
     for name, item in table.items():
         key = f"{prefix}{name}"
         if isinstance(item, dict) and "value" in item:
             yield key, item
+        elif isinstance(item, dict) and any(f in item for f in _FIELD_NAMES):
+            close = difflib.get_close_matches("value", [str(k) for k in item], n=1)
+            hint = f" ({close[0]!r} is not a field; did you mean 'value'?)" if close else ""
+            raise ParameterError(f"{where_file}: {key}: missing field 'value'{hint}; expected "
+                                 f"the fields {list(_FIELD_NAMES[:5])}")
         elif isinstance(item, dict):
-            yield from _flatten(item, key + ".")
+            yield from _flatten(item, where_file, key + ".")
         else:
-            raise ParameterError(f"{key}: expected a table with value, unit, symbol, ..., got "
-                                 f"{item!r}")
+            raise ParameterError(f"{where_file}: {key} = {item!r}: expected a table [{key}] "
+                                 f"with value, unit, symbol, ...")
+
+
+def _decode(raw: bytes, name: str) -> str:
+    """The text of a data file: UTF-8, with or without a byte-order mark."""
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        col = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise ParameterError(f"{name}: line {line}, column {col}: byte "
+                             f"{raw[exc.start]:#04x} is not UTF-8 text; save the file as "
+                             f"UTF-8") from None
+
+
+def _header_lines(text: str) -> dict:
+    """The line number of each table header ``[key]`` of a data file's text."""
+    lines = {}
+    for number, line in enumerate(text.splitlines(), 1):
+        m = re.match(r"\s*\[\s*([A-Za-z0-9_.]+)\s*\]", line)
+        if m:
+            lines.setdefault(m.group(1), number)
+    return lines
 
 
 def _angle_power(quantity) -> float:
@@ -437,43 +489,64 @@ def _pint_unit(unit: str) -> str:
     return text or "dimensionless"
 
 
+#: Characters a unit may be written with: letters (µ, Ω, ...), digits, spaces and ``*/.^()-%·²³``.
+_UNIT_CHARS = re.compile(r"^[\w\s*/.^()\-%·²³]*$")
+
+
 def convert(value, unit: str, si_unit: str, where: str) -> float:
     """Convert ``value`` in ``unit`` to ``si_unit``; raise ParameterError if impossible."""
+    expected = f"expected a unit convertible to [{si_unit or '1'}]"
+    if not isinstance(unit, str) or len(unit) > 40 or not _UNIT_CHARS.match(unit):
+        raise ParameterError(f"{where}: unit {unit!r} is not a unit ({expected})")
     try:
         q = _UREG.Quantity(float(value), _pint_unit(unit))
-    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError,
-            AttributeError, TypeError, ValueError, SyntaxError) as exc:
-        raise ParameterError(f"{where}: unit {unit!r} is not a known unit "
-                             f"(expected a unit convertible to [{si_unit or '1'}]): {exc}") \
-            from None
-    target = _UREG.Quantity(1.0, _pint_unit(si_unit))
-    if q.dimensionality != target.dimensionality:
-        raise ParameterError(f"{where}: unit {unit!r} has dimension {q.dimensionality}, "
-                             f"expected a unit convertible to [{si_unit or '1'}] "
-                             f"({target.dimensionality})")
-    if _angle_power(q) != _angle_power(target):
-        raise ParameterError(f"{where}: unit {unit!r} does not carry the angle that "
-                             f"[{si_unit}] does (per rad, per rpm, ...); write the angle "
-                             f"explicitly so rad/s and Hz cannot be confused")
-    return float(q.to(_pint_unit(si_unit)).magnitude)
+        target = _UREG.Quantity(1.0, _pint_unit(si_unit))
+        if q.dimensionality != target.dimensionality:
+            raise ParameterError(f"{where}: unit {unit!r} has dimension {q.dimensionality}, "
+                                 f"{expected} ({target.dimensionality})")
+        if _angle_power(q) != _angle_power(target):
+            raise ParameterError(f"{where}: unit {unit!r} does not carry the angle that "
+                                 f"[{si_unit}] does (per rad, per rpm, ...); write the angle "
+                                 f"explicitly so rad/s and Hz cannot be confused")
+        si = float(q.to(_pint_unit(si_unit)).magnitude)
+    except ParameterError:
+        raise
+    except Exception as exc:              # pint's parser: undefined units, syntax, 1/0, ...
+        raise ParameterError(f"{where}: unit {unit!r} is not a known unit ({expected}): "
+                             f"{type(exc).__name__}: {exc}") from None
+    if not math.isfinite(si):
+        raise ParameterError(f"{where}: value = {value!r} {unit} is {si} in "
+                             f"[{si_unit or '1'}]: expected a finite number")
+    return si
 
 
 def load_entries(path: Path, kind: str) -> list[Entry]:
-    """Read one TOML file of ``kind`` ('facts' or 'design') and validate every entry."""
+    """Read one TOML file of ``kind`` ('facts' or 'design') and validate every entry.
+
+    Every problem raises :class:`ParameterError` naming the file, the key and, where known,
+    the line of the entry.
+    """
     path = Path(path)
     where_file = path.name
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ParameterError(f"{path}: data file not found") from None
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot read the data file ({exc.strerror or exc})") \
+            from None
+    text = _decode(raw, where_file)
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{where_file}: not valid TOML: {exc}") from None
+    lines = _header_lines(text)
     entries = []
     expected_keys = [k for k, spec in SCHEMA.items() if spec[1] == kind]
-    for key, item in _flatten(raw):
-        where = f"{where_file}: {key}"
+    for key, item in _flatten(data, where_file):
+        where = (f"{where_file}:{lines[key]}: {key}" if key in lines else f"{where_file}: {key}")
         if key not in SCHEMA:
-            raise ParameterError(f"{where_file}: {_unknown_key_message(key, list(SCHEMA))} "
+            raise ParameterError(f"{where}: {_unknown_key_message(key, list(SCHEMA))} "
                                  f"(expected one of the keys in nutrunner_lib.params.SCHEMA)")
         si_unit, belongs, _target = SCHEMA[key]
         if belongs != kind:
@@ -487,13 +560,23 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
                                  f"{list(REQUIRED_FIELDS[kind])}")
         extra = sorted(set(item) - set(REQUIRED_FIELDS[kind]) - set(OPTIONAL_FIELDS[kind]))
         if extra:
-            raise ParameterError(f"{where}: unknown field(s) {extra}; expected "
+            close = {e: difflib.get_close_matches(e, _FIELD_NAMES, n=1) for e in extra}
+            hints = "".join(f"; did you mean {c[0]!r} for {e!r}?" for e, c in close.items() if c)
+            raise ParameterError(f"{where}: unknown field(s) {extra}{hints}; expected "
                                  f"{list(REQUIRED_FIELDS[kind] + OPTIONAL_FIELDS[kind])}")
         value = item["value"]
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) or \
-                not math.isfinite(value):
+        try:
+            finite = not isinstance(value, bool) and isinstance(value, numbers.Real) and \
+                math.isfinite(value)
+        except OverflowError:             # an integer too large for a float
+            finite = False
+        if not finite:
             raise ParameterError(f"{where}: value = {value!r}: expected a finite number in "
                                  f"the unit {item['unit']!r}")
+        for field_name in ("symbol", "description", "source", "reasoning"):
+            if field_name in item and not isinstance(item[field_name], str):
+                raise ParameterError(f"{where}: {field_name} = {item[field_name]!r}: expected "
+                                     f"text")
         source = " ".join(str(item.get("source", "design choice")).split())
         reasoning = str(item.get("reasoning", "")).strip()
         if kind == "facts" and source.strip().lower() == "assumption" and not reasoning:
@@ -545,6 +628,10 @@ def _build(v: dict, facts_name: str, design_name: str, entries) -> Parameters:
     if tool.T_min >= tool.T_max:
         raise ParameterError(f"{facts_name}: tool.T_min = {tool.T_min} N·m must be below "
                              f"tool.T_max = {tool.T_max} N·m")
+    if v["gear.n_stage"] > v["gear.n_stage_max"]:
+        raise ParameterError(f"{design_name}: gear.n_stage = {v['gear.n_stage']:g}: expected at "
+                             f"most gear.n_stage_max = {v['gear.n_stage_max']:g} of {facts_name} "
+                             f"(the largest practical stage ratio)")
     gear = GearDesign(n_stage=v["gear.n_stage"], n_stage_max=v["gear.n_stage_max"])
     stage = StageGeometry(rho=v["gear.rho"], r_g=v["gear.r_g"], C_gr=v["gear.C_gr"],
                           b=v["gear.b"], b_c=v["gear.b_c"])
@@ -628,72 +715,127 @@ def load(facts: str | Path | None = None, design: str | Path | None = None) -> P
     return _load_cached(facts, design, stamp)
 
 
-def _table_block(lines, key):
-    """Index range ``[start, end)`` of the TOML table ``[key]`` in ``lines``."""
-    header = f"[{key}]"
-    try:
-        start = next(k for k, line in enumerate(lines) if line.strip() == header)
-    except StopIteration:
-        raise ParameterError(f"design file: no entry [{key}] to update") from None
-    end = next((k for k in range(start + 1, len(lines)) if lines[k].lstrip().startswith("[")),
-               len(lines))
-    return start, end
+#: Temporary files of :func:`write_design_values` sit beside the design file under this prefix
+#: (ignored by git); the lock file is ``.<name>.lock``.
+TEMP_PREFIX = ".design-"
+#: How long [s] a design write waits for another writer's lock before it gives up.
+LOCK_TIMEOUT = 30.0
 
 
-def write_design_values(updates: dict, path: str | Path | None = None) -> list[str]:
-    """Write design choices (SI values) into ``design.toml``, atomically, keeping the old value.
+def _as_written(value: float, key: str, old) -> int | float:
+    """A new value as it goes into the file: exactly as given.
 
-    Only keys that the schema marks as design choices are accepted; facts are never touched. Each
-    value is converted to the unit its entry is written in, the old value goes to ``previous``
-    (so a change can be undone), the new file is validated by loading it, and only then does it
-    replace the old one (``os.replace`` of a complete temporary file in the same folder: a crash
-    leaves either the old or the new file, never a partial one). Returns one line per change.
+    The shortest repr of the float, which reads back to the same float; a whole number where
+    the key holds one.
     """
-    import os
-    import tempfile
+    condition, _ = condition_of(key)
+    if condition in INTEGER_CONDITIONS or (isinstance(old, int) and float(value).is_integer()):
+        return int(round(value))
+    return float(value)
 
-    path = Path(path or design_file())
-    text = path.read_text(encoding="utf-8")
-    lines = text.splitlines(keepends=True)
-    raw = tomllib.loads(text)
-    entries = dict(_flatten(raw))
+
+def _line_ending(text: str) -> str:
+    return "\r\n" if "\r\n" in text and text.count("\r\n") == text.count("\n") else "\n"
+
+
+def _updated_text(text: str, updates: dict, name: str) -> tuple[str, list[str]]:
+    """The design file's text with ``updates`` (key -> SI value) written.
+
+    With one line per change; every other byte as it was (comments, reasoning, line endings).
+    """
+    doc = tomlkit.parse(text)
     report = []
     for key, si_value in updates.items():
         if key not in SCHEMA or SCHEMA[key][1] != "design":
-            raise ParameterError(f"write_design_values: {key!r} is not a design choice; "
-                                 f"expected one of "
+            raise ParameterError(f"{name}: {key!r} is not a design choice; expected one of "
                                  f"{[k for k, v in SCHEMA.items() if v[1] == 'design']}")
-        item = entries[key]
-        si_unit = SCHEMA[key][0]
-        condition, _ = condition_of(key)
-        per_unit = convert(1.0, str(item["unit"]), si_unit, f"{path.name}: {key}")
-        value = float(si_value) / per_unit
-        expected, test = CONDITIONS[condition]
-        if not (math.isfinite(value) and test(float(si_value))):
-            raise ParameterError(f"write_design_values: {key} = {si_value!r}: expected {expected}")
-        start, end = _table_block(lines, key)
-        block = [ln for ln in lines[start:end] if not ln.lstrip().startswith("previous")]
-        old = item["value"]
-        new_block = []
-        for ln in block:
-            if ln.lstrip().startswith("value"):
-                new_block.append(f"value = {value:.6g}\n")
-                new_block.append(f"previous = {old!r}\n")
-            else:
-                new_block.append(ln)
-        lines[start:end] = new_block
-        report.append(f"{key} = {value:.6g} {item['unit']} (previous {old!r})")
-    new_text = "".join(lines)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".design-", suffix=".toml")
+        table = doc
+        for part in key.split("."):
+            if part not in table:
+                raise ParameterError(f"{name}: no entry [{key}] to update")
+            table = table[part]
+        old = table["value"].unwrap()
+        where = f"{name}: {key}"
+        si_value = require(key, si_value, "finite", where)
+        value = _as_written(si_value / convert(1.0, str(table["unit"]), SCHEMA[key][0], where),
+                            key, old)
+        check_entry(key, value, str(table["unit"]), convert(value, str(table["unit"]),
+                                                            SCHEMA[key][0], where), where)
+        if value == old:
+            continue
+        item = tomlkit.item(value)
+        item.trivia.comment, item.trivia.comment_ws = (table["value"].trivia.comment,
+                                                       table["value"].trivia.comment_ws)
+        table["value"] = item
+        history = [table["previous"].unwrap()] if "previous" in table else []
+        if "history" in table:
+            history = table["history"].unwrap()
+        elif "previous" in table:
+            del table["previous"]
+        history.append(old)
+        table["history"] = history
+        report.append(f"{key} = {value!r} {table['unit']} (earlier: {history})")
+    new = tomlkit.dumps(doc)
+    eol = _line_ending(text)
+    if eol == "\r\n":                    # tomlkit writes its new lines with \n
+        new = new.replace("\r\n", "\n").replace("\n", "\r\n")
+    return new, report
+
+
+def write_design_values(updates: dict, path: str | Path | None = None) -> list[str]:
+    """Write design choices (SI values) into ``design.toml``, safely, keeping their history.
+
+    * Only keys that the schema marks as design choices are accepted; facts are never touched.
+    * Each value is written exactly as given, converted to the unit its entry is written in (a
+      whole number where the entry holds one); rounding is the caller's job. A value equal to
+      the file's is not written; when none changes, the file is not touched.
+    * The old value is appended to the entry's ``history`` (oldest first), so every earlier
+      value stays reachable.
+    * The rest of the file stays byte for byte as it was: comments (also on a ``value`` line),
+      reasoning text, line endings, file mode (a style-preserving TOML library, tomlkit).
+    * The new values are checked against the same conditions as :func:`load`, and the new file
+      must load (with the facts file in use) before it replaces the old one.
+    * A lock (filelock) around the read-modify-write: concurrent writers do not lose each
+      other's updates. The replacement is atomic (``os.replace`` of a complete temporary file
+      in the same folder): a crash leaves the old or the new file, never a partial one; stale
+      temporary files of crashed writers are removed by the next write.
+
+    Every error is a :class:`ParameterError` naming the design file. Returns one line per
+    change.
+    """
+    path = Path(path or design_file())
+    name = path.name
+    lock = filelock.FileLock(str(path.parent / f".{name}.lock"), timeout=LOCK_TIMEOUT)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(new_text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        load_entries(Path(tmp), "design")          # the new file must load
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        with lock:
+            for stale in path.parent.glob(f"{TEMP_PREFIX}*.toml"):
+                stale.unlink(missing_ok=True)
+            raw = path.read_bytes()
+            text = _decode(raw, name)
+            new_text, report = _updated_text(text, updates, name)
+            if raw.startswith(codecs.BOM_UTF8):
+                new_text = "\ufeff" + new_text
+            if not report:
+                return []
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=TEMP_PREFIX, suffix=".toml")
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(new_text.encode("utf-8"))
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                os.chmod(tmp, stat.S_IMODE(path.stat().st_mode))
+                try:
+                    load(facts_file(), tmp)      # the new file must load, cross-checks too
+                except ParameterError as exc:
+                    raise ParameterError(str(exc).replace(Path(tmp).name, name)) from None
+                os.replace(tmp, path)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+    except filelock.Timeout:
+        raise ParameterError(f"{path}: another program has been writing the design file for "
+                             f"{LOCK_TIMEOUT:g} s; nothing was written") from None
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot write the design file ({exc.strerror or exc}); "
+                             f"nothing was written") from None
     return report

@@ -43,7 +43,7 @@ def _load(facts, design):
 
 @pytest.mark.parametrize("which, old, new, pattern", [
     ("facts", '[motor.L]\nvalue = 110\nunit = "µH"', '[motor.L]\nvalue = 110\nunit = "rpm"',
-     r"parameters.toml: motor.L: unit 'rpm' has dimension"),
+     r"parameters.toml:\d+: motor.L: unit 'rpm' has dimension"),
     ("facts", 'value = 718\nunit = "mNm"', 'value = 718\nunit = "rpm"',
      r"motor.M_H: unit 'rpm' has dimension 1 / \[time\], expected a unit convertible to \[N\*m\]"),
     ("facts", 'value = 1.45\nunit = "Ω"', 'value = -1.45\nunit = "Ω"',
@@ -65,7 +65,7 @@ def _load(facts, design):
      r"motor.R: unknown field\(s\) \['colour'\]"),
     ("facts", 'source = "assumption"\nreasoning', 'source = "assumption"\nnotes',
      r"gear.n_stage_max: unknown field"),
-    ("design", "[gear.n_stage]", "[motor.R]", r"design.toml: motor.R: this key is a fact"),
+    ("design", "[gear.n_stage]", "[motor.R]", r"design.toml:\d+: motor.R: this key is a fact"),
     ("design", 'value = 9\n', 'value = 1\n', r"gear.n_stage: value = 1 1: expected a finite "
                                              r"number > 1"),
     ("design", 'unit = "V·s/rad"', 'unit = "V·s"', r"task03.k_p: unit 'V·s' does not carry"),

@@ -72,18 +72,18 @@ def test_keep_writes_design_atomically_and_keeps_previous(P, data_copy, monkeypa
     tuner = pd_tuner(P, design_path=design)
     tuner.set(k_p=1.5)
     written = tuner.keep()
-    assert "task03.k_p = 1.5" in written[0] and "previous 2.0" in written[0]
-    assert "wrote to data/design.toml" in tuner.keep_message.value
+    assert "task03.k_p = 1.5" in written[0] and "earlier: [2.0]" in written[0]
+    assert "design.toml" in tuner.keep_message.value
     again = load(facts, design)
     assert again.pd_gains.k_p == pytest.approx(1.5) and facts.read_bytes() == facts_before
-    assert "previous = 2.0" in design.read_text(encoding="utf-8")
+    assert "history = [2.0]" in design.read_text(encoding="utf-8")
     # a crash at the moment of replacing leaves the previous file intact and no temporary file
     before = design.read_bytes()
 
     def crash(src, dst):
         raise OSError("simulated crash")
     monkeypatch.setattr(os, "replace", crash)
-    with pytest.raises(OSError, match="simulated crash"):
+    with pytest.raises(ParameterError, match="design.toml: cannot write .*simulated crash"):
         write_design_values({"task03.k_p": 1.0}, design)
     assert design.read_bytes() == before
     assert not [p for p in design.parent.iterdir() if p.name.startswith(".design-")]
@@ -91,7 +91,7 @@ def test_keep_writes_design_atomically_and_keeps_previous(P, data_copy, monkeypa
     # facts cannot be written, and values the physics forbids are refused
     with pytest.raises(ParameterError, match="'motor.R' is not a design choice"):
         write_design_values({"motor.R": 2.0}, design)
-    with pytest.raises(ParameterError, match="task03.k_p = -1.0"):
+    with pytest.raises(ParameterError, match="task03.k_p: value = -1.0"):
         write_design_values({"task03.k_p": -1.0}, design)
     plt.close(tuner.fig)
 

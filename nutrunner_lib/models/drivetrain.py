@@ -60,9 +60,9 @@ class DrivetrainParams:
 
     J_1: float = checked("positive")
     J_2: float = checked("positive")
-    k_t: float = checked("positive")
-    d_t: float = checked("nonnegative")
-    d_j: float = checked("nonnegative")
+    k_t: float = checked("positive", sane=(1.0, 1e7))
+    d_t: float = checked("nonnegative", sane=(0.0, 1e3))
+    d_j: float = checked("nonnegative", sane=(0.0, 1e3))
     n: float = checked("positive")
 
     def __post_init__(self):

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import check_dataclass, checked, require
+from ..checks import ParameterError, check_dataclass, checked, require
 
 __all__ = ["ToolSpec", "GearDesign", "GearSelection", "torque_capacity", "free_speed",
            "select_stage_ratio", "StageGeometry", "planetary_stage_inertia",
@@ -50,6 +50,9 @@ class GearDesign:
 
     def __post_init__(self):
         check_dataclass(self)
+        if self.n_stage > self.n_stage_max:
+            raise ParameterError(f"GearDesign: n_stage = {self.n_stage:g} is above the largest "
+                                 f"practical stage ratio n_stage_max = {self.n_stage_max:g}")
 
     @property
     def n_total(self) -> float:

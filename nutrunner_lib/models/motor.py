@@ -53,12 +53,14 @@ class MotorParams:
         Viscous friction [N·m·s/rad]; the data sheet's dynamic friction C_v.
     """
 
-    R: float = checked("positive")
-    L: float = checked("positive")
-    k_M: float = checked("positive")
-    k_E: float = checked("positive")
-    J: float = checked("positive")
-    b: float = checked("nonnegative", default=0.0)
+    # the sane ranges span many decades around a small motor: they catch unit mistakes and
+    # values that overflow the numerics, not unusual designs (limit studies shrink L 1e5-fold)
+    R: float = checked("positive", sane=(1e-6, 1e12))   # 1e9 R: an open winding
+    L: float = checked("positive", sane=(1e-12, 10.0))
+    k_M: float = checked("positive", sane=(1e-6, 1e3))
+    k_E: float = checked("positive", sane=(1e-6, 1e3))
+    J: float = checked("positive", sane=(1e-12, 10.0))
+    b: float = checked("nonnegative", default=0.0, sane=(0.0, 1e3))
 
     def __post_init__(self):
         check_dataclass(self)

@@ -40,8 +40,9 @@ def time_grid(t_end: float, n: int = 2001) -> np.ndarray:
     """A uniform time grid from 0 to ``t_end`` [s] with ``n`` points."""
     if not (np.isfinite(t_end) and t_end > 0):
         raise ParameterError(f"time_grid: t_end = {t_end!r}: expected a finite time > 0 [s]")
-    if int(n) < 2:
-        raise ParameterError(f"time_grid: n = {n!r}: expected at least 2 points")
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or not 2 <= n <= MAX_POINTS:
+        raise ParameterError(f"time_grid: n = {n!r}: expected a whole number of points in "
+                             f"[2, {MAX_POINTS:,}]")
     return np.linspace(0.0, float(t_end), int(n))
 
 
@@ -141,6 +142,9 @@ def step_by_partial_fractions(tf, t, amplitude=1.0):
     y = sum(rk / pk * (np.exp(pk * t) - 1.0) for rk, pk in zip(r, poles, strict=True))
     return amplitude * np.real(y)
 
+
+#: Largest time grid :func:`time_grid` builds (a bound on memory).
+MAX_POINTS = 10_000_000
 
 #: Right-hand-side evaluations after which a run is declared stalled (a guard against hangs).
 MAX_NFEV = 1_000_000

@@ -83,6 +83,9 @@ class RatioPoint:
 
 def explore(P: Parameters, n_stages) -> list[RatioPoint]:
     """The figures of each stage ratio in ``n_stages``."""
+    n_stages = np.atleast_1d(np.asarray(n_stages, float))
+    if n_stages.size == 0:
+        raise ParameterError("explore: n_stages is empty; expected at least one stage ratio")
     _, omega_free = motor.steady_state(P.motor, P.U_max)
     turns = (P.design.task13.turns_low + P.design.task13.turns_high) / 2
     out = []

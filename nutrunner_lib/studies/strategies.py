@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import ParameterError
+from ..checks import require
 from ..models import bolt as boltm
 from ..params import Parameters
 from ..sim import batch
@@ -60,10 +60,8 @@ def sample_joints(P: Parameters, n: int | None = None, seed: int | None = None) 
     The defaults are ``task13.samples`` and ``task13.seed`` of the design.
     """
     spec = P.design.task13
-    n = spec.samples if n is None else int(n)
-    seed = spec.seed if seed is None else int(seed)
-    if n < 1:
-        raise ParameterError(f"sample_joints: n = {n!r}: expected at least 1 joint")
+    n = spec.samples if n is None else require("n", n, "count", "sample_joints")
+    seed = spec.seed if seed is None else require("seed", seed, "seed", "sample_joints")
     rng = np.random.default_rng(seed)
     mu = rng.uniform(P.design.friction.low, P.design.friction.high, n)
     k_ax = boltm.axial_stiffness(P.bolt) * _truncnormal(rng, n, spec.stiffness_cov)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sl
 
+from ..checks import require
 from ..controllers import limits
 from ..controllers.pi import (
     PIGains,
@@ -232,8 +233,10 @@ def reduced_target(P: Parameters, fraction: float | None = None, mu: float | Non
     ``d_j omega_nut`` at the tightening speed (the nut is still turning); inertia torque is
     negligible at constant speed.
     """
-    fraction = P.design.task10.yield_fraction if fraction is None else fraction
-    b = dataclasses.replace(P.bolt, mu=P.design.friction.low if mu is None else mu)
+    fraction = P.design.task10.yield_fraction if fraction is None else \
+        require("fraction", fraction, "fraction", "reduced_target")
+    mu = P.design.friction.low if mu is None else require("mu", mu, "friction", "reduced_target")
+    b = dataclasses.replace(P.bolt, mu=mu)
     F = boltm.force_for_equivalent_stress(b, fraction * b.R_p02)
     return boltm.thread_torque(b, F) + P.drivetrain.d_j * P.design.task09.omega_ref
 
@@ -452,7 +455,9 @@ def held_target_for_criterion(P: Parameters, mu: float | None = None,
     The task 10 criterion is the yield fraction of the equivalent stress, here at the friction
     ``mu`` (default: the lowest of the range). Bisection on simulations, to ``tol`` [N·m].
     """
-    mu = P.design.friction.low if mu is None else mu
+    mu = P.design.friction.low if mu is None else \
+        require("mu", mu, "friction", "held_target_for_criterion")
+    tol = require("tol", tol, "positive", "held_target_for_criterion")
     limit = P.design.task10.yield_fraction * P.bolt.R_p02
     T_red = P.design.task10.T_target_reduced
     lo, hi = 0.5 * T_red, 1.5 * T_red

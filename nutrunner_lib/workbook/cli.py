@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..checks import ParameterError
 from ..studies.results import as_json, as_table, compute
 from . import bench, notebooks, report
 
@@ -26,10 +27,15 @@ def main(argv=None) -> int:
     Returns
     -------
     int
-        The exit status: 0 on success, 1 if a notebook failed (``refresh``, ``report``).
+        The exit status: 0 on success, 1 if a notebook failed (``refresh``, ``report``), 2
+        for an error in the data files (printed as one line naming file, key and line; the
+        traceback with ``--debug``), 3 if a headline run did not reach its target
+        (``results``).
     """
     parser = argparse.ArgumentParser(prog="python -m nutrunner_lib",
                                      description="Nut-runner design workbook")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error in data/ (not one line)")
     sub = parser.add_subparsers(dest="command", required=True)
     p_res = sub.add_parser("results", help="print the key-results table")
     p_res.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -52,6 +58,17 @@ def main(argv=None) -> int:
                          help="skip the workbook under nbval (the slow part, ~2 min)")
     p_bench.add_argument("--moves", type=int, default=25, help="slider moves per tuner")
     args = parser.parse_args(argv)
+    try:
+        return _run(args, parser)
+    except ParameterError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args, parser) -> int:
+    """Run the parsed command."""
     if args.command == "bench":
         return bench.main(args)
     if args.command == "report":

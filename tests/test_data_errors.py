@@ -1,0 +1,149 @@
+"""Every data error in one line: each attack on data/ ends as a ParameterError naming the file
+(and the key and line where there is one) — from the loader, and as one line from the CLI."""
+import os
+import subprocess
+import sys
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from nutrunner_lib import ParameterError, load
+
+
+def _load(facts, design):
+    return load(facts, design)
+
+
+# (file, old text, new text, what the message must say)
+ATTACKS = [
+    ("facts", "value = 1.45\n", "value = 1e300\n", r"parameters.toml:\d+: motor.R: .*sane range"),
+    ("facts", "[motor.L]\nvalue = 110\n", "[motor.L]\nvalue = 1e-300\n",
+     r"parameters.toml:\d+: motor.L: .*sane range"),
+    ("facts", "[scatter.stiffness_cov]\nvalue = 0.05", "[scatter.stiffness_cov]\nvalue = 0.9",
+     r"parameters.toml:\d+: scatter.stiffness_cov: .*sane range"),
+    ("design", "[gear.n_stage]\nvalue = 9", "[gear.n_stage]\nvalue = 1e6",
+     r"design.toml: gear.n_stage = 1e\+06: expected at most gear.n_stage_max"),
+    ("design", "[task07.t_acc]\nvalue = 0.05", "[task07.t_acc]\nvalue = 1e-9",
+     r"design.toml:\d+: task07.t_acc: .*sane range"),
+    ("design", "[task13.samples]\nvalue = 10000", "[task13.samples]\nvalue = 0.5",
+     r"design.toml:\d+: task13.samples: value = 0.5 1: expected a whole number"),
+    ("design", "[task13.samples]\nvalue = 10000", "[task13.samples]\nvalue = 1e12",
+     r"design.toml:\d+: task13.samples: .*whole number in \[1, 200,000\]"),
+    ("design", "[task13.seed]\nvalue = 20261213", "[task13.seed]\nvalue = 1.5",
+     r"design.toml:\d+: task13.seed: .*whole number"),
+    ("design", "[task03.k_p]\nvalue = 2.0", "[task03.k_p]\nvalue = 1e4",
+     r"design.toml:\d+: task03.k_p: .*sane range"),
+    ("facts", "value = 1.45\n", "value = " + "9" * 400 + "\n",
+     r"parameters.toml:\d+: motor.R: value = 9+: expected a finite number"),
+    ("facts", 'unit = "Ω"', 'unit = "1/0"', r"parameters.toml:\d+: motor.R: unit '1/0' is not a"),
+    ("facts", 'unit = "Ω"', 'unit = "__import__(\'os\').system(\'true\')"',
+     r"parameters.toml:\d+: motor.R: unit .* is not a unit"),
+    ("facts", 'unit = "Ω"', 'unit = "ohm**ohm"', r"parameters.toml:\d+: motor.R: unit"),
+    ("facts", "[motor.R]\nvalue = 1.45", "[motor.R]\nvaleu = 1.45",
+     r"parameters.toml: motor.R: missing field 'value' \('valeu' is not a field; did you mean"),
+    ("design", 'reasoning = "The rundown design of task 7 (see task09.pi.k_p)."',
+     'reasoning = "x"\nsymbl = "k"', r"design.toml:\d+: task09.pi.k_i: unknown field\(s\) "
+     r"\['symbl'\]; did you mean 'symbol'"),
+    ("design", "[bolt.mu]\nvalue = 0.15", "[bolt.mu]\nvalue = 0.9",
+     r"design.toml: bolt.mu = 0.9: expected a value within the typical range"),
+]
+
+
+@pytest.mark.parametrize("which, old, new, pattern", ATTACKS)
+def test_each_attack_is_one_clear_error(data_copy, which, old, new, pattern):
+    facts, design, edit = data_copy
+    edit(which, old, new)
+    with pytest.raises(ParameterError, match=pattern) as info:
+        _load(facts, design)
+    assert "\n" not in str(info.value)
+
+
+def test_a_file_that_is_not_utf8_names_its_line(data_copy):
+    facts, design, _ = data_copy
+    raw = design.read_bytes().replace(b"N\xc2\xb7m", b"N\xb7m", 1)     # latin-1 middle dot
+    design.write_bytes(raw)
+    with pytest.raises(ParameterError, match=r"design.toml: line \d+, column \d+: byte 0xb7 is "
+                                             r"not UTF-8 text"):
+        _load(facts, design)
+
+
+def test_a_byte_order_mark_is_accepted(data_copy, P):
+    facts, design, _ = data_copy
+    design.write_bytes(b"\xef\xbb\xbf" + design.read_bytes())
+    assert _load(facts, design).pd_gains == P.pd_gains
+
+
+def test_the_cli_prints_one_line_and_the_traceback_only_with_debug(data_copy):
+    facts, design, edit = data_copy
+    edit("design", "[task03.k_p]\nvalue = 2.0", "[task03.k_p]\nvalue = 1e300")
+    env = {**os.environ, "NUTRUNNER_FACTS": str(facts), "NUTRUNNER_DESIGN": str(design)}
+    run = [sys.executable, "-m", "nutrunner_lib"]
+    proc = subprocess.run(run + ["results"], capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: design.toml:")
+    assert "task03.k_p" in lines[0]
+    debug = subprocess.run(run + ["--debug", "results"], capture_output=True, text=True,
+                           env=env, timeout=120)
+    assert debug.returncode != 0 and "Traceback" in debug.stderr
+
+
+# --- fuzzing: mutations of the data files raise ParameterError, naming the file, or load -----
+
+_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**30, 10**30),
+                    st.text(max_size=8), st.booleans(), st.lists(st.integers(), max_size=2))
+_UNITS = st.one_of(st.sampled_from(["mNm", "rpm", "1/0", "m**m", "µH", "", "V*s", "%", "kg^2",
+                                    "Hz", "degC", "1e400 m", "((", "N·m·"]),
+                   st.text(max_size=12))
+
+
+def _toml(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return {"nan": "nan", "inf": "inf", "-inf": "-inf"}.get(repr(value), repr(value))
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(str(v) for v in value) + "]"
+    return str(value)
+
+
+@settings(max_examples=150, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(which=st.sampled_from(["facts", "design"]), line=st.integers(0, 10**6),
+       kind=st.sampled_from(["value", "unit", "key", "field", "bytes", "drop"]),
+       value=_VALUES, unit=_UNITS, junk=st.binary(min_size=1, max_size=6))
+def test_fuzzed_data_files_raise_only_parameter_errors_naming_the_file(
+        data_copy, which, line, kind, value, unit, junk):
+    facts, design, _ = data_copy
+    path = facts if which == "facts" else design
+    original = path.read_bytes()
+    lines = original.split(b"\n")
+    targets = {"value": b"value =", "unit": b"unit =", "key": b"[", "field": b"symbol ="}
+    if kind in targets:
+        hits = [k for k, ln in enumerate(lines) if ln.startswith(targets[kind])]
+        k = hits[line % len(hits)]
+        if kind == "value":
+            lines[k] = b"value = " + _toml(value).encode()
+        elif kind == "unit":
+            lines[k] = b"unit = " + _toml(unit).encode("utf-8", "surrogatepass")
+        elif kind == "key":
+            lines[k] = b"[" + lines[k][1:-1][::-1] + b"]"
+        else:
+            lines[k] = b"symbl = " + lines[k][len(b"symbol = "):]
+    elif kind == "bytes":
+        k = line % len(lines)
+        lines[k] = lines[k][:3] + junk + lines[k][3:]
+    else:
+        del lines[line % len(lines)]
+    path.write_bytes(b"\n".join(lines))
+    try:
+        _load(facts, design)
+    except ParameterError as exc:
+        assert path.name in str(exc) or "parameters.toml / design.toml" in str(exc), str(exc)
+        assert "\n" not in str(exc).strip() or "not valid TOML" in str(exc)
+    finally:
+        path.write_bytes(original)

@@ -1,0 +1,164 @@
+"""Design writes are safe: exact values, the rest of the file byte for byte, a history, a lock
+against concurrent writers, atomic replacement, refusals that name design.toml."""
+import multiprocessing
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from nutrunner_lib import ParameterError, load
+from nutrunner_lib.params import write_design_values
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _entry(path, key):
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    for part in key.split("."):
+        data = data[part]
+    return data
+
+
+def test_values_are_written_exactly_as_given(data_copy):
+    facts, design, _ = data_copy
+    write_design_values({"task13.seed": 20261214, "task07.k_p": 0.294414123456789}, design)
+    assert _entry(design, "task13.seed")["value"] == 20261214
+    assert "value = 20261214\n" in design.read_text(encoding="utf-8")
+    assert _entry(design, "task07.k_p")["value"] == 0.294414123456789
+    assert load(facts, design).rundown_gains.k_p == 0.294414123456789
+
+
+def test_the_rest_of_the_file_is_kept_byte_for_byte(data_copy):
+    facts, design, edit = data_copy
+    edit("design", "[task03.k_p]\nvalue = 2.0", "[task03.k_p]  # a header comment\n"
+                                              "value = 2.0  # an inline comment")
+    edit("design", 'reasoning = """The largest gain', 'reasoning = """value = 7 is not a value\n'
+                                                     'previous = 3 neither\nThe largest gain')
+    before = design.read_text(encoding="utf-8")
+    write_design_values({"task03.k_p": 1.5}, design)
+    after = design.read_text(encoding="utf-8")
+    assert "value = 1.5  # an inline comment" in after
+    assert "[task03.k_p]  # a header comment" in after
+    assert "value = 7 is not a value\nprevious = 3 neither" in after
+    # only the value line changed, and the history was added
+    removed = set(before.splitlines()) - set(after.splitlines())
+    added = set(after.splitlines()) - set(before.splitlines())
+    assert removed == {"value = 2.0  # an inline comment"}
+    assert added == {"value = 1.5  # an inline comment", "history = [2.0]"}
+
+
+def test_crlf_bom_and_file_mode_are_kept(data_copy):
+    facts, design, _ = data_copy
+    raw = design.read_bytes().replace(b"\n", b"\r\n")
+    design.write_bytes(b"\xef\xbb\xbf" + raw)
+    os.chmod(design, 0o640)
+    write_design_values({"task03.k_d": 1.7e-4}, design)
+    out = design.read_bytes()
+    assert out.startswith(b"\xef\xbb\xbf")
+    assert out.count(b"\n") == out.count(b"\r\n")           # every line ends in CRLF
+    assert stat.S_IMODE(design.stat().st_mode) == 0o640
+    assert load(facts, design).pd_gains.k_d == 1.7e-4
+
+
+def test_every_earlier_value_stays_reachable(data_copy):
+    facts, design, _ = data_copy
+    for k_p in (1.5, 1.2, 1.8):
+        write_design_values({"task03.k_p": k_p}, design)
+    entry = _entry(design, "task03.k_p")
+    assert entry["value"] == 1.8 and entry["history"] == [2.0, 1.5, 1.2]
+
+
+def test_nothing_is_written_when_the_values_equal_the_file(data_copy, P):
+    facts, design, _ = data_copy
+    before, mtime = design.read_bytes(), design.stat().st_mtime_ns
+    assert write_design_values({"task03.k_p": P.pd_gains.k_p,
+                                "task03.k_d": P.pd_gains.k_d}, design) == []
+    assert design.read_bytes() == before and design.stat().st_mtime_ns == mtime
+
+
+@pytest.mark.parametrize("updates, pattern", [
+    ({"task03.k_p": 1e4}, r"design.toml: task03.k_p: .*sane range"),
+    ({"bolt.mu": 0.9}, r"design.toml: bolt.mu = 0.9: expected a value within the typical range"),
+    ({"motor.R": 2.0}, r"'motor.R' is not a design choice"),
+    ({"task03.k_p": float("nan")}, r"task03.k_p = nan: expected a finite number"),
+    ({"task13.samples": 0.5}, r"task13.samples"),
+])
+def test_a_value_that_would_not_load_is_refused_and_nothing_written(data_copy, updates, pattern):
+    facts, design, _ = data_copy
+    before = design.read_bytes()
+    with pytest.raises(ParameterError, match=pattern):
+        write_design_values(updates, design)
+    assert design.read_bytes() == before
+    assert not list(design.parent.glob(".design-*.toml"))
+
+
+def test_a_read_only_folder_names_the_design_file(data_copy, monkeypatch):
+    """The error names design.toml, not the temporary file it could not create (root can
+    write into a read-only folder, so the refusal is simulated where the OS would raise)."""
+    import tempfile
+
+    facts, design, _ = data_copy
+
+    def refuse(dir=None, prefix="", suffix=""):
+        raise PermissionError(13, "Permission denied", str(Path(dir) / f"{prefix}x{suffix}"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(ParameterError, match=r"design.toml: cannot write the design file "
+                                             r"\(Permission denied\); nothing was written"):
+        write_design_values({"task03.k_p": 1.5}, design)
+
+
+def _writer(design, facts, key, values):
+    os.environ["NUTRUNNER_FACTS"] = str(facts)
+    for v in values:
+        write_design_values({key: v}, design)
+
+
+def test_two_processes_writing_different_keys_lose_no_update(data_copy):
+    facts, design, _ = data_copy
+    kp = [1.0 + k / 100 for k in range(50)]
+    kd = [1.6e-4 + (k + 1) * 1e-7 for k in range(50)]
+    ctx = multiprocessing.get_context("spawn")
+    procs = [ctx.Process(target=_writer, args=(design, facts, "task03.k_p", kp)),
+             ctx.Process(target=_writer, args=(design, facts, "task03.k_d", kd))]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(120)
+        assert p.exitcode == 0
+    k_p, k_d = _entry(design, "task03.k_p"), _entry(design, "task03.k_d")
+    assert k_p["value"] == kp[-1] and k_d["value"] == kd[-1]
+    assert k_p["history"] == [2.0] + kp[:-1]              # every write, in order
+    assert k_d["history"] == [1.6e-4] + kd[:-1]
+
+
+def test_a_kill_during_writes_leaves_a_loadable_file(data_copy):
+    facts, design, _ = data_copy
+    code = ("import itertools, sys; from nutrunner_lib.params import write_design_values\n"
+            "for k in itertools.count():\n"
+            f"    write_design_values({{'task03.k_p': 1.0 + (k % 97) / 100}}, {str(design)!r})\n")
+    env = {**os.environ, "NUTRUNNER_FACTS": str(facts)}
+    for delay in (0.4, 0.55, 0.7, 0.85, 1.0):
+        proc = subprocess.Popen([sys.executable, "-c", code], env=env, cwd=ROOT)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+        load(facts, design)                          # never partial, always loads
+    write_design_values({"task03.k_p": 1.23}, design)  # the next write clears what was left
+    assert not list(design.parent.glob(".design-*.toml"))
+    assert load(facts, design).pd_gains.k_p == 1.23
+
+
+def test_temporary_and_lock_files_are_ignored_by_git():
+    names = ["data/.design-abc123.toml", "data/.design.toml.lock"]
+    proc = subprocess.run(["git", "check-ignore", *names], cwd=ROOT, capture_output=True,
+                          text=True)
+    if proc.returncode == 128:
+        pytest.skip("not a git checkout")
+    assert proc.stdout.split() == names
