@@ -15,6 +15,7 @@ parameter dataclasses, so it imports them; nothing below it imports the loader.
 from __future__ import annotations
 
 import codecs
+import dataclasses
 import difflib
 import functools
 import math
@@ -53,7 +54,7 @@ __all__ = ["ParameterError", "Entry", "Parameters", "Design", "SCHEMA", "load", 
            "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "facts_file", "design_file",
            "write_design_values", "Task02Spec",
            "Task03Spec", "Task07Spec", "Task09Spec", "Task10Spec", "Task12Spec", "Task13Spec",
-           "FrictionRange"]
+           "Task16Spec", "FrictionRange", "variant", "RANGE_FIELDS", "SUBSTITUTE_LABEL"]
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 FACTS_FILE = DATA_DIR / "parameters.toml"
@@ -167,6 +168,19 @@ class Task13Spec:
 
 
 @dataclass(frozen=True)
+class Task16Spec:
+    """Task 16 (beyond the exercise): the Monte Carlo over the estimates and a stated bound."""
+
+    # at least 2 000 designs: shares of a few per cent then carry about ±0.5 % (binomial)
+    samples: int = checked("count", sane=(2000, 200_000))
+    seed: int = checked("seed")                   # of numpy's default_rng
+    tool_angle_bound: float = checked("positive", sane=(0.0, 1.0))  # [rad]
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+
+@dataclass(frozen=True)
 class FrictionRange:
     """The typical range of the thread friction coefficient."""
 
@@ -192,6 +206,7 @@ class Design:
     task10: Task10Spec = None
     task12: Task12Spec = None
     task13: Task13Spec = None
+    task16: Task16Spec = None
     friction: FrictionRange = None
 
     def __post_init__(self):
@@ -299,11 +314,22 @@ SCHEMA: dict[str, tuple[str, str, tuple[type, str]]] = {
     "task13.F_min": ("N", _D, (Task13Spec, "F_min")),
     "task13.samples": ("", _D, (Task13Spec, "samples")),
     "task13.seed": ("", _D, (Task13Spec, "seed")),
+    "task16.samples": ("", _D, (Task16Spec, "samples")),
+    "task16.seed": ("", _D, (Task16Spec, "seed")),
+    "task16.tool_angle_bound": ("rad", _D, (Task16Spec, "tool_angle_bound")),
 }
 
 REQUIRED_FIELDS = {"facts": ("value", "unit", "symbol", "description", "source"),
                    "design": ("value", "unit", "symbol", "description", "reasoning")}
-OPTIONAL_FIELDS = {"facts": ("reasoning",), "design": ("source", "previous", "history")}
+#: The plausible range of an estimate, in one of three forms: ``spread_rel`` (a fraction of the
+#: value either side), ``spread_abs`` (either side, in the entry's unit) or ``low`` and ``high``
+#: (in the entry's unit); always with ``range_reasoning``.
+RANGE_FIELDS = ("spread_rel", "spread_abs", "low", "high", "range_reasoning")
+OPTIONAL_FIELDS = {"facts": ("reasoning",) + RANGE_FIELDS,
+                   "design": ("source", "previous", "history")}
+#: The word that labels a published value standing in for one the assignment asks for (the
+#: operator's hand-arm data): an estimate like an assumption, so it carries a plausible range.
+SUBSTITUTE_LABEL = "SUBSTITUTE"
 
 
 @dataclass(frozen=True)
@@ -321,11 +347,37 @@ class Entry:
     reasoning: str
     file: str
     kind: str             # 'facts' or 'design'
+    low: float | None = None          # plausible range, as printed (estimates only)
+    high: float | None = None
+    si_low: float | None = None       # the same in SI
+    si_high: float | None = None
+    range_reasoning: str = ""
 
     @property
     def is_assumption(self) -> bool:
         """Whether the value is an estimate of the workbook (its source is "assumption")."""
         return self.source.strip().lower() == "assumption"
+
+    @property
+    def is_substitute(self) -> bool:
+        """Whether the value is a published one standing in for an inaccessible one.
+
+        Its source carries the label :data:`SUBSTITUTE_LABEL`.
+        """
+        return is_substitute_source(self.source)
+
+    @property
+    def is_estimate(self) -> bool:
+        """Whether the value is an estimate: an assumption or a labelled substitute.
+
+        Every estimate has a plausible range (``si_low``, ``si_high``).
+        """
+        return self.kind == "facts" and (self.is_assumption or self.is_substitute)
+
+    @property
+    def has_range(self) -> bool:
+        """Whether the entry states a plausible range."""
+        return self.si_low is not None
 
 
 @dataclass(frozen=True)
@@ -429,7 +481,12 @@ def _unknown_key_message(key, known):
 
 
 _FIELD_NAMES = ("value", "unit", "symbol", "description", "source", "reasoning", "previous",
-                "history")
+                "history") + RANGE_FIELDS
+
+
+def is_substitute_source(source: str) -> bool:
+    """Whether a source text labels its value a substitute (:data:`SUBSTITUTE_LABEL`)."""
+    return re.search(rf"\b{SUBSTITUTE_LABEL}\b", source) is not None
 
 
 def _flatten(table: dict, where_file: str, prefix: str = ""):
@@ -584,14 +641,82 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
                                  f"the value is reasonable")
         si_value = convert(value, str(item["unit"]), si_unit, where)
         check_entry(key, value, item["unit"], si_value, where)
+        estimate = kind == "facts" and (source.strip().lower() == "assumption"
+                                        or is_substitute_source(source))
+        span = _range_of(key, item, value, si_unit, estimate, where)
         entries.append(Entry(key, float(value), str(item["unit"]), si_value, si_unit or "1",
                              str(item["symbol"]), str(item["description"]), source,
-                             " ".join(reasoning.split()), where_file, kind))
+                             " ".join(reasoning.split()), where_file, kind, *span))
     seen = [e.key for e in entries]
     missing = [k for k in expected_keys if k not in seen]
     if missing:
         raise ParameterError(f"{where_file}: missing entries {missing}")
     return entries
+
+
+def _is_number(value) -> bool:
+    try:
+        return not isinstance(value, bool) and isinstance(value, numbers.Real) and \
+            math.isfinite(value)
+    except OverflowError:                 # an integer too large for a float
+        return False
+
+
+def _range_of(key: str, item: dict, value, si_unit: str, estimate: bool, where: str) -> tuple:
+    """The plausible range of an entry: ``(low, high, si_low, si_high, reasoning)``.
+
+    An estimate (an assumption or a labelled substitute) must state one, in exactly one of the
+    forms of :data:`RANGE_FIELDS`, with its reasoning; any other entry must not. The range must
+    contain the value, and its ends must satisfy the entry's condition like the value.
+    """
+    given = [f for f in RANGE_FIELDS if f in item]
+    if not estimate:
+        if given:
+            raise ParameterError(f"{where}: {given}: a plausible range is stated only for an "
+                                 f"estimate (source = \"assumption\", or a source labelled "
+                                 f"{SUBSTITUTE_LABEL}); this value has a source")
+        return None, None, None, None, ""
+    unit = str(item["unit"])
+    forms = [f for f in ("spread_rel", "spread_abs") if f in item] + \
+        (["low/high"] if "low" in item or "high" in item else [])
+    if len(forms) != 1:
+        raise ParameterError(f"{where}: an estimate needs a plausible range in one form: "
+                             f"spread_rel (a fraction of the value either side), spread_abs "
+                             f"(either side, in {unit!r}) or low and high (in {unit!r}); got "
+                             f"{forms or 'none'}")
+    if "range_reasoning" not in item or not isinstance(item["range_reasoning"], str) or \
+            not item["range_reasoning"].strip():
+        raise ParameterError(f"{where}: the plausible range needs a 'range_reasoning' text "
+                             f"saying why it is plausible")
+    for f in ("spread_rel", "spread_abs", "low", "high"):
+        if f in item and not _is_number(item[f]):
+            raise ParameterError(f"{where}: {f} = {item[f]!r}: expected a finite number")
+    if forms == ["low/high"]:
+        if "low" not in item or "high" not in item:
+            raise ParameterError(f"{where}: the plausible range needs both 'low' and 'high'")
+        low, high = float(item["low"]), float(item["high"])
+    elif forms == ["spread_rel"]:
+        rel = float(item["spread_rel"])
+        if not 0 < rel < 1:
+            raise ParameterError(f"{where}: spread_rel = {rel!r}: expected a fraction in (0, 1)")
+        low, high = value * (1 - rel), value * (1 + rel)
+    else:
+        spread = float(item["spread_abs"])
+        if not spread > 0:
+            raise ParameterError(f"{where}: spread_abs = {spread!r} {unit}: expected > 0")
+        low, high = value - spread, value + spread
+    if not low < high:
+        raise ParameterError(f"{where}: plausible range [{low:g}, {high:g}] {unit}: expected "
+                             f"low < high")
+    if not low <= value <= high:
+        raise ParameterError(f"{where}: plausible range [{low:g}, {high:g}] {unit} does not "
+                             f"contain the value {value!r} {unit}")
+    si = []
+    for name, end in (("low", low), ("high", high)):
+        end_si = convert(end, unit, si_unit, where)
+        check_entry(key, end, unit, end_si, f"{where}: range end {name}")
+        si.append(end_si)
+    return low, high, si[0], si[1], " ".join(item["range_reasoning"].split())
 
 
 def condition_of(key: str) -> tuple[str, tuple | None]:
@@ -615,11 +740,14 @@ def check_entry(key: str, value, unit: str, si_value: float, where: str) -> None
                              f"[{sane[0]:g}, {sane[1]:g}] {si_unit}; check its unit")
 
 
-def _build(v: dict, facts_name: str, design_name: str, entries) -> Parameters:
+def _build(v: dict, facts_name: str, design_name: str, entries,
+           design_rules: bool = True) -> Parameters:
     """The typed parameters from the SI values ``v`` (key -> value).
 
     The values are already checked entry by entry; what is left to check here relates several
-    entries.
+    entries. ``design_rules=False`` leaves out the checks of design choices against facts (the
+    stage ratio against its practical limit, the friction against its typical range): a study
+    that varies the facts judges those rules itself.
     """
     motor = MotorParams(R=v["motor.R"], L=v["motor.L"], k_M=v["motor.k_M"],
                         k_E=v["motor.k_E"], J=v["motor.J"], b=v["motor.C_v"])
@@ -628,7 +756,7 @@ def _build(v: dict, facts_name: str, design_name: str, entries) -> Parameters:
     if tool.T_min >= tool.T_max:
         raise ParameterError(f"{facts_name}: tool.T_min = {tool.T_min} N·m must be below "
                              f"tool.T_max = {tool.T_max} N·m")
-    if v["gear.n_stage"] > v["gear.n_stage_max"]:
+    if design_rules and v["gear.n_stage"] > v["gear.n_stage_max"]:
         raise ParameterError(f"{design_name}: gear.n_stage = {v['gear.n_stage']:g}: expected at "
                              f"most gear.n_stage_max = {v['gear.n_stage_max']:g} of {facts_name} "
                              f"(the largest practical stage ratio)")
@@ -646,7 +774,7 @@ def _build(v: dict, facts_name: str, design_name: str, entries) -> Parameters:
                       E=v["bolt.E"], R_p02=v["bolt.R_p02"], R_m=v["bolt.R_m"],
                       r_s=v["bolt.r_s"], mu=v["bolt.mu"])
     friction = FrictionRange(v["bolt.mu_low"], v["bolt.mu_high"])
-    if not friction.low <= bolt.mu <= friction.high:
+    if design_rules and not friction.low <= bolt.mu <= friction.high:
         raise ParameterError(f"{design_name}: bolt.mu = {bolt.mu}: expected a value within "
                              f"the typical range [{friction.low}, {friction.high}] of "
                              f"{facts_name}")
@@ -669,6 +797,7 @@ def _build(v: dict, facts_name: str, design_name: str, entries) -> Parameters:
                           v["task13.samples"], v["task13.seed"], v["bolt.plastic_ratio"],
                           v["scatter.stiffness_cov"], v["scatter.yield_cov"],
                           v["rundown.turns_low"], v["rundown.turns_high"]),
+        task16=Task16Spec(v["task16.samples"], v["task16.seed"], v["task16.tool_angle_bound"]),
         friction=friction)
     if not design.task13.turns_low <= design.task13.turns_high:
         raise ParameterError(f"{facts_name}: rundown.turns_low = {design.task13.turns_low} rad "
@@ -713,6 +842,62 @@ def load(facts: str | Path | None = None, design: str | Path | None = None) -> P
     # The files' modification times are part of the cache key: an edited file is read again.
     stamp = tuple(p.stat().st_mtime_ns if p.exists() else None for p in (facts, design))
     return _load_cached(facts, design, stamp)
+
+
+def variant(P: Parameters, changes: dict, *, design_rules: bool = True,
+            within_range: bool = True) -> Parameters:
+    """``P`` with some entries set to new SI values, and everything derived from them rebuilt.
+
+    The loader's own construction is used (:func:`_build`): a changed gear geometry gives new
+    inertias ``J_1``, ``J_2``, a changed operator or battery mass a new ``P.hold``, and so on.
+    Each new value is checked like a value of ``data/`` (its field's condition and sane range).
+
+    Parameters
+    ----------
+    P : Parameters
+        The parameters to start from.
+    changes : dict
+        ``{key: SI value}`` for keys of :data:`SCHEMA` (facts or design choices).
+    design_rules : bool
+        Check the design choices against the facts (stage ratio within its practical limit,
+        friction within its typical range), as :func:`load` does.
+    within_range : bool
+        Refuse a value of an estimate outside its stated plausible range.
+
+    Returns
+    -------
+    nutrunner_lib.params.Parameters
+        A new object; ``P`` is unchanged. Its entries hold the new values (as printed, in the
+        entry's unit, and in SI).
+
+    Raises
+    ------
+    ParameterError
+        For an unknown key, a value its field does not allow, or an estimate outside its range.
+    """
+    by_key = {e.key: e for e in P.entries}
+    v = {e.key: e.si_value for e in P.entries}
+    entries = dict(by_key)
+    for key, si_value in changes.items():
+        if key not in by_key:
+            raise ParameterError(f"variant: {_unknown_key_message(key, list(by_key))}")
+        e = by_key[key]
+        where = f"variant: {key}"
+        si_value = require(key, si_value, "finite", "variant")
+        if within_range and e.has_range and not \
+                e.si_low * (1 - 1e-12) <= si_value <= e.si_high * (1 + 1e-12):
+            raise ParameterError(f"{where} = {si_value:.6g} {e.si_unit} is outside its stated "
+                                 f"plausible range [{e.si_low:.6g}, {e.si_high:.6g}] "
+                                 f"{e.si_unit} ({e.file}); widen the range in the data, with "
+                                 f"its reasoning, to study such a value")
+        per_unit = convert(1.0, e.unit, SCHEMA[key][0], where)
+        value = si_value / per_unit
+        check_entry(key, value, e.unit, si_value, where)
+        v[key] = si_value
+        entries[key] = dataclasses.replace(e, value=value, si_value=si_value)
+    facts_name = next((e.file for e in P.entries if e.kind == "facts"), "facts")
+    design_name = next((e.file for e in P.entries if e.kind == "design"), "design")
+    return _build(v, facts_name, design_name, tuple(entries.values()), design_rules)
 
 
 #: Temporary files of :func:`write_design_values` sit beside the design file under this prefix
