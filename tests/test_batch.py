@@ -125,3 +125,30 @@ def test_bad_input(fam):
         batch.run_batch(fam, 0.1, 27.0, 1000.0, st, yield_angle=0.0)
     with pytest.raises(ParameterError, match="1 of 1 samples .* within the reference ramp"):
         batch.run_batch(fam, 0.1, 27.0, 1000.0, batch.Strategy("torque", T_target=1.0))
+
+
+def test_stacked_families_run_each_plant_as_its_own_batch(P):
+    """A stack of families (one plant per sample: other inertias, another operator) gives, per
+    sample, what that plant's own batch gives (to rounding: a stack shares the exponential's
+    scaling); families that differ in more than their matrices (here the gear ratio, which moves
+    the sensor rows) are refused."""
+    from nutrunner_lib.params import variant
+    Q = variant(P, {"gear.r_g": 0.019, "battery.mass": 0.7, "operator.k": 2900.0})
+    g, kn = P.clamp_final_gains, boltm.nut_stiffness(P.bolt)
+    st = batch.Strategy("torque", T_target=15.0)
+    for make in (batch.tool_fixed_family, batch.held_family):
+        alone = [batch.run_batch(make(R), g.k_p, g.k_i, kn, st) for R in (P, Q)]
+        stacked = batch.run_batch(batch.stack_families([make(P), make(Q), make(P)]),
+                                  g.k_p, g.k_i, kn, st)
+        for s, one in zip((0, 1, 0), (alone[0], alone[1], alone[0]), strict=True):
+            assert stacked.t_stop[s] == pytest.approx(one.t_stop[0], rel=1e-12)
+            np.testing.assert_allclose(stacked.x_stop[s], one.x_stop[0], rtol=1e-11,
+                                       atol=1e-12 * np.max(np.abs(one.x_stop[0])))
+            assert stacked.angle_end[s] == pytest.approx(one.angle_end[0], rel=1e-12)
+        assert alone[0].t_stop[0] != alone[1].t_stop[0]      # the plants do differ
+    other = variant(P, {"gear.n_stage": 8.0})
+    with pytest.raises(ParameterError, match="differs from family 0 in more than its loop"):
+        batch.stack_families([batch.tool_fixed_family(P), batch.tool_fixed_family(other)])
+    with pytest.raises(ParameterError, match="expected one per family"):
+        batch.run_batch(batch.stack_families([batch.held_family(P)] * 2), [0.1] * 3, 27.0, kn,
+                        st)

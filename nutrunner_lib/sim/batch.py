@@ -48,8 +48,8 @@ from ..controllers.pi import PIGains, SpeedLoop, make_held_speed_loop, make_spee
 from ..params import Parameters
 from .exact import HERMITE_SAFETY, REFINE, _hermite, augment, expm, hermite_peak
 
-__all__ = ["Strategy", "Batch", "Family", "clamp_family", "tool_fixed_family", "held_family",
-           "run_batch", "STEP", "COAST_STEP"]
+__all__ = ["Strategy", "Batch", "Family", "clamp_family", "stack_families", "tool_fixed_family",
+           "held_family", "run_batch", "STEP", "COAST_STEP"]
 
 #: Sample step [s] of the drive stage (the solution is exact; this is the event watch).
 STEP = 1e-2
@@ -129,14 +129,82 @@ class Family:
     U_max: float
     track: tuple = ()   # per phase: row of the nut's tracking error r/ratio - omega_nut
 
+    @property
+    def samples(self) -> int | None:
+        """How many samples a stacked family holds (:func:`stack_families`); None if one."""
+        first = self.drive[0][0]
+        return first.shape[0] if first.ndim == 3 else None
+
+    def matrices(self, k_p, k_i, k_nut, phase: int) -> np.ndarray:
+        """The loop matrices of the linear mode (elastic bolt) in reference phase ``phase``.
+
+        Per sample, shape ``(N, d, d)`` (``d``: plant, ``z`` and the exosystem); ``k_p, k_i,
+        k_nut`` broadcast to the samples. For a stacked family N is its number of samples.
+        """
+        c0, cp, ci, cn, _ = self.drive[phase]
+        k_p, k_i, k_nut = (np.asarray(v, float)[..., None, None] for v in (k_p, k_i, k_nut))
+        return c0 + k_p * cp + k_i * ci + k_nut * cn
+
+    def coast_matrices(self, k_nut) -> np.ndarray:
+        """The plant alone after the switch-off (``u = 0``, ``z`` frozen), elastic bolt.
+
+        Reduced state ``(x, z, c)``, shape ``(N, n + 2, n + 2)``.
+        """
+        c0, cn, _ = self.coast
+        d = self.n + 2
+        return (c0 + np.asarray(k_nut, float)[..., None, None] * cn)[..., :d, :d]
+
+
+def stack_families(families) -> Family:
+    """One family whose loop matrices differ from sample to sample: sample j is ``families[j]``.
+
+    For Monte Carlo runs over the plant itself (inertias, the operator), where
+    :func:`clamp_family`'s affine directions (gains, nut stiffness) are not enough. Everything
+    but the matrices — the event and signal rows, the initial state, the reference's timing and
+    the voltage limit — must agree between the families (the same sensor, controller structure
+    and reference); it is checked. :func:`run_batch` then takes one sample per family.
+    """
+    families = list(families)
+    if not families:
+        raise ParameterError("stack_families: no families given")
+    first = families[0]
+    if any(f.samples is not None for f in families):
+        raise ParameterError("stack_families: a family is already a stack")
+    shared = ("T", "y0", "n", "phi_nut", "w_nut", "t_acc", "U_max")
+    for k, f in enumerate(families[1:], 1):
+        same = all(np.allclose(getattr(f, name), getattr(first, name), rtol=1e-12, atol=0)
+                   for name in shared)
+        same = same and all(np.allclose(a, b, rtol=1e-12, atol=1e-300) for a, b in
+                            zip(_flat(f.i_row + f.track + f.u_c),
+                                _flat(first.i_row + first.track + first.u_c), strict=True))
+        if not same:
+            raise ParameterError(f"stack_families: family {k} differs from family 0 in more "
+                                 f"than its loop matrices (sensor, controller rows, reference "
+                                 f"or limits); run such samples in separate batches")
+    drive = tuple(tuple(np.stack([f.drive[phase][j] for f in families])
+                        for j in range(len(first.drive[phase]))) for phase in (0, 1))
+    coast = tuple(np.stack([f.coast[j] for f in families]) for j in range(len(first.coast)))
+    return dataclasses.replace(first, drive=drive, coast=coast)
+
+
+def _flat(items):
+    out = []
+    for item in items:
+        if isinstance(item, tuple):
+            out.extend(_flat(item))
+        else:
+            out.append(np.asarray(item, float))
+    return out
+
 
 def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
-                 ratio: float = 1.0) -> Family:
+                 ratio: float = 1.0, check: bool = True) -> Family:
     """The affine family of ``make_loop(k_p, k_i, k_nut) -> SpeedLoop``.
 
     ``make_loop`` builds the clamping loop with those gains and nut stiffness, the rest fixed.
     ``ratio``: the total gear ratio, for the nut's tracking error (the reference is at the
-    motor).
+    motor). ``check``: verify the affinity at a sixth point (a builder that is not affine
+    fails); a caller building many families of one builder may check the first only.
     """
     base = (0.1, 1.0, 100.0)
     augs = [augment(make_loop(*base))]
@@ -159,9 +227,10 @@ def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
         dT0[w_nut, ic] = dirs[2][w_nut, phi_nut]       # -1/J_nut: a torque T_0 against the nut
         # affine check at another point (a misuse, e.g. a nonlinear builder, fails here)
         probe = (0.37, 11.0, 250.0)
-        want = augment(make_loop(*probe)).A["linear", phase]
-        got = intercept + sum(t * D for t, D in zip(probe, dirs, strict=True))
-        if not np.allclose(got, want, rtol=1e-9, atol=1e-9 * np.max(np.abs(want))):
+        want = augment(make_loop(*probe)).A["linear", phase] if check else None
+        got = intercept + sum(t * D for t, D in zip(probe, dirs, strict=True)) if check \
+            else None
+        if check and not np.allclose(got, want, rtol=1e-9, atol=1e-9 * np.max(np.abs(want))):
             raise ParameterError("clamp_family: the loop matrices are not affine in "
                                  "(k_p, k_i, k_nut)")
         drive.append((intercept, *dirs, dT0))
@@ -334,13 +403,20 @@ class _BatchRun:
         T0 = np.where(plastic, (1 - self.alpha) * k * phi_y, 0.0)
         return kn[:, None, None] * cn + T0[:, None, None] * cT
 
+    def _per_sample(self, S: _Samples, idx, parts):
+        """The family's matrices for the rows ``idx``: a stacked family's own, else shared."""
+        if self.fam.samples is None:
+            return parts
+        ids = S.ids[idx]
+        return tuple(c[ids] for c in parts)
+
     def _drive_A(self, S: _Samples, phase: int, idx, plastic):
-        c0, cp, ci, cn, cT = self.fam.drive[phase]
+        c0, cp, ci, cn, cT = self._per_sample(S, idx, self.fam.drive[phase])
         return (c0 + S.k_p[idx, None, None] * cp + S.k_i[idx, None, None] * ci
                 + self._nut_terms(S, idx, plastic, cn, cT))
 
     def _coast_A(self, S: _Samples, idx, plastic):
-        c0, cn, cT = self.fam.coast
+        c0, cn, cT = self._per_sample(S, idx, self.fam.coast)
         return c0 + self._nut_terms(S, idx, plastic, cn, cT)
 
     def _uc_row(self, S: _Samples, phase: int, idx):
@@ -654,6 +730,12 @@ def _check_inputs(fam: Family, k_p, k_i, k_nut, t_max, yield_angle, alpha, step,
                              f"{[a.shape for a in arrays]}, which do not broadcast to one "
                              f"length") from None
     N = k_p.size
+    if fam.samples is not None and N != fam.samples:
+        if N != 1:
+            raise ParameterError(f"run_batch: {N} samples for a stacked family of "
+                                 f"{fam.samples}; expected one per family (or one for all)")
+        k_p, k_i, k_nut = (np.full(fam.samples, v[0]) for v in (k_p, k_i, k_nut))
+        N = fam.samples
     if N > MAX_SAMPLES:
         raise ParameterError(f"run_batch: {N:,} samples; expected at most {MAX_SAMPLES:,}")
     if not np.all(np.isfinite(k_p) & (k_p > 0)):
@@ -728,16 +810,17 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
     return run.result(samples)
 
 
-def tool_fixed_family(P: Parameters) -> Family:
+def tool_fixed_family(P: Parameters, check: bool = True) -> Family:
     """The clamping loop of tasks 9-10 (tool fixed, 4th order) as an affine family."""
     ref = P.clamp_reference
     return clamp_family(lambda k_p, k_i, k_nut: make_speed_loop(
-        P.motor, P.drivetrain, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut), P.drivetrain.n)
+        P.motor, P.drivetrain, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut), P.drivetrain.n,
+        check)
 
 
-def held_family(P: Parameters) -> Family:
+def held_family(P: Parameters, check: bool = True) -> Family:
     """The clamping loop of task 11 (the operator holds the tool, 6th order)."""
     ref = P.clamp_reference
     return clamp_family(lambda k_p, k_i, k_nut: make_held_speed_loop(
         P.motor, P.drivetrain, P.hold, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut),
-        P.drivetrain.n)
+        P.drivetrain.n, check)

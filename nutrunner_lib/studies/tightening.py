@@ -33,7 +33,8 @@ __all__ = ["rundown_step", "rundown_time_constant", "rundown_reference", "rundow
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
            "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off",
            "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report",
-           "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations"]
+           "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations",
+           "LOCKED_NUT_STATES", "locked_nut_matrix", "locked_nut_state"]
 
 
 def rundown_step(P: Parameters, u=1.0, t_end=0.05, n=5001):
@@ -318,6 +319,33 @@ def final_clamp_run(P: Parameters, energy: bool = False) -> LoopRun:
                      T_target=P.design.task10.T_target_reduced, energy=energy)
 
 
+#: The coordinates of the held tool once the self-locking nut holds still (after the overrun):
+#: the tool angle and the motor angle relative to where the locked nut holds it.
+LOCKED_NUT_STATES = ("theta", "psi", "omega_theta", "omega_m")
+
+
+def locked_nut_matrix(P: Parameters) -> np.ndarray:
+    """State matrix of the held tool with the nut locked, state :data:`LOCKED_NUT_STATES`.
+
+    The winding is shorted (``u = 0``: the back-EMF brakes the motor); the transmission (twist
+    ``theta + psi/n``) and the operator's spring swing the tool back.
+    """
+    m, d, h = P.motor, P.drivetrain, P.hold
+    tw2 = np.array([1.0, 1.0 / d.n])
+    M = np.diag([h.J, d.J_1])
+    D = np.diag([h.d, m.b + m.k_M * m.k_E / m.R]) + d.d_t * np.outer(tw2, tw2)
+    K = np.diag([h.k, 0.0]) + d.k_t * np.outer(tw2, tw2)
+    return dtm.first_order_form(M, D, K, np.zeros((2, 1)))[0]
+
+
+def locked_nut_state(P: Parameters, x) -> np.ndarray:
+    """The locked-nut state from 6th-order states ``x`` (last axis in ``human.STATES`` order)."""
+    x = np.asarray(x, float)
+    k = {name: human.STATES.index(name) for name in human.STATES}
+    return np.stack([x[..., k["theta"]], x[..., k["phi_m"]] - P.drivetrain.n * x[..., k["phi_n"]],
+                     x[..., k["omega_theta"]], x[..., k["omega_m"]]], axis=-1)
+
+
 def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001,
             mu: float | None = None):
     """The held tool after the switch-off: overrun of the nut, then the tool's return.
@@ -331,9 +359,9 @@ def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001,
     ``phi_n``, plus ``info['t_nut_stop']``. ``mu`` is the thread friction of the run (default:
     the design value).
     """
-    m, d, h = P.motor, P.drivetrain, P.hold
+    d = P.drivetrain
     b = dataclasses.replace(P.bolt, mu=P.bolt.mu if mu is None else mu)
-    A6, _ = dtm.first_order_form(*human.mdk(m, d, h, boltm.nut_stiffness(b)))
+    A6, _ = dtm.first_order_form(*human.mdk(P.motor, d, P.hold, boltm.nut_stiffness(b)))
     x0 = np.array([run.stop.state[name] for name in human.STATES])
     w_nut = human.STATES.index(human.NUT_SPEED_STATE)
 
@@ -343,13 +371,8 @@ def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001,
     res1, stop1 = simulate_until(lambda t, x, _p: A6 @ x, x0, t_end, None, human.STATES,
                                  event=nut_stops, n_out=max(n // 4, 50))
     x1 = stop1.state
-    tw2 = np.array([1.0, 1.0 / d.n])
-    M = np.diag([h.J, d.J_1])
-    D = np.diag([h.d, m.b + m.k_M * m.k_E / m.R]) + d.d_t * np.outer(tw2, tw2)
-    K = np.diag([h.k, 0.0]) + d.k_t * np.outer(tw2, tw2)
-    A2, _ = dtm.first_order_form(M, D, K, np.zeros((2, 1)))
-    y0 = np.array([x1["theta"], x1["phi_m"] - d.n * x1["phi_n"], x1["omega_theta"],
-                   x1["omega_m"]])
+    A2 = locked_nut_matrix(P)
+    y0 = locked_nut_state(P, np.array([x1[name] for name in human.STATES]))
     t2 = np.linspace(0.0, max(t_end - stop1.t, 0.0), n)
     Y = np.array([sl.expm(A2 * tt) @ y0 for tt in t2]).T
     th = np.concatenate([res1["theta"], Y[0][1:]])
