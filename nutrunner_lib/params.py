@@ -844,6 +844,16 @@ def load(facts: str | Path | None = None, design: str | Path | None = None) -> P
     return _load_cached(facts, design, stamp)
 
 
+@functools.lru_cache(maxsize=256)
+def _unit_factor(unit: str, si_unit: str, where: str) -> float:
+    """SI value of one ``unit`` (the data's units are all proportional to SI: no offsets)."""
+    factor = convert(1.0, unit, si_unit, where)
+    if convert(0.0, unit, si_unit, where) != 0.0:
+        raise ParameterError(f"{where}: unit {unit!r} has an offset from [{si_unit}]; expected "
+                             f"a unit proportional to it")
+    return factor
+
+
 def variant(P: Parameters, changes: dict, *, design_rules: bool = True,
             within_range: bool = True) -> Parameters:
     """``P`` with some entries set to new SI values, and everything derived from them rebuilt.
@@ -890,8 +900,7 @@ def variant(P: Parameters, changes: dict, *, design_rules: bool = True,
                                  f"plausible range [{e.si_low:.6g}, {e.si_high:.6g}] "
                                  f"{e.si_unit} ({e.file}); widen the range in the data, with "
                                  f"its reasoning, to study such a value")
-        per_unit = convert(1.0, e.unit, SCHEMA[key][0], where)
-        value = si_value / per_unit
+        value = si_value / _unit_factor(e.unit, SCHEMA[key][0], where)
         check_entry(key, value, e.unit, si_value, where)
         v[key] = si_value
         entries[key] = dataclasses.replace(e, value=value, si_value=si_value)

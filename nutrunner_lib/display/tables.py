@@ -96,14 +96,15 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
 
 def key_table(prefix: str, P: Parameters | None = None) -> Table:
     """The key results whose names start with ``prefix`` (e.g. 'task03'), as a notebook table."""
-    # the task 13 Monte Carlo (seconds) only where its keys are asked for
-    data = results.compute(P, studies=prefix >= "task13",
-                           drivetrain=prefix >= "task06")["results"]
+    # the studies that take seconds (task 13's Monte Carlo, task 16) only where their keys are
+    # asked for
+    studies = [t for t in results.STUDIES if t.startswith(prefix) or prefix.startswith(t)]
+    data = results.compute(P, studies=studies, drivetrain=prefix >= "task06")["results"]
 
     def show(v):   # round-off-level results (a zero error) shown as a bound, not as noise
         tiny = isinstance(v, float) and 0 < abs(v) < results.TINY
         return f"< {results.TINY:g}" if tiny else fmt(v, 5)
 
     return Table(["key", "value", "unit"],
-                 [[k, show(v), results.UNITS.get(k, "")] for k, v in data.items()
+                 [[k, show(v), results.unit_of(k)] for k, v in data.items()
                   if k.startswith(prefix)], title=f"Key results: {prefix} (SI)")

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import ParameterError, check_dataclass, checked, require
+from ..checks import check_dataclass, checked, require
 
 __all__ = ["ToolSpec", "GearDesign", "GearSelection", "torque_capacity", "free_speed",
            "select_stage_ratio", "StageGeometry", "planetary_stage_inertia",
@@ -43,6 +43,10 @@ class GearDesign:
         Ratio of each planetary stage [-].
     n_stage_max : float
         Largest practical ratio of one stage [-] (an assumption in ``data/``).
+
+    A ratio above the practical limit is a broken design rule, not an impossible gear: the
+    loader refuses it for the workbook's design (``params.load``), and a study that varies the
+    limit judges it (:attr:`practical`).
     """
 
     n_stage: float = checked("above_one")
@@ -50,9 +54,11 @@ class GearDesign:
 
     def __post_init__(self):
         check_dataclass(self)
-        if self.n_stage > self.n_stage_max:
-            raise ParameterError(f"GearDesign: n_stage = {self.n_stage:g} is above the largest "
-                                 f"practical stage ratio n_stage_max = {self.n_stage_max:g}")
+
+    @property
+    def practical(self) -> bool:
+        """Whether the stage ratio is within the largest practical one."""
+        return self.n_stage <= self.n_stage_max
 
     @property
     def n_total(self) -> float:

@@ -170,31 +170,24 @@ def stack_families(families) -> Family:
     first = families[0]
     if any(f.samples is not None for f in families):
         raise ParameterError("stack_families: a family is already a stack")
-    shared = ("T", "y0", "n", "phi_nut", "w_nut", "t_acc", "U_max")
-    for k, f in enumerate(families[1:], 1):
-        same = all(np.allclose(getattr(f, name), getattr(first, name), rtol=1e-12, atol=0)
-                   for name in shared)
-        same = same and all(np.allclose(a, b, rtol=1e-12, atol=1e-300) for a, b in
-                            zip(_flat(f.i_row + f.track + f.u_c),
-                                _flat(first.i_row + first.track + first.u_c), strict=True))
-        if not same:
-            raise ParameterError(f"stack_families: family {k} differs from family 0 in more "
-                                 f"than its loop matrices (sensor, controller rows, reference "
-                                 f"or limits); run such samples in separate batches")
+    shared = np.stack([_shared_parts(f) for f in families])
+    same = np.all(np.abs(shared - shared[0]) <= 1e-12 * np.abs(shared[0]), axis=1)
+    if not same.all():
+        raise ParameterError(f"stack_families: family {int(np.argmin(same))} differs from "
+                             f"family 0 in more than its loop matrices (sensor, controller "
+                             f"rows, reference or limits); run such samples in separate "
+                             f"batches")
     drive = tuple(tuple(np.stack([f.drive[phase][j] for f in families])
                         for j in range(len(first.drive[phase]))) for phase in (0, 1))
     coast = tuple(np.stack([f.coast[j] for f in families]) for j in range(len(first.coast)))
     return dataclasses.replace(first, drive=drive, coast=coast)
 
 
-def _flat(items):
-    out = []
-    for item in items:
-        if isinstance(item, tuple):
-            out.extend(_flat(item))
-        else:
-            out.append(np.asarray(item, float))
-    return out
+def _shared_parts(f: Family) -> np.ndarray:
+    """Everything of a family but its matrices, as one vector (what a stack must share)."""
+    parts = [f.T, f.y0, f.i_row[0], [f.i_row[1], f.n, f.phi_nut, f.w_nut, f.t_acc, f.U_max]]
+    parts += list(f.track) + [row for rows in f.u_c for row in rows]
+    return np.concatenate([np.ravel(np.asarray(p, float)) for p in parts])
 
 
 def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
@@ -810,17 +803,33 @@ def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 2
     return run.result(samples)
 
 
+def _gains_on_one_plant(make_plant_loop):
+    """``make_loop(k_p, k_i, k_nut)`` that builds the plant once per ``k_nut``.
+
+    The gains enter only the controller: the loop of other gains is the same plant with them
+    (``dataclasses.replace``), which halves the work of a family.
+    """
+    plants = {}
+
+    def make_loop(k_p, k_i, k_nut):
+        if k_nut not in plants:
+            plants[k_nut] = make_plant_loop(k_nut)
+        return dataclasses.replace(plants[k_nut], gains=PIGains(k_p, k_i))
+
+    return make_loop
+
+
 def tool_fixed_family(P: Parameters, check: bool = True) -> Family:
     """The clamping loop of tasks 9-10 (tool fixed, 4th order) as an affine family."""
     ref = P.clamp_reference
-    return clamp_family(lambda k_p, k_i, k_nut: make_speed_loop(
-        P.motor, P.drivetrain, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut), P.drivetrain.n,
+    return clamp_family(_gains_on_one_plant(lambda k_nut: make_speed_loop(
+        P.motor, P.drivetrain, PIGains(1.0, 0.0), ref, P.U_max, k_nut=k_nut)), P.drivetrain.n,
         check)
 
 
 def held_family(P: Parameters, check: bool = True) -> Family:
     """The clamping loop of task 11 (the operator holds the tool, 6th order)."""
     ref = P.clamp_reference
-    return clamp_family(lambda k_p, k_i, k_nut: make_held_speed_loop(
-        P.motor, P.drivetrain, P.hold, PIGains(k_p, k_i), ref, P.U_max, k_nut=k_nut),
+    return clamp_family(_gains_on_one_plant(lambda k_nut: make_held_speed_loop(
+        P.motor, P.drivetrain, P.hold, PIGains(1.0, 0.0), ref, P.U_max, k_nut=k_nut)),
         P.drivetrain.n, check)

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 
 import numpy as np
@@ -15,10 +16,15 @@ from ..models import drivetrain, energy, gearbox, motor
 from ..params import Parameters, load
 from ..sim.metrics import time_to_fraction
 from ..sim.solver import simulate_lti, time_grid
-from . import pd_loop, strategies, tightening
+from . import pd_loop, sensitivity, strategies, tightening
 
-__all__ = ["task02_step", "compute", "as_json", "as_table", "unreached", "UNITS", "TASK",
-           "TINY"]
+__all__ = ["task02_step", "compute", "as_json", "as_table", "unreached", "top_drivers", "unit_of",
+           "UNITS", "TASK", "TINY", "STUDIES", "ELASTICITY", "HELD_PCT"]
+
+#: The studies beyond the exercise whose keys cost seconds: computed only when asked for.
+STUDIES = ("task13", "task16")
+#: Prefixes of the task 16 keys: ``<ELASTICITY><result>.<input>``, ``<HELD_PCT><conclusion>``.
+ELASTICITY, HELD_PCT = "task16.elasticity.", "task16.conclusions_held_pct."
 
 #: Unit of every key (SI, as the contract lists).
 UNITS = {
@@ -61,7 +67,17 @@ UNITS = {
     "task13.below_F_min_angle_pct": "%", "task13.below_F_min_gradient_pct": "%",
     "task09.p.reached": "-", "task09.pi.reached": "-", "task10.friction.reached": "-",
     "task10.reduced.reached": "-", "task11.reached": "-",
+    "task16.samples": "-", "task16.elasticities_not_computed": "-",
 }
+
+
+def unit_of(key: str) -> str:
+    """The unit of a key (:data:`UNITS`; task 16's elasticities are ratios, its shares %)."""
+    if key.startswith(ELASTICITY):
+        return "-"
+    if key.startswith(HELD_PCT):
+        return "%"
+    return UNITS.get(key, "")
 TASK = {"motor": "-", "gear": "5", "battery": "-", "drivetrain": "6", "bolt": "8",
         "operator": "11", "tool": "11"}
 
@@ -73,14 +89,19 @@ def task02_step(P: Parameters, t=None):
     return simulate_lti(motor.state_space(P.motor), t, P.u_step)
 
 
-def compute(P: Parameters | None = None, studies: bool = True, drivetrain: bool = True,
+def compute(P: Parameters | None = None, studies=True, drivetrain: bool = True,
             notes: dict | None = None) -> dict:
     """All key results: ``{"parameters": {...}, "results": {...}}``, SI floats.
 
-    ``studies=False`` leaves out the keys of the studies beyond the exercise (task 13's Monte
-    Carlo takes a few seconds); ``drivetrain=False`` also those of tasks 6-13 (simulations), for
-    the tables of tasks 2-5.
+    ``studies`` chooses the studies beyond the exercise whose keys cost seconds (task 13's
+    Monte Carlo, task 16's sensitivity study): True for all of :data:`STUDIES`, False for none,
+    or a collection of their names (``("task16",)``). ``drivetrain=False`` also leaves out
+    those of tasks 6-13 (simulations), for the tables of tasks 2-5.
     """
+    chosen = set(STUDIES) if studies is True else set() if studies is False else set(studies)
+    unknown = chosen - set(STUDIES)
+    if unknown:
+        raise ValueError(f"compute: studies {sorted(unknown)}: expected some of {STUDIES}")
     P = P or load()
     m = P.motor
     params = {
@@ -116,9 +137,56 @@ def compute(P: Parameters | None = None, studies: bool = True, drivetrain: bool 
     if not drivetrain:
         return {"parameters": params, "results": res}
     _drivetrain_results(P, params, res, {} if notes is None else notes)
-    if studies:
+    if "task13" in chosen:
         _strategy_results(P, res)
+    if "task16" in chosen:
+        _sensitivity_results(P, res)
     return {"parameters": params, "results": res}
+
+
+def _sensitivity_results(P: Parameters, res: dict) -> None:
+    """Keys of task 16 (beyond the exercise): elasticities and the conclusions' shares.
+
+    An elasticity that cannot be computed (a run at an end of the range does not reach its
+    target) is left out; ``task16.elasticities_not_computed`` counts them.
+    """
+    s = _study(P)
+    missing = 0
+    for r in sensitivity.RESULTS:
+        for inp in s.oat.inputs:
+            e = s.oat.elasticity(r.name, inp.key)
+            if np.isnan(e):
+                missing += 1
+            else:
+                res[f"{ELASTICITY}{r.name}.{inp.key}"] = e
+    for c in sensitivity.CONCLUSIONS:
+        res[f"{HELD_PCT}{c.name}"] = s.mc.held_pct(c.name)
+    res["task16.samples"] = float(s.mc.samples)
+    res["task16.elasticities_not_computed"] = float(missing)
+
+
+@functools.lru_cache(maxsize=2)
+def _study(P: Parameters) -> sensitivity.Study:
+    """The task 16 study of ``P``, once per process (it is deterministic, and takes seconds)."""
+    return sensitivity.study(P)
+
+
+def top_drivers(results: dict) -> dict:
+    """Per task 16 result, its largest elasticity: ``{result: (input, elasticity)}``.
+
+    From the ``task16.elasticity.*`` keys of ``results`` (a compute()['results'] dict);
+    ``(None, largest |elasticity|)`` where no input moves the result beyond
+    :data:`~nutrunner_lib.studies.sensitivity.NEGLIGIBLE`.
+    """
+    out = {}
+    for r in sensitivity.RESULTS:
+        prefix = f"{ELASTICITY}{r.name}."
+        pairs = [(k[len(prefix):], v) for k, v in results.items() if k.startswith(prefix)]
+        if not pairs:
+            continue
+        key, e = max(pairs, key=lambda p: abs(p[1]))
+        out[r.name] = (key, e) if abs(e) > sensitivity.NEGLIGIBLE else (None, abs(e))
+    return out
 
 
 def _strategy_results(P: Parameters, res: dict) -> None:
@@ -244,13 +312,34 @@ def _fmt(value) -> str:
 
 
 def as_table(data: dict) -> str:
-    """The key results as a readable table: name, value, unit, task."""
-    lines = [f"{'name':<28} {'value':>28}  {'unit':<10} task", "-" * 74]
+    """The key results as a readable table: name, value, unit, task.
+
+    Task 16's elasticities (one per result and estimate, all in the JSON) are shown by their
+    largest: one line per headline result naming its top driver.
+    """
+    rows = []
     for section in ("parameters", "results"):
         for key, value in data[section].items():
+            if key.startswith(ELASTICITY):
+                continue
             head = key.split(".")[0]
             task = head[4:].lstrip("0") if head.startswith("task") else TASK.get(head, "-")
-            lines.append(f"{key:<28} {_fmt(value):>28}  {UNITS.get(key, ''):<10} {task}")
+            rows.append((key, _fmt(value), unit_of(key), task, ""))
+    shown = sum(k.startswith(ELASTICITY) for k in data["results"])
+    for result, (key, e) in top_drivers(data["results"]).items():
+        if key is None:
+            rows.append((f"{ELASTICITY}{result}", "-", "-", "16",
+                         f"no estimate moves it (largest |elasticity| {e:.1g})"))
+        else:
+            rows.append((f"{ELASTICITY}{result}.{key}", _fmt(e), "-", "16",
+                         f"top driver of {result}"))
+    width = max([28] + [len(r[0]) for r in rows])
+    lines = [f"{'name':<{width}} {'value':>28}  {'unit':<10} task", "-" * (width + 46)]
+    lines += [f"{k:<{width}} {v:>28}  {u:<10} {t}" + (f"   {note}" if note else "")
+              for k, v, u, t, note in rows]
+    if shown:
+        lines.append(f"({shown} task 16 elasticities in all, one per result and estimate: "
+                     f"results --json)")
     return "\n".join(lines)
 
 
