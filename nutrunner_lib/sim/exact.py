@@ -306,6 +306,11 @@ def _locate(A, y, row, lo, hi):
     scale = balancing(A)
     g_lo, g_hi = (row @ (expm(A * t, scale) @ y) for t in (lo, hi))
     tau = lo + width * g_lo / (g_lo - g_hi) if g_hi != g_lo else (lo + hi) / 2
+    if not lo <= tau <= hi:
+        # no sign change between the ends (a row that starts a window on its boundary, a
+        # rounding above zero): the secant points outside the bracket, where the exponential
+        # of a stiff loop at a negative time overflows; start inside it instead
+        tau = (lo + hi) / 2
     absrow = np.abs(row)
     val = np.nan
     for _ in range(60):
