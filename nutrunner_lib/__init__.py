@@ -17,8 +17,8 @@ it; ``tests/test_layers.py`` checks it):
 ``sim``
     results with named signals, and the simulation routes (solver, piecewise exact, batch);
 ``studies``
-    the task runs, the tightening strategies, the auto-tuner, the gear-ratio explorer and the
-    key-results table;
+    the task runs, the tightening strategies, the auto-tuner, the gear-ratio explorer, the
+    sensitivity study of the estimates and the key-results table;
 ``display``
     plots, block-diagram pictures, tables and the slider tuners;
 ``workbook``

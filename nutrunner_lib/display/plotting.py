@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["Trace", "apply_style", "plot_signals", "overlay", "TIME_UNITS"]
+__all__ = ["Trace", "apply_style", "plot_signals", "overlay", "tornado", "TIME_UNITS"]
 
 TIME_UNITS = {"s": 1.0, "ms": 1e3, "µs": 1e6}
 
@@ -108,3 +108,56 @@ def overlay(results: dict, traces, time_unit="ms", title=None, t_max=None, style
     for ax in axes:
         ax.legend(loc="best")
     return fig, axes
+
+
+def tornado(ax, oat, result: str, top: int = 6, label: str | None = None):
+    """A tornado chart of one headline result: its change at both ends of each estimate's range.
+
+    Parameters
+    ----------
+    ax : Axes
+        Where to draw.
+    oat : nutrunner_lib.studies.sensitivity.OneAtATime
+        The one-at-a-time study.
+    result : str
+        The result's name (:data:`nutrunner_lib.studies.sensitivity.RESULTS`).
+    top : int
+        How many estimates to show, the largest elasticities first; the others are counted in
+        the title.
+    label : str, optional
+        Title; default the result's label.
+
+    Returns
+    -------
+    list of str
+        The estimates shown, top first.
+    """
+    from ..studies import sensitivity
+
+    r = next(x for x in sensitivity.RESULTS if x.name == result)
+    ranked = [(k, e) for k, e in oat.ranking(result)
+              if not np.isnan(e) and abs(e) > sensitivity.NEGLIGIBLE][:top]
+    y0 = oat.nominal.values[result][0]
+    ax.set_title(label or r.label, fontsize=9)
+    ax.axvline(0.0, color="k", lw=0.8)
+    if not ranked or np.isnan(y0):
+        ax.text(0.5, 0.5, "no estimate moves it" if not np.isnan(y0) else
+                "not reached at the nominal design", ha="center", va="center",
+                transform=ax.transAxes, fontsize=8)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.grid(False)
+        return []
+    keys = [k for k, _ in ranked][::-1]
+    for row, key in enumerate(keys):
+        lo, _, hi = oat.ends(result, key)
+        for value, colour, name in ((lo, "tab:blue", "estimate at its low end"),
+                                    (hi, "tab:orange", "estimate at its high end")):
+            if np.isnan(value):
+                continue
+            ax.barh(row, 100 * (value - y0) / y0, color=colour, height=0.6,
+                    label=name if row == len(keys) - 1 else None)
+    ax.set_yticks(range(len(keys)), keys, fontsize=7)
+    unit = "" if r.unit == "-" else f" {r.unit}"
+    ax.set_xlabel(f"change of {result} [%] (nominal {y0:.4g}{unit})")
+    return keys[::-1]

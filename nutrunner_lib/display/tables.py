@@ -6,10 +6,13 @@ from __future__ import annotations
 
 import html
 
-from ..params import Parameters
-from ..studies import results
+import numpy as np
 
-__all__ = ["Table", "parameter_table", "key_table", "fmt", "pretty_unit"]
+from ..params import Parameters
+from ..studies import results, sensitivity
+
+__all__ = ["Table", "parameter_table", "key_table", "fmt", "pretty_unit", "estimates_table",
+           "elasticity_table", "spread_table", "conclusions_table", "check_table"]
 
 
 def fmt(value, digits=4) -> str:
@@ -108,3 +111,102 @@ def key_table(prefix: str, P: Parameters | None = None) -> Table:
     return Table(["key", "value", "unit"],
                  [[k, show(v), results.unit_of(k)] for k, v in data.items()
                   if k.startswith(prefix)], title=f"Key results: {prefix} (SI)")
+
+
+# --- task 16 ----------------------------------------------------------------------------------
+
+def estimates_table(P: Parameters, title="The estimates and their plausible ranges") -> Table:
+    """Every input of the sensitivity study: value and range as given, kind, and why."""
+    rows, notes = [], []
+    for inp in sensitivity.inputs(P):
+        e = P.entry(inp.key)
+        if e.has_range:
+            low, high, unit = e.low, e.high, e.unit
+        else:                   # the design's friction: its range is the data's typical one
+            low, high, unit = inp.low, inp.high, e.unit
+        unit = "" if unit.strip() in ("", "1") else f" {unit}"
+        notes.append(f"{inp.key}: {inp.reasoning}")
+        rows.append([inp.key, inp.symbol, inp.kind, f"{fmt(e.value)}{unit}",
+                     f"{fmt(low)} … {fmt(high)}{unit}", f"[{len(notes)}]"])
+    return Table(["key", "symbol", "kind", "value", "plausible range", "why"], rows, title,
+                 notes)
+
+
+def _cell(value: float) -> str:
+    if np.isnan(value):
+        return "n/r"
+    return "0" if abs(value) <= sensitivity.NEGLIGIBLE else fmt(value, 3)
+
+
+def elasticity_table(oat, title="Elasticities: relative change of each result over the "
+                                "relative change of each estimate, across its range") -> Table:
+    """Inputs (rows) x headline results (columns); 0 below the rounding level, n/r: not reached."""
+    headers = ["estimate"] + [r.name for r in sensitivity.RESULTS]
+    rows = [[inp.key] + [_cell(oat.elasticity(r.name, inp.key)) for r in sensitivity.RESULTS]
+            for inp in oat.inputs]
+    notes = [f"0: |elasticity| <= {sensitivity.NEGLIGIBLE:g}, the rounding level of the routes; "
+             f"n/r: a run at an end of the range does not reach its target"]
+    notes += [f"{r.name}: {r.label} [{r.unit}], task {r.task}" for r in sensitivity.RESULTS]
+    return Table(headers, rows, title, notes)
+
+
+def spread_table(study, title=None) -> Table:
+    """Each headline result over the Monte Carlo draws: nominal, mean, 5-95 %, spread."""
+    mc = study.mc
+    rows = []
+    for r in sensitivity.RESULTS:
+        sp = mc.spread(r.name)
+        y0 = study.oat.nominal.values[r.name][0]
+        rows.append([r.name, r.unit, _num(y0), _num(sp["mean"]), _num(sp["p05"]),
+                     _num(sp["p95"]), "0" if sp["cov"] == 0 or not sp["cov"] >= 1e-9
+                     else fmt(100 * sp["cov"], 3), fmt(sp["reached_pct"], 4)])
+    return Table(["result", "unit", "nominal", "mean", "5 %", "95 %", "CoV [%]", "reached [%]"],
+                 rows, title or f"Spread over {mc.samples} Monte Carlo draws (seed {mc.seed})",
+                 ["CoV: standard deviation over |mean|; 0 below 1e-9 % (rounding). Statistics "
+                  "over the draws whose run reached its target."])
+
+
+def _num(x: float) -> str:
+    return "not reached" if np.isnan(x) else fmt(x)
+
+
+def conclusions_table(study, title=None) -> Table:
+    """Each conclusion: at the nominal design, its share of the draws, where it flips."""
+    rows = []
+    for c in sensitivity.CONCLUSIONS:
+        nominal = bool(study.oat.nominal.conclusions[c.name][0])
+        flips = [f"{k} ({end})" for k in (i.key for i in study.oat.inputs)
+                 for name, end, _ in study.oat.flips(k) if name == c.name]
+        rows.append([c.name, "holds" if nominal else "fails", fmt(study.mc.held_pct(c.name), 4),
+                     ", ".join(flips) or "—"])
+    notes = [f"{c.name}: {c.label}" for c in sensitivity.CONCLUSIONS]
+    return Table(["conclusion", "nominal design", "held in draws [%]",
+                  "flips at an end of the range of"], rows,
+                 title or f"The workbook's conclusions over {study.mc.samples} draws", notes)
+
+
+#: Relative differences below this are shown as a bound in :func:`check_table`.
+CHECK_TINY = 1e-9
+
+
+def check_table(study, data: dict, title="The study's nominal design against the key results "
+                                         "(the notebooks' own routes)") -> Table:
+    """The study's nominal values next to the key-results table's (``results.compute``)."""
+    rows = []
+    for r in sensitivity.RESULTS:
+        if not r.key:
+            continue
+        mine = study.oat.nominal.values[r.name][0]
+        mine = np.floor(mine) if r.whole else mine
+        theirs = data["results"].get(r.key)
+        rel = abs(mine - theirs) / abs(theirs) if theirs else float("nan")
+        rows.append([r.name, r.key, fmt(mine, 8), "not reached" if theirs is None
+                     else fmt(theirs, 8), f"< {CHECK_TINY:g}" if rel < CHECK_TINY
+                     else f"{rel:.1e}"])
+    notes = [f"{r.name}: rounded down here as in the key; the study keeps it exact"
+             for r in sensitivity.RESULTS if r.whole]
+    notes += [f"{r.name}: {r.remark}" for r in sensitivity.RESULTS if r.remark]
+    notes.append(f"< {CHECK_TINY:g}: agreement at the level of the routes' tolerances (the "
+                 f"exact digits there depend on the machine's arithmetic)")
+    return Table(["result", "key", "this study", "key results", "relative difference"], rows,
+                 title, notes)

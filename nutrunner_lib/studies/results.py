@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 
 import numpy as np
@@ -150,7 +149,7 @@ def _sensitivity_results(P: Parameters, res: dict) -> None:
     An elasticity that cannot be computed (a run at an end of the range does not reach its
     target) is left out; ``task16.elasticities_not_computed`` counts them.
     """
-    s = _study(P)
+    s = sensitivity.study_of(P)
     missing = 0
     for r in sensitivity.RESULTS:
         for inp in s.oat.inputs:
@@ -163,12 +162,6 @@ def _sensitivity_results(P: Parameters, res: dict) -> None:
         res[f"{HELD_PCT}{c.name}"] = s.mc.held_pct(c.name)
     res["task16.samples"] = float(s.mc.samples)
     res["task16.elasticities_not_computed"] = float(missing)
-
-
-@functools.lru_cache(maxsize=2)
-def _study(P: Parameters) -> sensitivity.Study:
-    """The task 16 study of ``P``, once per process (it is deterministic, and takes seconds)."""
-    return sensitivity.study(P)
 
 
 def top_drivers(results: dict) -> dict:

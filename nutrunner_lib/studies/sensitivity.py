@@ -37,6 +37,7 @@ says so.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass
 
@@ -56,8 +57,9 @@ from . import tightening
 
 __all__ = ["Result", "RESULTS", "RUNS", "Conclusion", "CONCLUSIONS", "Input", "inputs",
            "plausible_range", "perturb", "Evaluation", "evaluate", "headline", "OneAtATime",
-           "one_at_a_time", "MonteCarlo", "monte_carlo", "Study", "study", "FRICTION_KEY",
-           "REBOUND_WINDOW", "STEPS", "NEGLIGIBLE"]
+           "one_at_a_time", "MonteCarlo", "monte_carlo", "Study", "study", "study_of",
+           "FRICTION_KEY",
+           "REBOUND_WINDOW", "STEPS", "NEGLIGIBLE", "overall_ranking", "findings"]
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,8 @@ class Result:
     task: str
     key: str         # the key-results entry it reproduces ("" if the table has none)
     run: str | None  # the torque-stopped run it needs (None: a closed form or the rundown)
+    whole: bool = False  # the key rounds it down to a whole number; the study keeps it exact
+    remark: str = ""     # how the study's route differs from the key's, where it does
 
 
 #: The headline results, in the order of the tasks.
@@ -89,11 +93,13 @@ RESULTS = (
     Result("stress_target", "bolt stress at the recommended target", "Pa", "10",
            "task10.stress_reduced", "task10"),
     Result("tool_angle_max", "largest tool angle with the operator", "rad", "11",
-           "task11.tool_angle_max", "task11"),
+           "task11.tool_angle_max", "task11",
+           remark="the study locates the largest angle between its exact samples; the key "
+                  "takes the largest sample of the solver's output grid"),
     Result("E_tightening", "electrical energy of one clamping phase", "J", "12",
            "task12.E_tightening", "task11"),
     Result("n_tightenings", "tightenings per battery charge", "-", "12",
-           "task12.n_tightenings", "task11"),
+           "task12.n_tightenings", "task11", whole=True),
 )
 _RESULT = {r.name: r for r in RESULTS}
 
@@ -188,7 +194,10 @@ def plausible_range(P: Parameters, key: str) -> tuple[float, float] | None:
     """The stated plausible range ``(low, high)`` [SI] of ``key``; None if it states none."""
     if key == FRICTION_KEY:
         return P.design.friction.low, P.design.friction.high
-    e = P.entry(key)
+    try:
+        e = P.entry(key)
+    except KeyError as exc:
+        raise ParameterError(f"plausible_range: {exc.args[0]}") from None
     return (e.si_low, e.si_high) if e.has_range else None
 
 
@@ -507,7 +516,7 @@ def evaluate(designs) -> Evaluation:
     route = np.where(scalar, "scalar", "vectorised").astype(object)
     ev = Evaluation(vals, reached, outcome, u_max, i_max, stress_final, {}, route)
     for j in np.flatnonzero(scalar):
-        _overwrite(ev, j, headline(designs[j]))
+        _overwrite(ev, j, headline(designs[j], method="exact"))
     return dataclasses.replace(ev, conclusions=_conclusions(ev, designs))
 
 
@@ -806,6 +815,16 @@ class Study:
                 if not np.isnan(e) and abs(e) > NEGLIGIBLE][:count]
 
 
+@functools.lru_cache(maxsize=2)
+def study_of(P: Parameters) -> Study:
+    """:func:`study` of ``P`` with the data's sample size and seed, once per process.
+
+    The study is deterministic and takes seconds: the notebook and the key-results table
+    share it.
+    """
+    return study(P)
+
+
 def study(P: Parameters, samples: int | None = None, seed: int | None = None) -> Study:
     """Both views at once: each input at its range's ends, then all inputs drawn together.
 
@@ -824,3 +843,66 @@ def study(P: Parameters, samples: int | None = None, seed: int | None = None) ->
                      ev.take(slice(1 + n, 1 + 2 * n)))
     mc = MonteCarlo(chosen, X, seed, ev.take(slice(1 + 2 * n, None)))
     return Study(oat, mc, time.perf_counter() - t0)
+
+
+# --- what the study says, in words ---------------------------------------------------------------
+
+def overall_ranking(oat: OneAtATime) -> list:
+    """The inputs by how much they move any headline result.
+
+    ``[(key, largest |elasticity|, the result it moves most)]``, largest first; inputs that move
+    nothing beyond :data:`NEGLIGIBLE` are left out.
+    """
+    out = []
+    for inp in oat.inputs:
+        best = max(((abs(oat.elasticity(r.name, inp.key)), r.name) for r in RESULTS
+                    if not np.isnan(oat.elasticity(r.name, inp.key))), default=(0.0, ""))
+        if best[0] > NEGLIGIBLE:
+            out.append((inp.key, best[0], best[1]))
+    return sorted(out, key=lambda t: (-t[1], t[0]))
+
+
+def _g(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def findings(s: Study, count: int = 3) -> list:
+    """The study's findings as sentences, generated from its values (for the notebook's prose).
+
+    First the estimates that matter most over all results, then per headline result its top
+    drivers, then per conclusion its share in the Monte Carlo and the ranges in which it flips.
+    """
+    lines = []
+    top = overall_ranking(s.oat)[:count]
+    names = ", ".join(f"{k} (|elasticity| up to {_g(e)}, on {r})" for k, e, r in top)
+    quiet = [i.key for i in s.oat.inputs if i.key not in {k for k, _, _ in
+                                                           overall_ranking(s.oat)}]
+    lines.append(f"The estimates that matter most: {names}." if top else
+                 "No estimate moves any headline result.")
+    if quiet:
+        lines.append(f"{len(quiet)} of the {len(s.oat.inputs)} estimates move no headline "
+                     f"result beyond |elasticity| {NEGLIGIBLE:g}: {', '.join(quiet)}.")
+    for r in RESULTS:
+        drivers = s.top(r.name, count)
+        status = [s.oat.status(r.name, i.key) for i in s.oat.inputs]
+        unreached = sorted({st for st in status if st != "ok"})
+        if drivers:
+            text = ", then ".join(f"{k} ({_g(e)})" for k, e in drivers)
+            lines.append(f"{r.label} [{r.name}]: most sensitive to {text}.")
+        else:
+            largest = max((abs(s.oat.elasticity(r.name, i.key)) for i in s.oat.inputs
+                           if not np.isnan(s.oat.elasticity(r.name, i.key))), default=0.0)
+            lines.append(f"{r.label} [{r.name}]: no estimate moves it (largest |elasticity| "
+                         f"{largest:.1g}); it follows from sourced values and design choices "
+                         f"alone.")
+        if unreached:
+            lines.append(f"  ({r.name}: {'; '.join(unreached)} for some estimates)")
+    for c in CONCLUSIONS:
+        flips = [(i.key, end) for i in s.oat.inputs for name, end, _ in s.oat.flips(i.key)
+                 if name == c.name]
+        where = "; within its range it flips at " + ", ".join(
+            f"the {end} end of {k}" for k, end in flips) if flips else \
+            "; no single estimate flips it within its range"
+        lines.append(f"{c.name}: holds in {s.mc.held_pct(c.name):.4g} % of the "
+                     f"{s.mc.samples} draws{where}.")
+    return lines

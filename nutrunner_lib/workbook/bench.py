@@ -9,6 +9,7 @@ One run measures, as medians of repeated trials:
   route's error at the stop against the exact one;
 * the latency of a slider move in each tuner (simulate, measure, redraw the PNG);
 * sweep throughput: 10 000 closed-loop clamping runs at once (:mod:`nutrunner_lib.sim.batch`);
+* the whole sensitivity study of task 16 (every estimate one at a time, then the Monte Carlo);
 * the start-up import time of the package (a fresh interpreter);
 * the whole workbook under nbval, serially and with two workers (pytest-xdist) — skipped with
   ``--quick``.
@@ -37,10 +38,14 @@ from ..display import widgets
 from ..models import bolt as boltm
 from ..params import load
 from ..sim import batch
+from ..studies import sensitivity
 from ..studies import tightening as tg
 
-__all__ = ["clamp_routes", "tuner_latency", "sweep_throughput", "import_time",
-           "workbook_time", "machine", "run_all", "main"]
+__all__ = ["clamp_routes", "tuner_latency", "sweep_throughput", "sensitivity_time",
+           "import_time", "workbook_time", "machine", "run_all", "main"]
+
+#: Wall time [s] the task 16 study must stay within on the 2-core machine (issue 17).
+SENSITIVITY_TARGET = 15.0
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -169,6 +174,24 @@ def sweep_throughput(n: int = 10_000, repeat: int = 3) -> list[dict]:
     return rows
 
 
+def sensitivity_time(repeat: int = 3) -> dict:
+    """The whole task 16 study, as the notebook and ``results`` run it: the median wall time.
+
+    Every estimate at both ends of its range and the Monte Carlo of ``data/`` (its sample
+    size), evaluated in one vectorised pass; the first run is timed too (it includes the
+    lazy imports and the first family builds).
+    """
+    P = load()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        s = sensitivity.study(P)
+        times.append(time.perf_counter() - t0)
+    return {"seconds": float(np.median(times)), "first_s": times[0],
+            "estimates": len(s.oat.inputs), "one_at_a_time": 2 * len(s.oat.inputs) + 1,
+            "samples": s.mc.samples}
+
+
 def import_time(repeat: int = 5) -> float:
     """Median time [s] of ``import nutrunner_lib`` in a fresh interpreter."""
     code = ("import time; t = time.perf_counter(); import nutrunner_lib; "
@@ -228,11 +251,12 @@ def run_all(quick: bool = False, moves: int = 25) -> dict:
     -------
     dict
         ``machine``, ``clamping`` (:func:`clamp_routes`), ``tuner_latency``, ``sweep``
-        (:func:`sweep_throughput`), ``import_s`` [s] and, unless ``quick``, ``workbook_s`` [s]
-        serially and with two workers.
+        (:func:`sweep_throughput`), ``sensitivity`` (:func:`sensitivity_time`), ``import_s``
+        [s] and, unless ``quick``, ``workbook_s`` [s] serially and with two workers.
     """
     out = {"machine": machine(), "clamping": clamp_routes(), "tuner_latency":
-           tuner_latency(moves), "sweep": sweep_throughput(), "import_s": import_time()}
+           tuner_latency(moves), "sweep": sweep_throughput(), "sensitivity": sensitivity_time(),
+           "import_s": import_time()}
     if not quick:
         out["workbook_s"] = {"serial": workbook_time(1), "two workers": workbook_time(2)}
     return out
@@ -267,6 +291,12 @@ def table(res: dict) -> str:
         lines.append(f"| sweep: {r['case']} | {r['runs']} runs in {r['seconds']:.2f} s = "
                      f"{r['runs_per_s']:.0f}/s | ≥ 5 000/s, 10 000 in ≤ 2 s | "
                      f"{_verdict(r['runs_per_s'] >= 5000 and r['seconds'] <= 2.0)} |")
+    if "sensitivity" in res:
+        st = res["sensitivity"]
+        lines.append(f"| sensitivity study, task 16 ({st['estimates']} estimates one at a time, "
+                     f"{st['samples']} Monte Carlo designs) | {st['seconds']:.1f} s (first run "
+                     f"{st['first_s']:.1f} s) | ≤ {SENSITIVITY_TARGET:g} s | "
+                     f"{_verdict(st['seconds'] <= SENSITIVITY_TARGET)} |")
     lines.append(f"| import nutrunner_lib (fresh interpreter) | {res['import_s']:.2f} s | ≤ 2 s |"
                  f" {_verdict(res['import_s'] <= 2.0)} |")
     if "workbook_s" in res:
