@@ -51,7 +51,7 @@ from .models.motor import MotorParams, MotorRatings
 
 __all__ = ["ParameterError", "Entry", "Parameters", "Design", "SCHEMA", "load", "load_entries",
            "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "facts_file", "design_file",
-           "write_design_values", "Task02Spec",
+           "write_design_values", "READ_BY", "tasks_reading", "Task02Spec",
            "Task03Spec", "Task07Spec", "Task09Spec", "Task10Spec", "Task12Spec", "Task13Spec",
            "FrictionRange"]
 
@@ -300,6 +300,42 @@ SCHEMA: dict[str, tuple[str, str, tuple[type, str]]] = {
     "task13.samples": ("", _D, (Task13Spec, "samples")),
     "task13.seed": ("", _D, (Task13Spec, "seed")),
 }
+
+_DRIVE_TASKS = (5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
+_PI_TASKS = (7, 9, 10, 11, 12, 13, 14, 15)
+
+#: The task notebooks whose outputs read each design choice (directly, or through the defaults
+#: of the library functions they call): what must be re-run after a change of the key.
+READ_BY: dict[str, tuple[int, ...]] = {
+    "task02.u_step": (2, 4),
+    "motor.I_max": (3, 7, 9, 11, 14, 15),
+    "gear.n_stage": (2, *_DRIVE_TASKS),
+    "task03.k_p": (3, 4, 14),
+    "task03.k_d": (3, 4, 14),
+    "bolt.mu": (10, 11, 12, 13, 14, 15),
+    "task07.t_acc": _PI_TASKS,
+    "task07.k_p": (7, 14),
+    "task07.k_i": (7, 14),
+    "task09.p.k_p": (9,),
+    "task09.pi.k_p": (9, 10, 14),
+    "task09.pi.k_i": (9, 10, 14),
+    "task10.yield_fraction": (10, 11, 12),
+    "task10.T_target_reduced": (10, 11, 12, 13, 15),
+    "task10.k_p": (10, 11, 12, 13),
+    "task10.k_i": (10, 11, 12, 13),
+    **{k: (13,) for k in ("task13.T_snug", "task13.gradient_fraction", "task13.F_min",
+                          "task13.samples", "task13.seed")},
+}
+
+
+def tasks_reading(keys) -> tuple[int, ...]:
+    """The task notebooks that read any of the design ``keys`` (sorted)."""
+    unknown = sorted(set(keys) - set(READ_BY))
+    if unknown:
+        raise ParameterError(f"tasks_reading: {unknown} are not design choices; expected some "
+                             f"of {sorted(READ_BY)}")
+    return tuple(sorted({t for k in keys for t in READ_BY[k]}))
+
 
 REQUIRED_FIELDS = {"facts": ("value", "unit", "symbol", "description", "source"),
                    "design": ("value", "unit", "symbol", "description", "reasoning")}

@@ -105,13 +105,14 @@ class GainRange:
     unit : str
         Its unit.
     lo, hi : float
-        The slider's range.
+        The slider's range. A range from 0 (P control: ``k_d = 0``, ``k_i = 0``) has a slider
+        position for exactly 0 and a log scale from ``floor`` up.
     log : bool
-        Log scale (a gain that spans decades); a gain that must reach 0 is linear.
+        Whether the automatic tuning searches on a log scale (a gain that spans decades).
     search : (float, float)
         The automatic tuning's range.
-    steps : int
-        Slider steps across the range.
+    floor : float, optional
+        For a range from 0: the smallest nonzero slider value (default ``hi / 1000``).
     """
 
     name: str
@@ -120,17 +121,24 @@ class GainRange:
     hi: float
     log: bool = True
     search: tuple = ()
-    steps: int = 200
+    floor: float | None = None
 
     def __post_init__(self):
-        if not self.lo < self.hi or (self.log and self.lo <= 0):
-            raise ValueError(f"GainRange {self.name}: expected 0 < lo < hi on a log scale, "
-                             f"lo < hi otherwise, got [{self.lo}, {self.hi}]")
+        if not 0 <= self.lo < self.hi or (self.log and self.lo <= 0 and not self.search):
+            raise ValueError(f"GainRange {self.name}: expected 0 <= lo < hi, got "
+                             f"[{self.lo}, {self.hi}]")
         search = self.search or (self.lo, self.hi)
         if not self.lo <= search[0] < search[1] <= self.hi:
             raise ValueError(f"GainRange {self.name}: the search range {search} must lie within "
                              f"the slider's [{self.lo}, {self.hi}]")
         object.__setattr__(self, "search", tuple(search))
+        if self.lo == 0 and self.floor is None:
+            object.__setattr__(self, "floor", self.hi / 1000)
+
+    @property
+    def log_range(self) -> tuple[float, float]:
+        """The slider's log-scaled part: ``(lo, hi)``, or ``(floor, hi)`` for a range from 0."""
+        return (self.floor, self.hi) if self.lo == 0 else (self.lo, self.hi)
 
 
 #: Sane ranges of the controller gains; outside them a value is almost surely a unit mistake.
@@ -144,12 +152,12 @@ _KP, _KD, _KI = "V·s/rad", "V·s²/rad", "V/rad"
 #: k_i = 0 gives the P controller) and 11 (PI clamping, the operator holding the tool).
 TUNING_RANGES = {
     "task03": (GainRange("k_p", _KP, 1e-2, 20.0, True, (0.05, 5.0)),
-               # k_d must reach exactly 0 (P control), so it is linear
-               GainRange("k_d", _KD, 0.0, 1e-3, False, (0.0, 1e-3), steps=1000)),
+               # k_d reaches exactly 0 (P control); the tuning searches it on a linear grid
+               GainRange("k_d", _KD, 0.0, 1e-3, False, (0.0, 1e-3), floor=1e-6)),
     "task07": (GainRange("k_p", _KP, 1e-3, 2.0),
                GainRange("k_i", _KI, 1e-2, 1e4)),
     "task09": (GainRange("k_p", _KP, 1e-3, 5.0),
-               GainRange("k_i", _KI, 0.0, 200.0, False, steps=400)),
+               GainRange("k_i", _KI, 0.0, 200.0, False, floor=0.1)),
     "task11": (GainRange("k_p", _KP, 1e-3, 2.0),
                GainRange("k_i", _KI, 1e-2, 1e4)),
 }

@@ -26,7 +26,8 @@ from .limits import GAIN_SANITY
 
 __all__ = ["PDGains", "pd_block_diagram", "pd_state_space", "pd_characteristic",
            "kd_critical", "kp_critical_p_only", "kd_resistance_equivalent", "kp_voltage_limit",
-           "pd_steady_state", "pd_reduced_state_space", "settling_estimate"]
+           "pd_steady_state", "pd_reduced_state_space", "settling_estimate", "pd_matrices",
+           "PD_STATES", "PD_OUTPUTS"]
 
 
 @dataclass(frozen=True)
@@ -65,10 +66,15 @@ def pd_block_diagram(p: MotorParams, gains: PDGains) -> BlockDiagram:
                         lanes={("omega", "sum_e"): -3.4})
 
 
-def pd_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:
-    """The PD speed loop in state space (input ``omega_ref``; outputs ``i, alpha, omega, u``).
+#: States and outputs of the closed PD loop.
+PD_STATES, PD_OUTPUTS = ("i", "omega"), ("i", "alpha", "omega", "u")
 
-    Derived by substituting the control law into the motor's matrices.
+
+def pd_matrices(p: MotorParams, gains: PDGains):
+    """``A, B, C, D`` of the PD speed loop (input ``omega_ref``; outputs ``i, alpha, omega, u``).
+
+    Derived by substituting the control law ``u = k_p (r - omega) - k_d alpha`` into the
+    motor's matrices.
     """
     A, B, C, _ = matrices(p)
     K = gains.k_p * C[2] + gains.k_d * C[1]          # u = k_p r - K x
@@ -77,8 +83,16 @@ def pd_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:
     alpha_row = C[1]
     C_cl = np.vstack([[1.0, 0.0], alpha_row, [0.0, 1.0], -K])
     D_cl = np.array([[0.0], [0.0], [0.0], [gains.k_p]])
-    return ct.ss(A_cl, B_cl, C_cl, D_cl, inputs=["omega_ref"],
-                 outputs=["i", "alpha", "omega", "u"], states=["i", "omega"], name="pd_loop")
+    return A_cl, B_cl, C_cl, D_cl
+
+
+def pd_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:
+    """The PD speed loop in state space (input ``omega_ref``; outputs ``i, alpha, omega, u``).
+
+    The matrices of :func:`pd_matrices` as a named python-control system.
+    """
+    return ct.ss(*pd_matrices(p, gains), inputs=["omega_ref"], outputs=list(PD_OUTPUTS),
+                 states=list(PD_STATES), name="pd_loop")
 
 
 def pd_reduced_state_space(p: MotorParams, gains: PDGains) -> ct.StateSpace:

@@ -34,7 +34,7 @@ from ..controllers.pi import SpeedLoop
 from .results import LoopRun, Stop
 
 __all__ = ["Augmented", "augment", "simulate_exact", "settled_below", "Settling", "event_rows",
-           "expm", "balancing",
+           "propagate", "expm", "balancing",
            "STEP", "MAX_SWITCHES", "MAX_SAMPLES"]
 
 #: Sample step [s] at which the event functions are watched (the solution itself is exact).
@@ -192,7 +192,7 @@ def _rows_times(Y, M, chunk=2048):
     return np.concatenate([Y[k:k + chunk] @ M.T for k in range(0, Y.shape[0], chunk)])
 
 
-def _propagate(A, y, h, m):
+def propagate(A, y, h, m):
     """``Y_k = expm(A h)^k y`` for k = 0..m, by repeated squaring (shape (m+1, d))."""
     out = np.empty((m + 1, y.size))
     out[0] = y
@@ -265,7 +265,7 @@ def _fine_bracket(A, y, row, h):
     [s] from the step's start, or None.
     """
     hs = h / REFINE
-    Ys = _propagate(A, y, hs, REFINE)
+    Ys = propagate(A, y, hs, REFINE)
     g, dg = Ys @ row, Ys @ (A.T @ row)
     for k in range(REFINE):
         if g[k] < 0 <= g[k + 1]:
@@ -527,7 +527,7 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
             if settle is not None:
                 ending = f"stalled: settles at {settle + L.T_target:.4g} N·m"
                 break
-        Y = _propagate(A, y, h, m)
+        Y = propagate(A, y, h, m)
         best = _first_event(A, Y, rows, h, t)
         stop_at = m if best is None else best[1]
         times.append(t + h * np.arange(1, stop_at + 1))

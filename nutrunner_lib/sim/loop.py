@@ -10,10 +10,19 @@ from __future__ import annotations
 import numpy as np
 
 from ..checks import ParameterError, require
-from ..controllers.pd import PDGains, pd_block_diagram, pd_state_space, settling_estimate
+from ..controllers.pd import (
+    PD_OUTPUTS,
+    PD_STATES,
+    PDGains,
+    pd_block_diagram,
+    pd_matrices,
+    pd_state_space,
+    settling_estimate,
+)
 from ..controllers.pi import SpeedLoop, nut_reversal, speed_loop_rhs, torque_event
 from ..models.motor import MotorParams
 from .exact import Settling, augment, event_rows, simulate_exact
+from .exact import propagate as exact_propagate
 from .results import LoopRun, SimResult, Stop
 from .solver import simulate_lti, simulate_until, time_grid
 
@@ -30,21 +39,60 @@ SOLVER_WINDOW = 0.5
 
 
 def simulate_pd(p: MotorParams, gains: PDGains, omega_ref: float, t=None,
-                diagram: bool = False) -> SimResult:
+                diagram: bool = False, method: str = "lti") -> SimResult:
     """Step response of the PD loop to ``omega_ref`` [rad/s].
 
     Parameters
     ----------
+    p : MotorParams
+        The motor.
+    gains : PDGains
+        The controller.
+    omega_ref : float
+        The reference step [rad/s].
+    t : array_like, optional
+        A uniform time grid [s]; default: long enough for the slowest pole to settle.
     diagram : bool
         If true, simulate the block-diagram model (``interconnect``); otherwise the closed-loop
-        state space (the same physics, faster to build — used by the tuning sliders).
+        state space (the same physics, faster to build).
+    method : {'lti', 'exact'}
+        ``'lti'``: python-control's ``forced_response``; ``'exact'``: the loop's matrix
+        exponential by repeated squaring, without python-control (the tuner's route, about
+        20 times faster; the two agree to rounding, a test). ``'exact'`` needs the state space
+        (``diagram=False``).
     """
     omega_ref = require("omega_ref", omega_ref, "finite", "simulate_pd")
+    if method not in ("lti", "exact") or (method == "exact" and diagram):
+        raise ParameterError(f"simulate_pd: method = {method!r} (diagram = {diagram}): expected "
+                             f"'lti', or 'exact' with the state space")
     if t is None:
         t = time_grid(15.0 * settling_estimate(p, gains), 3001)
+    if method == "exact":
+        return _pd_exact(p, gains, omega_ref, np.asarray(t, float))
     sys = pd_block_diagram(p, gains).system() if diagram else pd_state_space(p, gains)
     res = simulate_lti(sys, t, omega_ref)
     return res.with_signals(omega_ref=np.full_like(res.time, omega_ref))
+
+
+def _pd_exact(p: MotorParams, gains: PDGains, omega_ref: float, t) -> SimResult:
+    """The PD step response on a uniform grid ``t`` by the loop's matrix exponential.
+
+    The constant reference is a state of the propagated system.
+    """
+    h = np.diff(t)
+    if t.ndim != 1 or t.size < 2 or t[0] != 0 or not np.allclose(h, h[0], rtol=1e-9):
+        raise ParameterError("simulate_pd: method 'exact' needs a uniform time grid from 0")
+    A, B, C, D = pd_matrices(p, gains)
+    M = np.zeros((3, 3))
+    M[:2, :2], M[:2, 2] = A, B[:, 0]
+    y0 = np.array([0.0, 0.0, omega_ref])
+    Y = exact_propagate(M, y0, float(h[0]), t.size - 1)
+    X = Y[:, :2].T
+    out = C @ X + D @ Y[None, :, 2]
+    signals = {n: X[k] for k, n in enumerate(PD_STATES)}
+    signals.update({n: out[k] for k, n in enumerate(PD_OUTPUTS)})
+    signals["omega_ref"] = np.full_like(t, omega_ref)
+    return SimResult(t, signals, PD_STATES, {"method": "exact (matrix exponential)"})
 
 
 #: The two routes of :func:`simulate_speed_loop`.

@@ -10,8 +10,9 @@ from ..controllers.pd import PDGains, pd_steady_state
 from ..models.motor import MotorParams
 from ..sim.loop import simulate_pd
 from ..sim.metrics import StepMetrics, step_metrics
+from ..sim.results import SimResult
 
-__all__ = ["PDReport", "evaluate_pd"]
+__all__ = ["PDReport", "evaluate_pd", "measure_pd"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,17 @@ def evaluate_pd(p: MotorParams, gains: PDGains, omega_ref: float, U_limit: float
     reference: a PD loop has a steady-state error, reported separately.
     """
     res = simulate_pd(p, gains, omega_ref, t, diagram=diagram)
+    return measure_pd(p, gains, omega_ref, U_limit, I_limit, res)
+
+
+def measure_pd(p: MotorParams, gains: PDGains, omega_ref: float, U_limit: float,
+               I_limit: float, res: SimResult) -> PDReport:
+    """Measure a simulated PD step response ``res`` (the tuner measures the run it plots).
+
+    The response must reach its final value within the simulated time for the rise and
+    settling times to mean anything; :func:`~nutrunner_lib.controllers.pd.settling_estimate`
+    gives a long enough horizon.
+    """
     final = pd_steady_state(p, gains, omega_ref)
     speed = step_metrics(res.time, res["omega"], reference=omega_ref, final=final)
     return PDReport(gains, speed, float(np.max(np.abs(res["u"]))),
