@@ -15,6 +15,7 @@ is missing.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -39,6 +40,10 @@ sync_api = pytest.importorskip(
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = ROOT / "notebooks"
 NOTEBOOK = "task03_pd_speed_control.ipynb"
+TASK09 = "task09_clamping_speed_control.ipynb"
+TASK14 = "task14_constrained_tuning.ipynb"
+LATENCY_NOTEBOOKS = ("task07_rundown_pi_control.ipynb", "task11_operator_model.ipynb")
+OPENED = (NOTEBOOK, TASK09, TASK14, *LATENCY_NOTEBOOKS)
 ARTIFACTS = Path(__file__).resolve().parent / "artifacts" / "browser"
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -74,7 +79,8 @@ class Lab:
     proc: subprocess.Popen
     log_path: Path
     log_file: object = field(repr=False)
-    n_code: int = 0  # code cells of the task 3 notebook
+    n_code: dict = field(default_factory=dict)  # code cells of each opened notebook
+    design: Path | None = None                  # the design file the kernels read and write
 
     @property
     def base(self) -> str:
@@ -137,24 +143,27 @@ def _isolated_jupyter_env(home: Path) -> dict:
     return env
 
 
-def _prepare_notebooks(dest: Path) -> int:
-    """Copy notebooks/ to ``dest``; strip the task 3 copy's outputs. Returns its code cell count.
+def _prepare_notebooks(dest: Path) -> dict:
+    """Copy notebooks/ to ``dest``; strip the outputs of the notebooks the test opens.
 
     Without outputs and saved widget state, nothing of the committed run is shown before the
-    kernel runs: every prompt starts empty and the tuner can only come from the live kernel.
+    kernel runs: every prompt starts empty and a tuner can only come from the live kernel.
+    Returns the code-cell count of each stripped notebook.
     """
     shutil.copytree(NOTEBOOKS, dest, ignore=shutil.ignore_patterns(".ipynb_checkpoints"))
-    path = dest / NOTEBOOK
-    nb = json.loads(path.read_text(encoding="utf-8"))
-    n_code = 0
-    for cell in nb["cells"]:
-        if cell["cell_type"] == "code":
-            n_code += 1
-            cell["outputs"] = []
-            cell["execution_count"] = None
-    nb.get("metadata", {}).pop("widgets", None)
-    _write_json(path, nb)
-    return n_code
+    counts = {}
+    for name in OPENED:
+        path = dest / name
+        nb = json.loads(path.read_text(encoding="utf-8"))
+        counts[name] = 0
+        for cell in nb["cells"]:
+            if cell["cell_type"] == "code":
+                counts[name] += 1
+                cell["outputs"] = []
+                cell["execution_count"] = None
+        nb.get("metadata", {}).pop("widgets", None)
+        _write_json(path, nb)
+    return counts
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -203,15 +212,25 @@ def _start_lab(root: Path, env: dict, log_path: Path) -> Lab:
     raise RuntimeError(f"JupyterLab did not answer /api/status within {SERVER_START_S} s")
 
 
-@pytest.fixture
-def lab(tmp_path):
-    """JupyterLab serving a stripped copy of notebooks/; stopped (kernels too) at teardown."""
+@pytest.fixture(scope="module")
+def lab(tmp_path_factory):
+    """JupyterLab serving a stripped copy of notebooks/; stopped (kernels too) at teardown.
+
+    The kernels read and write a temporary copy of data/design.toml (``NUTRUNNER_DESIGN``):
+    the test's Keep presses never touch the checkout's file. Design checks are not strict
+    there (``NUTRUNNER_STRICT=0``): a kept design shows its checks, as for a student.
+    """
+    tmp_path = tmp_path_factory.mktemp("browser")
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     log_path = ARTIFACTS / "jupyter-server.log"
     log_path.unlink(missing_ok=True)
     root = tmp_path / "notebooks"
     n_code = _prepare_notebooks(root)
+    design = tmp_path / "design.toml"
+    shutil.copy(ROOT / "data" / "design.toml", design)
     env = _isolated_jupyter_env(tmp_path / "jupyter-home")
+    env["NUTRUNNER_DESIGN"] = str(design)
+    env["NUTRUNNER_STRICT"] = "0"
     server = None
     for _attempt in range(3):  # a free port can be taken between the probe and the bind
         try:
@@ -223,6 +242,7 @@ def lab(tmp_path):
         pytest.fail(f"{error} (3 attempts); log {log_path}:\n"
                     + log_path.read_text(encoding="utf-8", errors="replace")[-4000:])
     server.n_code = n_code
+    server.design = design
     try:
         yield server
     finally:
@@ -289,10 +309,10 @@ def _wait_run_all_done(page, n_code: int) -> None:
         raise AssertionError(f"{exc}; prompts: {prompts}") from None
 
 
-def _wait_kernel_idle(lab: Lab, page) -> None:
+def _wait_kernel_idle(lab: Lab, page, notebook: str = NOTEBOOK) -> None:
     """The notebook's session exists, uses the python3 kernel and is idle (server and page)."""
     def session_idle():
-        sessions = [s for s in lab.api("/api/sessions") if s["path"].endswith(NOTEBOOK)]
+        sessions = [s for s in lab.api("/api/sessions") if s["path"].endswith(notebook)]
         return sessions and sessions[0]["kernel"]["execution_state"] == "idle" and sessions[0]
 
     def page_idle():
@@ -324,91 +344,236 @@ def _save_failure_artefacts(page, console: list[str]) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# The test
+# The tests: one JupyterLab and one browser page for all of them
 # --------------------------------------------------------------------------------------------
 
-def test_task03_tuner_updates_in_browser(lab):
-    for name in ("01-before.png", "02-after.png", "failure.png", "failure-page.html",
-                 "failure-console.txt"):
-        (ARTIFACTS / name).unlink(missing_ok=True)
-    console: list[str] = []
+#: The tuners whose latency is recorded: notebook, index of the tuner cell in it, gain moved.
+LATENCY_CASES = {"task 3": (NOTEBOOK, 0, "k_p"), "task 7": (LATENCY_NOTEBOOKS[0], 0, "k_p"),
+                 "task 9": (TASK09, 0, "k_p"), "task 11": (LATENCY_NOTEBOOKS[1], 0, "k_p"),
+                 "task 14 (task 3's)": (TASK14, 0, "k_p")}
+MOVES = 12
+LATENCY_FILE = ARTIFACTS / "latency.json"
 
+
+@pytest.fixture(scope="module")
+def page(lab):
+    """A headless Chromium page, 1280 px wide; failure artefacts saved on a failing test."""
+    console: list[str] = []
     with sync_api.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        context = browser.new_context(viewport={"width": 1280, "height": 1000},
+                                      device_scale_factor=2)
+        pg = context.new_page()
+        pg.set_default_timeout(PAGE_LOAD_MS)
+        pg.on("console", lambda m: console.append(f"[{m.type}] {m.text}"))
+        pg.on("pageerror", lambda e: console.append(f"[pageerror] {e}"))
+        pg.console_log = console
         try:
-            context = browser.new_context(viewport={"width": 1400, "height": 1100})
-            page = context.new_page()
-            page.set_default_timeout(PAGE_LOAD_MS)
-            page.on("console", lambda m: console.append(f"[{m.type}] {m.text}"))
-            page.on("pageerror", lambda e: console.append(f"[pageerror] {e}"))
-            try:
-                _drive(page, lab)
-            except BaseException:
-                _save_failure_artefacts(page, console)
-                raise
-            finally:
-                context.close()
+            yield pg
         finally:
+            context.close()
             browser.close()
 
 
-def _drive(page, lab: Lab) -> None:
-    page.goto(lab.url(NOTEBOOK), wait_until="domcontentloaded")
-    panel = page.locator(".jp-NotebookPanel").filter(has=page.locator(".jp-Notebook"))
-    panel.first.wait_for(state="visible")
-    _poll(lambda: len(page.evaluate(PROMPTS_JS)) == lab.n_code, PAGE_LOAD_MS / 1000,
-          f"the notebook's {lab.n_code} code cells to render", page)
-    _wait_kernel_idle(lab, page)
+@contextlib.contextmanager
+def _artefacts(page):
+    """Save a screenshot, the page's HTML and the console if the block fails."""
+    try:
+        yield
+    except BaseException:
+        _save_failure_artefacts(page, page.console_log)
+        raise
 
-    # Run > Run All Cells
+
+def _prompts(page) -> list[str]:
+    return page.evaluate(PROMPTS_JS)
+
+
+def _open(page, lab: Lab, notebook: str) -> None:
+    page.goto(lab.url(notebook), wait_until="domcontentloaded")
+    page.locator(".jp-NotebookPanel").filter(has=page.locator(".jp-Notebook")).first \
+        .wait_for(state="visible")
+    _poll(lambda: len(_prompts(page)) == lab.n_code[notebook], PAGE_LOAD_MS / 1000,
+          f"the {lab.n_code[notebook]} code cells of {notebook} to render", page)
+    _wait_kernel_idle(lab, page, notebook)
+
+
+def _run_all(page, lab: Lab, notebook: str) -> None:
+    """Run > Run All Cells; wait until every cell has run again, failing on a traceback."""
+    before = [int(p[1:-2]) for p in _prompts(page) if re.fullmatch(r"\[\d+\]:", p)]
+    floor = max(before, default=0)
     page.locator(".lm-MenuBar-item", has_text=re.compile(r"^Run$")).click()
     page.get_by_role("menuitem", name=re.compile(r"^Run All Cells")).click()
-    _wait_run_all_done(page, lab.n_code)
-    _wait_kernel_idle(lab, page)  # the kernel has nothing left to do: the tuner is at rest
+    n_code = lab.n_code[notebook]
 
-    tuner = page.locator(".jp-CodeCell").filter(has=page.locator(".widget-slider"))
-    assert tuner.count() == 1, "expected exactly one cell with sliders (the tuner)"
-    metrics = tuner.locator(".widget-html-content").filter(has_text="overshoot")
-    image = tuner.locator("img.widget-image")
-    slider = tuner.locator(".widget-slider").filter(has_text="k_p")
-    metrics.wait_for(state="visible")
-    image.wait_for(state="visible")
-    readout = slider.locator(".widget-readout")
-    readout.wait_for(state="visible")
+    def done():
+        _accept_kernel_dialog(page)
+        tracebacks = page.evaluate(TRACEBACKS_JS)
+        if tracebacks:
+            raise AssertionError(f"a cell of {notebook} failed:\n" + tracebacks[0][-3000:])
+        prompts = _prompts(page)
+        return len(prompts) == n_code and all(
+            re.fullmatch(r"\[\d+\]:", p) and int(p[1:-2]) > floor for p in prompts)
 
-    def current():
-        text = metrics.inner_text() if metrics.count() == 1 else None
-        src = image.get_attribute("src") if image.count() == 1 else None
-        return text, src
+    _poll(done, RUN_ALL_S, f"all {n_code} code cells of {notebook} to run", page)
+    _wait_kernel_idle(lab, page, notebook)
 
-    text_before, src_before = current()
-    assert text_before and src_before, (text_before, src_before)
-    kp_before = float(readout.inner_text().strip())
-    kp_new = "1" if abs(kp_before - 1.0) > 0.05 else "0.5"
 
-    tuner.scroll_into_view_if_needed()
-    page.screenshot(path=str(ARTIFACTS / "01-before.png"), full_page=False)
+def _tuner(page, index: int = 0):
+    cells = page.locator(".jp-CodeCell").filter(has=page.locator(".widget-slider"))
+    cells.nth(index).wait_for(state="visible")
+    return cells.nth(index)
 
-    readout.click()
+
+def _gain_box(tuner, gain: str):
+    return tuner.locator(".widget-hbox").filter(
+        has=tuner.page.locator(".widget-slider", has_text=f"{gain} [")).first
+
+
+def _readout(tuner, gain: str):
+    return _gain_box(tuner, gain).locator(".widget-text input")
+
+
+def _image_src(tuner) -> str | None:
+    img = tuner.locator("img.widget-image")
+    return img.get_attribute("src") if img.count() == 1 else None
+
+
+def _type_gain(page, tuner, gain: str, value: str) -> None:
+    """Type ``value`` into the gain's readout and wait for the new plot image."""
+    src = _image_src(tuner)
+    box = _readout(tuner, gain)
+    box.click()
     page.keyboard.press("ControlOrMeta+a")
-    page.keyboard.type(kp_new)
+    page.keyboard.type(value)
     page.keyboard.press("Enter")
+    _poll(lambda: _image_src(tuner) != src, UPDATE_S, f"the tuner to redraw after {gain} = "
+                                                       f"{value}", page)
 
-    def changed():
-        text, src = current()
-        return text and src and text != text_before and src != src_before and (text, src)
 
-    try:
-        text_after, src_after = _poll(changed, UPDATE_S, "the tuner to update", page)
-    except AssertionError:
-        text, src = current()
-        raise AssertionError(
-            f"after setting k_p = {kp_new} (readout now {readout.inner_text()!r}): metrics "
-            f"changed: {text != text_before}, image changed: {src != src_before}") from None
+def _button(tuner, label: str):
+    return tuner.locator("button.jupyter-button").filter(has_text=label).first
 
-    # the log slider snaps the typed value to its step
-    assert float(readout.inner_text().strip()) == pytest.approx(float(kp_new), rel=0.05)
-    assert text_after != text_before
-    assert src_after != src_before
+
+def _message(tuner) -> str:
+    return " ".join(tuner.locator(".widget-html-content").all_inner_texts())
+
+
+def _design_value(lab: Lab, key: str):
+    import tomllib
+    data = tomllib.loads(lab.design.read_text(encoding="utf-8"))
+    for part in key.split("."):
+        data = data[part]
+    return data["value"]
+
+
+def _table_row_text(page, key: str) -> str:
+    rows = page.locator(".jp-OutputArea-output tr").filter(has_text=key)
+    return rows.first.inner_text() if rows.count() else ""
+
+
+@pytest.mark.parametrize("notebook, gain, value, key", [
+    (NOTEBOOK, "k_p", "1.8", "task03.k_p"),
+    (TASK09, "k_i", "30", "task09.pi.k_i"),
+])
+def test_type_keep_and_run_all_again(lab, page, notebook, gain, value, key):
+    """A student's loop: run the notebook, type a new valid gain, Keep it, Run All again:
+    no cell fails and the notebook's design table shows the kept value."""
+    with _artefacts(page):
+        _keep_and_rerun(lab, page, notebook, gain, value, key)
+
+
+def _keep_and_rerun(lab, page, notebook, gain, value, key):
+    _open(page, lab, notebook)
+    _run_all(page, lab, notebook)
+    tuner = _tuner(page)
     tuner.scroll_into_view_if_needed()
-    page.screenshot(path=str(ARTIFACTS / "02-after.png"), full_page=False)
+    page.screenshot(path=str(ARTIFACTS / f"{notebook[:6]}-1-run.png"))
+    _type_gain(page, tuner, gain, value)
+    assert _readout(tuner, gain).input_value() == value      # exactly what was typed
+    assert "all limits respected" in _message(tuner)
+    keep = _button(tuner, "Keep")
+    assert keep.is_enabled()
+    keep.click()
+    _poll(lambda: "wrote to design.toml" in _message(tuner), UPDATE_S, "Keep's message", page)
+    assert "refresh" in _message(tuner) and notebook in _message(tuner)
+    assert _design_value(lab, key) == float(value)
+    page.screenshot(path=str(ARTIFACTS / f"{notebook[:6]}-2-kept.png"))
+    _run_all(page, lab, notebook)                              # with the kept design
+    row = _table_row_text(page, key)
+    assert row and re.search(rf"\b{re.escape(value)}\b", row), row
+    assert _readout(_tuner(page), gain).input_value() == value  # the tuner opens at it
+    page.screenshot(path=str(ARTIFACTS / f"{notebook[:6]}-3-rerun.png"))
+
+
+def test_suggest_sets_exactly_the_suggested_value(lab, page):
+    with _artefacts(page):
+        _suggest(lab, page)
+
+
+def _suggest(lab, page):
+    _open(page, lab, TASK14)
+    _run_all(page, lab, TASK14)
+    tuner = _tuner(page, 0)                                    # the task 3 tuner of task 14
+    tuner.scroll_into_view_if_needed()
+    before = _image_src(tuner)
+    _button(tuner, "Suggest").click()
+    _poll(lambda: "at the suggested gains" in _message(tuner), UPDATE_S, "Suggest", page)
+    msg = _message(tuner)
+    for gain in ("k_p", "k_d"):
+        shown = re.search(rf"{gain} = ([0-9.e+-]+)", msg).group(1)
+        assert _readout(tuner, gain).input_value() == shown
+    assert _image_src(tuner) != before
+    page.screenshot(path=str(ARTIFACTS / "task14-suggest.png"))
+
+
+def test_tuner_latency_in_the_browser(lab, page):
+    """Per tuner, the time from the input event (the Enter that submits a typed gain) to the
+    new plot image, over MOVES moves; written to tests/artifacts/browser/latency.json (the
+    bench reports it). The assertion is loose on purpose (machines differ 5x); the targets
+    (median <= 150 ms, max <= 400 ms on the 2-core machine) are judged by the bench."""
+    with _artefacts(page):
+        results = _latencies(lab, page)
+    for case, r in results.items():
+        assert r["median_ms"] < 2000, (case, r)
+
+
+def _latencies(lab, page) -> dict:
+    results = {}
+    for case, (notebook, index, gain) in LATENCY_CASES.items():
+        _open(page, lab, notebook)
+        _run_all(page, lab, notebook)
+        tuner = _tuner(page, index)
+        tuner.scroll_into_view_if_needed()
+        box = _readout(tuner, gain)
+        start = float(box.input_value())
+        times = []
+        for k in range(MOVES):
+            value = f"{start * (1.02 if k % 2 == 0 else 0.99):.4g}"
+            page.evaluate(LATENCY_ARM_JS, index)
+            box.click()
+            page.keyboard.press("ControlOrMeta+a")
+            page.keyboard.type(value)
+            page.keyboard.press("Enter")
+            ms = _poll(lambda: page.evaluate("() => window.__nr_latency"), UPDATE_S,
+                       f"the {case} tuner's image after {gain} = {value}", page)
+            times.append(ms)
+        results[case] = {"moves": MOVES, "median_ms": float(sorted(times)[MOVES // 2]),
+                         "max_ms": float(max(times)), "times_ms": times}
+    LATENCY_FILE.write_text(json.dumps(results, indent=1), encoding="utf-8")
+    return results
+
+
+LATENCY_ARM_JS = """(index) => {
+    window.__nr_latency = null;
+    const cells = Array.from(document.querySelectorAll('.jp-NotebookPanel:not(.lm-mod-hidden) '
+        + '.jp-CodeCell')).filter(c => c.querySelector('.widget-slider'));
+    const img = cells[index].querySelector('img.widget-image');
+    let t0 = null;
+    const onKey = (e) => { if (e.key === 'Enter') { t0 = performance.now(); } };
+    document.addEventListener('keydown', onKey, {capture: true, once: true});
+    const obs = new MutationObserver(() => {
+        if (t0 !== null) { window.__nr_latency = performance.now() - t0; obs.disconnect(); }
+    });
+    obs.observe(img, {attributes: true, attributeFilter: ['src']});
+}"""
