@@ -17,7 +17,8 @@ from ..sim.metrics import time_to_fraction
 from ..sim.solver import simulate_lti, time_grid
 from . import pd_loop, strategies, tightening
 
-__all__ = ["task02_step", "compute", "as_json", "as_table", "UNITS", "TASK", "TINY"]
+__all__ = ["task02_step", "compute", "as_json", "as_table", "UNITS", "TASK", "TINY",
+           "KeyInfo", "KEY_INFO", "DISPLAY_UNITS", "key_info", "task_of"]
 
 #: Unit of every key (SI, as the contract lists).
 UNITS = {
@@ -226,3 +227,205 @@ def as_table(data: dict) -> str:
 
 #: Below this magnitude a result is shown as a bound in notebook tables.
 TINY = 1e-6
+
+
+# ---------------------------------------------------------------------------------------------
+# What each key means, for readers: the report's front tables show every key with a
+# description, its symbol and its value in the units an engineer reads. The JSON stays SI.
+
+#: Display units: the factor that turns the SI value into the unit.
+DISPLAY_UNITS = {
+    "mm": 1e-3, "mm²": 1e-6, "µH": 1e-6, "mH": 1e-3, "ms": 1e-3, "°": np.pi / 180,
+    "rpm": 2 * np.pi / 60, "kN": 1e3, "MPa": 1e6, "kN/mm": 1e6, "g·cm²": 1e-7,
+    "kg·cm²": 1e-4, "mN·m": 1e-3, "mN·m/A": 1e-3, "mV/rpm": 1e-3 * 60 / (2 * np.pi),
+    "mN·m·s/rad": 1e-3, "V·ms/rad": 1e-3, "V·s²/rad": 1.0, "rad/s": 1.0, "rad/s²": 1.0,
+    "N·m": 1.0, "N·m/rad": 1.0, "N·m·s/rad": 1.0, "N": 1.0, "N/m": 1.0, "N·s/m": 1.0,
+    "V": 1.0, "A": 1.0, "Ω": 1.0, "J": 1.0, "Ah": 1.0, "Hz": 1.0, "1/s": 1.0, "s": 1.0,
+    "kg": 1.0, "kg·m²": 1.0, "V·s/rad": 1.0, "V/rad": 1.0, "%": 1.0, "-": 1.0, "m": 1.0,
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class KeyInfo:
+    """How a key reads in a report: what it is, its symbol, the unit it is shown in.
+
+    ``also`` is a second unit shown beside the first (rpm beside rad/s); ``empty`` is the
+    reason an empty list is empty.
+    """
+
+    description: str
+    symbol: str = ""
+    unit: str = "-"
+    also: str | None = None
+    empty: str | None = None
+
+    def factor(self, unit: str | None = None) -> float:
+        """The factor by which the SI value is divided to read in ``unit``.
+
+        ``unit`` defaults to the display unit; one that is not in :data:`DISPLAY_UNITS` is an
+        SI unit (factor 1).
+        """
+        return DISPLAY_UNITS.get(unit or self.unit, 1.0)
+
+
+_I = KeyInfo
+_W = dict(unit="rad/s", also="rpm")
+#: Description, symbol and display unit of every key of :func:`compute`.
+KEY_INFO = {
+    # parameters as used
+    "motor.U_N": _I("nominal voltage", "U_N", "V"),
+    "motor.R": _I("terminal resistance, phase-phase", "R", "Ω"),
+    "motor.L": _I("terminal inductance, phase-phase", "L", "µH"),
+    "motor.k_M": _I("torque constant", "k_M", "mN·m/A"),
+    "motor.k_E": _I("back-EMF constant", "k_E", "mV/rpm"),
+    "motor.J": _I("rotor inertia", "J", "g·cm²"),
+    "motor.b": _I("viscous friction of the linear model", "b", "mN·m·s/rad"),
+    "motor.I_max": _I("current limit in controller tuning", "I_max", "A"),
+    "gear.n_stage": _I("ratio of each planetary stage", "n_s"),
+    "gear.n_total": _I("total ratio, motor to nut", "n"),
+    "battery.V": _I("battery voltage", "U_bat", "V"),
+    "battery.Q": _I("battery capacity", "Q_bat", "Ah"),
+    "drivetrain.J_1": _I("inertia on the motor side (rotor, gear stages), at the motor",
+                         "J_1", "g·cm²"),
+    "drivetrain.J_2": _I("inertia on the load side (shafts, socket, nut)", "J_2", "g·cm²"),
+    "drivetrain.k_t": _I("transmission stiffness, load side", "k_t", "N·m/rad"),
+    "drivetrain.d_t": _I("transmission damping, load side", "d_t", "N·m·s/rad"),
+    "drivetrain.d_j": _I("nut damping", "d_j", "N·m·s/rad"),
+    "bolt.k_axial": _I("axial stiffness of the bolt", "k_b", "kN/mm"),
+    "bolt.pitch": _I("thread pitch", "P", "mm"),
+    "bolt.mu": _I("thread friction coefficient", "μ"),
+    "bolt.r_s": _I("thread radius of the friction torque", "r_s", "mm"),
+    "bolt.A_s": _I("tensile stress area", "A_s", "mm²"),
+    "bolt.R_p02": _I("yield strength", "R_p0.2", "MPa"),
+    "operator.m": _I("operator hand-arm mass", "m_o", "kg"),
+    "operator.k": _I("operator hand-arm stiffness", "k_o", "N/m"),
+    "operator.d": _I("operator hand-arm damping", "d_o", "N·s/m"),
+    "operator.r": _I("lever arm of the operator's force", "r_o", "mm"),
+    "tool.J_T": _I("tool and battery inertia about the nut axis", "J_T", "kg·m²"),
+    # task 2
+    "task02.i_stall": _I("stall current at U_N", "i_stall", "A"),
+    "task02.T_stall": _I("stall torque at U_N", "T_stall", "mN·m"),
+    "task02.omega_no_load": _I("steady motor speed after a U_N step", "ω_0", **_W),
+    "task02.tau_m": _I("mechanical time constant (63 % of the step)", "τ_m", "ms"),
+    "task02.alpha_max": _I("largest angular acceleration in the step", "α_max", "rad/s²"),
+    # task 3
+    "task03.k_p": _I("chosen proportional gain", "k_p", "V·s/rad"),
+    "task03.k_d": _I("chosen derivative gain", "k_d", "V·ms/rad"),
+    "task03.overshoot_pct": _I("overshoot of the 12 rad/s step", "M_p", "%"),
+    "task03.u_max": _I("largest voltage", "u_max", "V"),
+    "task03.i_max": _I("largest current", "i_max", "A"),
+    "task03.rise_time": _I("rise time", "t_r", "ms"),
+    "task03.settling_time": _I("settling time", "t_s", "ms"),
+    "task03.ss_error": _I("steady-state speed error", "e_ss", "rad/s"),
+    # task 4
+    "task04.poles": _I("poles of the uncontrolled motor (real parts)", "p_1, p_2", "1/s"),
+    "task04.reduced_pole": _I("pole of the reduced model (L = 0)", "p_red", "1/s"),
+    # task 5
+    "task05.n_total_for_torque": _I("smallest total ratio for the torque range", "n_T"),
+    "task05.n_total_for_speed": _I("largest total ratio for the free speed", "n_ω"),
+    "task05.T_capacity": _I("stall torque at the nut with the chosen ratio", "T_cap", "N·m"),
+    "task05.n_free_nut": _I("free speed at the nut with the chosen ratio", "ω_free", **_W),
+    # task 6
+    "task06.omega_motor_1V": _I("steady motor speed after a 1 V step", "ω_1", **_W),
+    "task06.omega_nut_1V": _I("steady nut speed after a 1 V step", "ω_2", **_W),
+    "task06.tau_mech": _I("mechanical time constant, motor side", "τ_mech", "ms"),
+    "task06.tau_mech_nut": _I("63 % time of the nut speed after the 1 V step", "τ_nut", "ms"),
+    "task06.f_osc": _I("visibly oscillating modes", "f_osc", "Hz",
+                       empty="no mode is damped less than ζ = 1/√2"),
+    "task06.f_damped_pairs": _I("damped frequencies of all complex pole pairs", "f_d", "Hz",
+                                empty="all poles are real"),
+    "task06.f_torsion_undamped": _I("undamped torsion frequency of the transmission", "f_t",
+                                    "Hz"),
+    # task 7
+    "task07.k_p": _I("chosen rundown proportional gain", "k_p", "V·s/rad"),
+    "task07.k_i": _I("chosen rundown integral gain", "k_i", "V/rad"),
+    "task07.overshoot_pct": _I("nut-speed overshoot", "M_p", "%"),
+    "task07.ss_error": _I("steady-state nut-speed error", "e_ss", "rad/s"),
+    "task07.u_max": _I("largest voltage", "u_max", "V"),
+    # task 8
+    "task08.k_rot": _I("bolt stiffness as rotational stiffness at the nut", "k_nut", "N·m/rad"),
+    "task08.T_nut_24V": _I("steady nut torque with 24 V in the clamping phase", "T_24V", "N·m"),
+    "task08.angle_nut_24V": _I("steady nut angle with 24 V in the clamping phase", "φ_24V",
+                               "°"),
+    # task 9
+    "task09.T_target": _I("torque at which the tool switches off", "T_target", "N·m"),
+    "task09.omega_ref": _I("target nut speed", "ω_ref", **_W),
+    "task09.p.k_p": _I("P controller: gain", "k_p", "V·s/rad"),
+    "task09.p.t_stop": _I("P controller: time at switch-off", "t_stop", "ms"),
+    "task09.p.angle_stop": _I("P controller: nut angle at switch-off", "φ_stop", "°"),
+    "task09.p.reached": _I("P controller: target torque reached (1) or not (0)", "", "-"),
+    "task09.pi.k_p": _I("PI controller: proportional gain", "k_p", "V·s/rad"),
+    "task09.pi.k_i": _I("PI controller: integral gain", "k_i", "V/rad"),
+    "task09.pi.t_stop": _I("PI controller: time at switch-off", "t_stop", "ms"),
+    "task09.pi.angle_stop": _I("PI controller: nut angle at switch-off", "φ_stop", "°"),
+    "task09.pi.reached": _I("PI controller: target torque reached (1) or not (0)", "", "-"),
+    # task 10
+    "task10.F_no_friction": _I("bolt force at 25 N·m without thread friction", "F", "kN"),
+    "task10.stress_no_friction": _I("bolt stress at 25 N·m without thread friction", "σ",
+                                    "MPa"),
+    "task10.F_friction": _I("bolt force at 25 N·m with thread friction", "F_μ", "kN"),
+    "task10.stress_friction": _I("bolt stress at 25 N·m with thread friction", "σ_μ", "MPa"),
+    "task10.T_target_reduced": _I("reduced torque target", "T_red", "N·m"),
+    "task10.angle_reduced": _I("nut angle at the reduced target", "φ_red", "°"),
+    "task10.stress_reduced": _I("tensile stress at the reduced target", "σ_red", "MPa"),
+    "task10.equivalent_stress_reduced": _I("equivalent (tension + torsion) stress at the "
+                                           "reduced target", "σ_eq", "MPa"),
+    "task10.overrun_angle": _I("nut overrun after switch-off", "Δφ", "°"),
+    "task10.twist_load": _I("transmission twist at switch-off, load side", "Δφ_2", "°"),
+    "task10.twist_motor": _I("transmission twist at switch-off, motor side", "Δφ_1", "°"),
+    "task10.T_target_as_asked": _I("target that brings the stress close to yield", "T_y", "N·m"),
+    "task10.angle_as_asked": _I("nut angle at that target", "φ_y", "°"),
+    # task 11
+    "task11.k_p": _I("proportional gain with the operator model", "k_p", "V·s/rad"),
+    "task11.k_i": _I("integral gain with the operator model", "k_i", "V/rad"),
+    "task11.T_target": _I("torque target with the operator model", "T_target", "N·m"),
+    "task11.tool_angle_max": _I("largest tool rotation (with the rebound)", "θ_max", "°"),
+    "task11.tool_angle_at_switch_off": _I("tool rotation at switch-off", "θ_stop", "°"),
+    "task11.tool_angle_switch_off": _I("tool rotation at switch-off", "θ_stop", "°"),
+    "task11.twist_load": _I("largest load-side transmission twist, tool held", "Δφ_2", "°"),
+    "task11.twist_load_tool_fixed": _I("largest load-side transmission twist, tool fixed",
+                                       "Δφ_2,fix", "°"),
+    "task11.t_stop": _I("time at switch-off, tool held", "t_stop", "ms"),
+    # task 12
+    "task12.E_tightening": _I("electrical energy of one clamping phase", "E_cl", "J"),
+    "task12.E_cycle": _I("energy of run-down, alignment and clamping", "E_cyc", "J"),
+    "task12.n_tightenings": _I("tightenings per battery charge", "N_bat"),
+    "task12.ledger_residual_rel": _I("energy ledger residual, relative", "ε_E"),
+    # task 13
+    "task13.F_mean_torque": _I("mean preload, torque control", "F̄_T", "kN"),
+    "task13.F_mean_angle": _I("mean preload, torque-angle control", "F̄_φ", "kN"),
+    "task13.F_mean_gradient": _I("mean preload, yield-point control", "F̄_g", "kN"),
+    "task13.F_cov_torque_pct": _I("preload scatter (CoV), torque control", "CoV_T", "%"),
+    "task13.F_cov_angle_pct": _I("preload scatter (CoV), torque-angle control", "CoV_φ", "%"),
+    "task13.F_cov_gradient_pct": _I("preload scatter (CoV), yield-point control", "CoV_g", "%"),
+    "task13.below_F_min_torque_pct": _I("joints below F_min, torque control", "", "%"),
+    "task13.below_F_min_angle_pct": _I("joints below F_min, torque-angle control", "", "%"),
+    "task13.below_F_min_gradient_pct": _I("joints below F_min, yield-point control", "", "%"),
+}
+del _I, _W
+
+#: Units of the contract that name a display unit of their own.
+_SI_DISPLAY = {"Pa": "MPa", "m": "mm", "rad": "°", "m²": "mm²", "H": "µH"}
+
+
+def key_info(key: str) -> KeyInfo:
+    """The :class:`KeyInfo` of a key.
+
+    A key without an entry gets one made from its name and its SI unit, so that a new key
+    still shows (in SI, or its engineering twin).
+    """
+    if key in KEY_INFO:
+        return KEY_INFO[key]
+    unit = UNITS.get(key, "-")
+    if key.endswith("_pct"):
+        unit = "%"
+    unit = _SI_DISPLAY.get(unit, unit)
+    return KeyInfo(key.split(".", 1)[-1].replace("_", " "), "", unit,
+                   also="rpm" if unit == "rad/s" else None)
+
+
+def task_of(key: str) -> int | None:
+    """The task a key belongs to (``task09.p.t_stop`` -> 9), or None for a parameter."""
+    head = key.split(".")[0]
+    return int(head[4:]) if head.startswith("task") and head[4:].isdigit() else None
+

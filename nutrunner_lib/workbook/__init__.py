@@ -1,3 +1,6 @@
-"""Layer 7 — the commands: ``cli`` (``python -m nutrunner_lib``), ``notebooks`` (execution
-and refresh), ``report`` (the appendix) and ``bench`` (benchmarks).
+"""Layer 7 — the commands.
+
+``cli`` (``python -m nutrunner_lib``), ``notebooks`` (execution and refresh), ``report`` (the
+appendix, with ``pages`` and ``browser``), ``bench`` (benchmarks) and ``nbval_guard`` (a
+pytest plugin for the notebooks).
 """

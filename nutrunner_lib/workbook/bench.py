@@ -11,7 +11,11 @@ One run measures, as medians of repeated trials:
 * sweep throughput: 10 000 closed-loop clamping runs at once (:mod:`nutrunner_lib.sim.batch`);
 * the start-up import time of the package (a fresh interpreter);
 * the whole workbook under nbval, serially and with two workers (pytest-xdist) — skipped with
-  ``--quick``.
+  ``--quick``;
+* the report command's wall time (all notebooks, pages and PDF, in a fresh process) against
+  its floor measured in the same run: one fresh kernel per notebook that only imports what
+  the notebook imports, as many at once as the report runs — skipped with ``--quick``, alone
+  with ``--report``.
 
 The targets come from the issue that asked for these numbers; each row says whether it is met.
 """
@@ -25,6 +29,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -40,7 +45,7 @@ from ..sim import batch
 from ..studies import tightening as tg
 
 __all__ = ["clamp_routes", "tuner_latency", "sweep_throughput", "import_time",
-           "workbook_time", "machine", "run_all", "main"]
+           "workbook_time", "kernel_floor", "report_time", "machine", "run_all", "main"]
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -101,10 +106,11 @@ def clamp_routes(repeat: int = 15) -> dict:
 
 
 def tuner_latency(moves: int = 25) -> list[dict]:
-    """Median and 95th percentile [ms] of a slider move in each tuner: simulate, measure,
-    update the lines and render the PNG the image widget sends (a drag of k_p from 0.7 to 1.4
-    times its design value in ``moves`` steps; ``redraws`` counts the moves that rescaled the
-    axes and so redrew the whole figure).
+    """Median and 95th percentile [ms] of a slider move in each tuner.
+
+    A move is: simulate, measure, update the lines and render the PNG the image widget sends
+    (a drag of k_p from 0.7 to 1.4 times its design value in ``moves`` steps; ``redraws``
+    counts the moves that rescaled the axes and so redrew the whole figure).
     """
     matplotlib.use("Agg")
     P = load()
@@ -130,7 +136,9 @@ def tuner_latency(moves: int = 25) -> list[dict]:
 
 
 def sweep_throughput(n: int = 10_000, repeat: int = 3) -> list[dict]:
-    """Closed-loop clamping runs per second, vectorised: a k_p x k_i grid (task 9 loop, stop at
+    """Closed-loop clamping runs per second, vectorised.
+
+    Two cases: a k_p x k_i grid (task 9 loop, stop at
     25 N·m, saturating pairs flagged) and a Monte Carlo of joints (task 10 design, thread
     friction and bolt stiffness scattered, stop at the reduced target, with the overrun).
     """
@@ -157,7 +165,8 @@ def sweep_throughput(n: int = 10_000, repeat: int = 3) -> list[dict]:
     for name, go, count in cases:
         res = go()
         dt = _median_time(go, repeat)
-        outcomes = dict(zip(*np.unique(res.outcome.astype(str), return_counts=True)))
+        outcomes = dict(zip(*np.unique(res.outcome.astype(str), return_counts=True),
+                            strict=True))
         rows.append({"case": name, "runs": int(count), "seconds": dt,
                      "runs_per_s": count / dt, "outcomes": {k: int(v) for k, v in
                                                             outcomes.items()}})
@@ -187,7 +196,86 @@ def workbook_time(workers: int = 1) -> float:
     return dt
 
 
+def _import_cell(path: Path) -> str:
+    """The import statements of a notebook's code cells (top-level lines), as one cell."""
+    import nbformat
+
+    nb = nbformat.read(path, as_version=4)
+    lines = [line for cell in nb.cells if cell.cell_type == "code"
+             for line in cell.source.splitlines()
+             if line.startswith(("import ", "from ")) and not line.rstrip().endswith("(")]
+    return "\n".join(lines)
+
+
+def kernel_floor(jobs: int | None = None, paths=None) -> float:
+    """Wall time [s] of the report's floor: a fresh kernel per notebook, only importing.
+
+    For every task notebook a fresh kernel runs the notebook's imports, ``jobs`` at once
+    (as the report runs them).
+    """
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook
+
+    from .notebooks import execute_all, task_notebooks
+
+    paths = list(paths or task_notebooks())
+    with tempfile.TemporaryDirectory() as tmp:
+        stubs = []
+        for path in paths:
+            nb = new_notebook(cells=[new_code_cell(_import_cell(path))])
+            nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                         "language": "python"}
+            stub = Path(tmp) / path.name
+            nbformat.write(nb, stub)
+            stubs.append(stub)
+        t0 = time.perf_counter()
+        outcomes = execute_all(stubs, jobs)
+        dt = time.perf_counter() - t0
+    failed = [o.path.name for o in outcomes if not o.ok]
+    if failed:
+        raise RuntimeError(f"bench: the imports of {', '.join(failed)} failed")
+    return dt
+
+
+def report_time(jobs: int | None = None) -> dict:
+    """Wall time [s] of ``python -m nutrunner_lib report`` in a fresh process.
+
+    The PDF included; with the PDF's page count.
+    """
+    from .report import pdf_page_count
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "report"
+        cmd = [sys.executable, "-m", "nutrunner_lib", "report", "--out", str(out)]
+        if jobs:
+            cmd += ["--jobs", str(jobs)]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        dt = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise RuntimeError(f"bench: the report failed:\n{proc.stderr[-2000:]}")
+        pdf = out / "appendix.pdf"
+        pages = pdf_page_count(pdf) if pdf.exists() else 0
+    return {"seconds": dt, "pdf_pages": pages}
+
+
+def report_vs_floor(jobs: int | None = None) -> dict:
+    """The report's wall time and its floor, measured one after the other in this run.
+
+    The floor is measured twice, before and after the report; its smaller time counts.
+    """
+    from .notebooks import default_jobs
+
+    jobs = jobs or default_jobs()
+    floor_before = kernel_floor(jobs)
+    rep = report_time(jobs)
+    floor = min(floor_before, kernel_floor(jobs))
+    return {"jobs": jobs, "report_s": rep["seconds"], "pdf_pages": rep["pdf_pages"],
+            "floor_s": floor, "ratio": rep["seconds"] / floor}
+
+
 def machine() -> dict:
+    """The machine and the versions that the numbers were measured with."""
     cpu = platform.processor() or platform.machine()
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -201,11 +289,18 @@ def machine() -> dict:
             "control": control.__version__, "date": time.strftime("%Y-%m-%d")}
 
 
-def run_all(quick: bool = False, moves: int = 25) -> dict:
+def run_all(quick: bool = False, moves: int = 25, report_only: bool = False) -> dict:
+    """Every benchmark.
+
+    ``quick``: without the workbook runs; ``report_only``: only the report against its floor.
+    """
+    if report_only:
+        return {"machine": machine(), "report": report_vs_floor()}
     out = {"machine": machine(), "clamping": clamp_routes(), "tuner_latency":
            tuner_latency(moves), "sweep": sweep_throughput(), "import_s": import_time()}
     if not quick:
         out["workbook_s"] = {"serial": workbook_time(1), "two workers": workbook_time(2)}
+        out["report"] = report_vs_floor()
     return out
 
 
@@ -219,6 +314,8 @@ def table(res: dict) -> str:
     lines = [f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, numpy "
              f"{m['numpy']}, scipy {m['scipy']}, python-control {m['control']}; {m['date']}.",
              "", "| measurement | value | target | |", "|---|---|---|---|"]
+    if "clamping" not in res:
+        return "\n".join(lines + _report_rows(res))
     cl = res["clamping"]
     for r in cl["rows"]:
         lines.append(f"| clamping run: {r['route']} | {r['median_ms']:.2f} ms "
@@ -245,10 +342,23 @@ def table(res: dict) -> str:
         lines.append(f"| workbook under nbval, serial | {w['serial']:.0f} s | ≤ 60 s | "
                      f"{_verdict(w['serial'] <= 60)} |")
         lines.append(f"| workbook under nbval, two workers | {w['two workers']:.0f} s | | |")
-    return "\n".join(lines)
+    return "\n".join(lines + _report_rows(res))
+
+
+def _report_rows(res: dict) -> list[str]:
+    if "report" not in res:
+        return []
+    r = res["report"]
+    return [f"| report floor: a fresh kernel per notebook importing what it imports, "
+            f"{r['jobs']} at once | {r['floor_s']:.0f} s | | |",
+            f"| report, PDF included ({r['pdf_pages']} pages), {r['jobs']} notebooks at once | "
+            f"{r['report_s']:.0f} s = {r['ratio']:.2f} x the floor | ≤ 120 s, ≤ 1.5 x the floor | "
+            f"{_verdict(r['report_s'] <= 120 and r['ratio'] <= 1.5)} |"]
 
 
 def main(args) -> int:
-    res = run_all(quick=args.quick, moves=args.moves)
+    """``python -m nutrunner_lib bench``: run, print the table (or JSON)."""
+    res = run_all(quick=args.quick, moves=args.moves,
+                  report_only=getattr(args, "report", False))
     print(json.dumps(res, indent=2) if args.json else table(res))
     return 0

@@ -1,51 +1,70 @@
 """The report appendix: execute every task notebook and write HTML pages, an index and a PDF.
 
-``python -m nutrunner_lib report [--out DIR] [--in-place] [--force] [--no-pdf]``
+``python -m nutrunner_lib report [--out DIR] [--jobs N] [--code] [--no-extras] [--paper a4]
+[--browser PATH] [--no-pdf] [--in-place [--force]] [NOTEBOOK ...]``
 
-* Each notebook runs top to bottom in a fresh kernel (on a copy: ``notebooks/`` is untouched
-  unless ``--in-place``, which refuses to overwrite a notebook with uncommitted edits unless
-  ``--force``).
-* Each becomes ``DIR/taskNN_....html`` with its figures embedded; live widget outputs are
-  replaced by a note that points to the static twin next to them.
-* ``DIR/index.html``: title, date (of the checked-out commit, so the same inputs give the same
-  bytes), environment, a table of contents, the parameter table with units and sources, and the
-  key-results table — the numbers of ``results --json``. A notebook that fails is listed there
-  with its failing cell, and the rest of the report is still written.
-* ``DIR/appendix.pdf``: the index and all pages, printed by headless Chromium (Debian package
-  ``chromium``); skipped with a message where Chromium is absent or ``--no-pdf`` is given.
+* Each notebook runs top to bottom in a fresh kernel, ``--jobs`` at once (default: the number
+  of cores), on a copy: ``notebooks/`` is untouched unless ``--in-place``, which refuses to
+  overwrite a notebook that differs from its committed version (or that git cannot vouch for)
+  unless ``--force``.
+* ``DIR/taskNN_....html``: one page per task, its figures embedded, its code collapsed,
+  inert (sanitised, no scripts, nothing from a network: see :mod:`.pages`).
+* ``DIR/index.html``: date and commit, package versions, contents, the key results grouped by
+  task in engineering units and the parameter table (estimates marked). ``DIR/results.json``
+  holds the raw SI numbers of ``results --json``. A notebook that fails is listed with its
+  failing cell, and the rest of the report is still written.
+* ``DIR/appendix.pdf``: cover, contents with page numbers, the front tables, tasks 1-12, and
+  tasks 13-15 as a part "Beyond the exercise" (``--no-extras`` leaves it out); A4 (or
+  ``--paper letter``), page numbers and the commit in the footer, code only with ``--code``.
+  Printed by a Chromium-based browser (:mod:`.browser`); where none is found the HTML is still
+  written and a one-line message says so.
+
+The report is written to a new folder beside ``DIR`` and swapped in at the end: an interrupted
+or failed build leaves the previous report as it was.
 """
 from __future__ import annotations
 
+import contextlib
 import html
 import importlib.metadata as md
 import json
+import math
+import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..display.tables import fmt, pretty_unit
 from ..params import load
-from ..studies.results import UNITS, compute
-from .notebooks import NOTEBOOK_DIR, notebook_client, optional
+from ..studies import results as keyres
+from . import pages
+from .browser import BrowserNotFound, Printer, find_browser
+from .notebooks import (
+    Interrupted,
+    Outcome,
+    default_jobs,
+    execute_all,
+    handle_signals,
+    notebook_text,
+    optional,
+    task_notebooks,
+    write_atomic,
+)
 
-__all__ = ["build_report", "ReportResult", "find_chromium"]
+__all__ = ["build_report", "ReportResult", "eng", "pdf_page_count", "EXTRAS_FROM", "main"]
 
-PACKAGES = ("numpy", "scipy", "sympy", "control", "matplotlib", "ipywidgets", "pint",
-            "nbclient", "nbconvert", "nbval", "jupyterlab")
-WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
-CSS = """
-body { font-family: sans-serif; max-width: 1000px; margin: 2em auto; line-height: 1.4; }
-table { border-collapse: collapse; font-size: 85%; margin: 1em 0; }
-td, th { border: 1px solid #bbb; padding: 2px 6px; vertical-align: top; }
-.failed { color: #b00020; font-weight: bold; }
-.assumption { background: #fff4e0; }
-h1 { font-size: 160%; } h2 { font-size: 130%; margin-top: 1.5em; }
-@media print { h2 { page-break-before: always; } }
-"""
+TITLE = "Nut-runner design workbook"
+PACKAGES = ("numpy", "scipy", "sympy", "control", "matplotlib", "pint", "ipywidgets",
+            "nbclient", "ipykernel", "latex2mathml", "nh3")
+#: Tasks from this number on are the studies beyond the exercise.
+EXTRAS_FROM = 13
+MARKER = ".nutrunner-report"
+TIMINGS = ".timings.json"
 
 
 @dataclass
@@ -53,265 +72,562 @@ class ReportResult:
     """What the report command produced."""
 
     out: Path
-    pages: list = field(default_factory=list)      # (notebook name, html path, title)
+    pages: list = field(default_factory=list)      # (notebook stem, html path, title)
     failures: list = field(default_factory=list)   # (notebook name, message)
     pdf: Path | None = None
+    pdf_pages: int = 0
     pdf_note: str = ""
+    seconds: dict = field(default_factory=dict)    # wall time of each stage [s]
 
 
-def _title(nb) -> str:
-    for cell in nb.cells:
-        if cell.cell_type == "markdown":
-            for line in cell.source.splitlines():
-                if line.startswith("# "):
-                    return line[2:].strip()
-    return "untitled"
+# --- numbers as an engineer reads them ------------------------------------------------------
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
-def _static_widgets(nb) -> None:
-    """Replace live widget outputs by a note (static HTML cannot run them)."""
-    from nbformat.v4 import new_output
+def eng(value, digits: int = 4) -> str:
+    """A number to ``digits`` significant digits, as an engineer writes it.
 
-    note = ("[interactive tuner — open the notebook in JupyterLab to use it; the static figure "
-            "next to it shows the chosen design]")
-    for cell in nb.cells:
-        if cell.cell_type != "code":
+    No exponent between 0.001 and 10⁶ (``10367`` -> ``10370``; ``0.0001234`` ->
+    ``1.234·10⁻⁴``), and a true minus sign.
+    """
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    v = float(value)
+    if not math.isfinite(v):
+        return str(v)
+    if v == 0:
+        return "0"
+    exponent = math.floor(math.log10(abs(float(f"{v:.{digits - 1}e}"))))
+    if exponent < -3 or exponent >= 6:
+        mantissa = f"{v / 10 ** exponent:.{digits - 1}f}".rstrip("0").rstrip(".")
+        text = f"{mantissa}·10{str(exponent).translate(_SUPERSCRIPT)}"
+    elif exponent >= digits:
+        text = str(int(round(v, digits - 1 - exponent)))
+    else:
+        text = f"{v:.{max(0, digits - 1 - exponent)}f}"
+        if "." in text:
+            text = text.rstrip("0").rstrip(".")
+    return text.replace("-", "−")
+
+
+def _symbol_html(symbol: str) -> str:
+    """``T_stall`` -> T<sub>stall</sub> (each of a comma-separated list)."""
+    out = []
+    for part in symbol.split(", "):
+        base, _, sub = part.partition("_")
+        out.append(f"<i>{html.escape(base)}</i>" + (f"<sub>{html.escape(sub)}</sub>"
+                                                     if sub else ""))
+    return ", ".join(out) if symbol else ""
+
+
+def _value_cells(key: str, value) -> tuple[str, str]:
+    """The value and unit cells of one key: engineering units, 4 significant digits."""
+    info = keyres.key_info(key)
+    if key.endswith(".reached"):
+        return ("yes" if value else "no"), ""
+    unit = "" if info.unit == "-" else info.unit
+    if isinstance(value, (list, tuple)):
+        if not value:
+            return f"none ({info.empty})" if info.empty else "none", ""
+        return ", ".join(eng(v / info.factor()) for v in value), unit
+    if 0 < abs(value) < keyres.TINY:
+        return f"&lt; {eng(keyres.TINY / info.factor())}", unit
+    text = eng(value / info.factor())
+    if info.also:
+        text += f" ({eng(value / info.factor(info.also))} {info.also})"
+    return text, unit
+
+
+def _key_results_html(data: dict, titles: dict, extras: bool, given=()) -> str:
+    """The key results grouped by task: description, symbol, value, unit.
+
+    After them the parameters the computations used that are not entries of data/ (those
+    are ``given``, in the parameter table).
+    """
+    groups: dict = {}
+    for key in data["results"]:
+        task = keyres.task_of(key)
+        if task is not None and (extras or task < EXTRAS_FROM):
+            groups.setdefault(task, []).append(key)
+    rows = []
+    for task in sorted(groups):
+        title = titles.get(task, f"Task {task}")
+        rows.append(f"<tr class='group'><th colspan='4'>{html.escape(title)}</th></tr>")
+        for key in groups[task]:
+            value, unit = _value_cells(key, data["results"][key])
+            info = keyres.key_info(key)
+            rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(info.description)}"
+                        f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
+                        f"<td>{html.escape(unit)}</td></tr>")
+    rows.append("<tr class='group'><th colspan='4'>Parameters computed from data/ (the "
+                "others are in the parameter table)</th></tr>")
+    for key, v in data["parameters"].items():
+        if key in given:
             continue
-        cell.outputs = [new_output("stream", name="stdout", text=note + "\n")
-                        if WIDGET_MIME in o.get("data", {}) else o for o in cell.outputs]
-    nb.metadata.pop("widgets", None)
+        value, unit = _value_cells(key, v)
+        info = keyres.key_info(key)
+        rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(info.description)}"
+                    f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
+                    f"<td>{html.escape(unit)}</td></tr>")
+    return ("<table id='key-results' class='front'><colgroup><col style='width:49%'>"
+            "<col style='width:13%'><col style='width:25%'><col style='width:13%'></colgroup>"
+            "<thead><tr><th>result</th><th>symbol</th><th class='num'>value</th><th>unit</th>"
+            "</tr></thead><tbody>" + "".join(rows)
+            + "</tbody></table>")
 
 
-_DISPLAY = re.compile(r"\$\$(.+?)\$\$", re.S)
-_INLINE = re.compile(r"(?<![\\$])\$([^$]{1,400}?)\$(?!\$)")
+#: Entries of data/ that are identifiers, not quantities (named below the table instead).
+_IDENTIFIERS = ("task13.seed",)
 
 
-def _mathml(tex: str, display: bool) -> str:
-    """LaTeX to MathML (which Chromium renders natively, offline); the source on failure."""
-    import latex2mathml.converter
-
-    try:
-        out = latex2mathml.converter.convert(tex.strip(), display="block" if display
-                                             else "inline")
-        # HTML5 knows <math> without a namespace; with it, nbconvert's heading anchors would
-        # re-serialise the element with an 'ns0:' prefix that browsers do not render
-        return out.replace(' xmlns="http://www.w3.org/1998/Math/MathML"', "")
-    except Exception:   # an unsupported construct: show the LaTeX source
-        return html.escape(f"${tex}$")
+def _group_order(head: str):
+    """Subsystems in the order of data/, then the tasks' entries by task number."""
+    return (1, int(head[4:])) if head.startswith("task") and head[4:].isdigit() else (0, 0)
 
 
-def _math_to_mathml(nb) -> None:
-    """Replace LaTeX in markdown cells and ``text/latex`` outputs by MathML.
+_DETAIL = re.compile(r"^(?P<base>.+?),\s*(?P<detail>rows?\s+[\d, -]+)$")
 
-    The pages must read without network access, so MathJax (loaded from a CDN) is not an option.
+
+def _parameter_html(P) -> str:
+    """Every entry of data/, grouped by subsystem.
+
+    Each row: description, symbol, value as given (4 significant digits), unit and source;
+    estimates shaded and numbered with their reasoning below the table, sources numbered
+    below it too.
     """
-    from nbformat import NotebookNode
+    groups: dict = {}
+    for e in P.entries:
+        if e.key not in _IDENTIFIERS:
+            groups.setdefault(e.key.split(".")[0], []).append(e)
+    bodies, notes, sources = [], [], {}
+    for head in sorted(groups, key=_group_order):
+        rows = [f"<tr class='group'><th colspan='5'>{html.escape(head)}</th></tr>"]
+        for e in groups[head]:
+            unit = "" if e.unit.strip() in ("", "1") else e.unit
+            cls = ""
+            if e.is_assumption:
+                notes.append(f"<li><b>{html.escape(e.key)}</b>: {html.escape(e.reasoning)}</li>")
+                source, cls = f"estimate E{len(notes)}", " class='estimate'"
+            elif e.kind == "design":
+                source = "design choice"
+            else:          # "<data sheet>, row 12" -> the data sheet's number and the row
+                m = _DETAIL.match(e.source)
+                base, detail = (m["base"], f", {m['detail']}") if m else (e.source, "")
+                source = f"[{sources.setdefault(base, len(sources) + 1)}]{detail}"
+            rows.append(f"<tr{cls} data-key='{html.escape(e.key)}'><td>"
+                        f"{html.escape(e.description)}</td><td>{_symbol_html(e.symbol)}</td>"
+                        f"<td class='num'>{eng(e.value)}</td><td>{html.escape(unit)}</td>"
+                        f"<td>{html.escape(source)}</td></tr>")
+        small = " class='keep'" if len(rows) <= 8 else ""
+        bodies.append(f"<tbody{small}>{''.join(rows)}</tbody>")
+    seeds = ", ".join(f"{k} = {int(P.entry(k).value)}" for k in _IDENTIFIERS
+                      if any(e.key == k for e in P.entries))
+    listed = "".join(f"<li value='{n}'>{html.escape(src)}</li>" for src, n in sources.items())
+    return ("<table id='parameters' class='front params'><colgroup><col style='width:40%'>"
+            "<col style='width:12%'><col style='width:12%'><col style='width:13%'>"
+            "<col style='width:23%'></colgroup><thead><tr><th>parameter</th><th>symbol</th>"
+            "<th class='num'>value</th><th>unit</th><th>source</th></tr></thead>"
+            + "".join(bodies) + "</table>"
+            + (f"<div class='notes'><p class='note'>Estimates (shaded), where no source gives "
+               f"the value:</p><ol class='notes'>{''.join(notes)}</ol></div>" if notes else "")
+            + f"<div class='notes'><p class='note'>Sources:</p><ol class='notes'>{listed}</ol>"
+            + (f"<p class='note'>Random draws are seeded ({html.escape(seeds)}, "
+               f"<code>data/design.toml</code>).</p>" if seeds else "") + "</div>")
 
-    for cell in nb.cells:
-        if cell.cell_type == "markdown":
-            src = _DISPLAY.sub(lambda m: _mathml(m.group(1), True), cell.source)
-            cell.source = _INLINE.sub(lambda m: _mathml(m.group(1), False), src)
-        elif cell.cell_type == "code":
-            for out in cell.outputs:
-                data = out.get("data", {})
-                tex = data.get("text/latex")
-                if tex and "text/html" not in data:
-                    body = tex.strip().strip("$").replace("\\displaystyle", "", 1)
-                    data["text/html"] = _mathml(body, True)
-                    del data["text/latex"]
-                    out["data"] = NotebookNode(data)
 
+# --- the front matter ------------------------------------------------------------------------
 
-def _execute(path: Path):
-    """Execute a notebook in a fresh kernel; return ``(notebook, None)`` or ``(None, message)``
-    where the message names the failing cell (its number and first line) and the error.
-    """
-    import nbformat
-    from nbclient.exceptions import CellExecutionError
-
-    nb = nbformat.read(path, as_version=4)
+def _git(*args, cwd=None) -> str | None:
+    """Output of a git command, or None where git or the repository is missing."""
     try:
-        notebook_client(nb, path).execute()
-    except CellExecutionError as exc:
-        for k, cell in enumerate(nb.cells):
-            errors = [o for o in cell.get("outputs", []) if o.get("output_type") == "error"]
-            if errors:
-                first = cell.source.strip().splitlines()[0] if cell.source.strip() else ""
-                return None, (f"cell {k} ({first[:60]!r}): {errors[0].get('ename')}: "
-                              f"{errors[0].get('evalue')}")
-        return None, str(exc).strip().splitlines()[-1]
-    return nb, None
-
-
-def _git(*args) -> str:
-    try:
-        return subprocess.run(["git", *args], cwd=NOTEBOOK_DIR.parent, capture_output=True,
+        return subprocess.run(["git", *args], cwd=cwd or pages_root(), capture_output=True,
                               text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        return ""
+        return None
 
 
-def _dirty(path: Path) -> bool:
-    out = _git("status", "--porcelain", "--", str(path))
-    return bool(out)
+def pages_root() -> Path:
+    """The checkout the notebooks belong to."""
+    return Path(__file__).resolve().parents[2]
 
 
-def find_chromium() -> str | None:
-    """Path of a Chromium executable, or None."""
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        found = shutil.which(name)
-        if found:
-            return found
-    return None
-
-
-def print_pdf(html_path: Path, pdf_path: Path, chromium: str, timeout: int = 300) -> None:
-    """Print an HTML file to PDF with headless Chromium (no network, fresh profile)."""
-    with tempfile.TemporaryDirectory() as profile:
-        cmd = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-               "--no-first-run", "--disable-background-networking",
-               "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
-               "--no-pdf-header-footer", f"--print-to-pdf={pdf_path}", html_path.as_uri()]
-        subprocess.run(cmd, capture_output=True, timeout=timeout, check=False)
-    if not pdf_path.is_file() or pdf_path.stat().st_size == 0:
-        raise RuntimeError(f"Chromium did not write {pdf_path}")
-
-
-def _progress(k, n, name, stream=sys.stderr):
-    width = 24
-    done = int(width * k / n)
-    stream.write(f"\r[{'#' * done}{'.' * (width - done)}] {k}/{n} {name:<45}")
-    stream.flush()
-
-
-def _tables_html(P, data) -> str:
-    rows = []
-    for e in P.entries:
-        cls = " class='assumption'" if e.is_assumption else ""
-        src = ("ASSUMPTION: " + e.reasoning) if e.is_assumption else (
-            f"design choice: {e.reasoning}" if e.kind == "design" else e.source)
-        rows.append(f"<tr{cls}><td>{html.escape(e.key)}</td><td>{html.escape(e.symbol)}</td>"
-                    f"<td>{html.escape(e.description)}</td>"
-                    f"<td>{html.escape(fmt(e.value))} "
-                    f"{html.escape(e.unit if e.unit.strip() not in ('', '1') else '')}</td>"
-                    f"<td>{html.escape(fmt(e.si_value))} {html.escape(pretty_unit(e.si_unit))}"
-                    f"</td><td>{html.escape(src)}</td></tr>")
-    params = ("<table><tr><th>key</th><th>symbol</th><th>description</th><th>value (as given)"
-              "</th><th>SI</th><th>source</th></tr>" + "".join(rows) + "</table>")
-    res_rows = []
-    for section in ("parameters", "results"):
-        for key, value in data[section].items():
-            shown = json.dumps(value)
-            res_rows.append(f"<tr><td>{section}</td><td>{html.escape(key)}</td>"
-                            f"<td class='value'>{html.escape(shown)}</td>"
-                            f"<td>{html.escape(UNITS.get(key, ''))}</td></tr>")
-    results = ("<table id='key-results'><tr><th>section</th><th>key</th><th>value (SI)</th>"
-               "<th>unit</th></tr>" + "".join(res_rows) + "</table>")
-    return params, results
-
-
-def build_report(out: str | Path = "report", in_place: bool = False, force: bool = False,
-                 pdf: bool = True, notebooks=None, stream=sys.stderr) -> ReportResult:
-    """Execute the notebooks and write the appendix; see the module docstring."""
-    nbformat = optional("nbformat")
-    HTMLExporter = optional("nbconvert").HTMLExporter
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [Path(p) for p in notebooks] if notebooks else sorted(NOTEBOOK_DIR.glob("task*.ipynb"))
-    if in_place and not force:
-        dirty = [p for p in paths if _dirty(p)]
-        if dirty:
-            raise SystemExit("report --in-place: these notebooks have uncommitted edits; commit "
-                             "them or pass --force: " + ", ".join(map(str, dirty)))
-    result = ReportResult(out)
-    exporter = HTMLExporter(template_name="classic")
-    bodies = []
-    for k, path in enumerate(paths, 1):
-        _progress(k - 1, len(paths), f"executing {path.name}", stream)
-        try:
-            nb, failure = _execute(path)
-        except Exception as exc:          # a kernel that dies, a notebook that is not JSON
-            nb, failure = None, f"{type(exc).__name__}: {exc}"
-        if failure:
-            result.failures.append((path.name, failure))
-            continue
-        if in_place:
-            nbformat.write(nb, path)
-        _static_widgets(nb)
-        _math_to_mathml(nb)
-        body, _ = exporter.from_notebook_node(nb)
-        page = out / (path.stem + ".html")
-        page.write_text(body, encoding="utf-8")
-        result.pages.append((path.stem, page, _title(nb)))
-        bodies.append((path.stem, _title(nb), nb))
-    _progress(len(paths), len(paths), "done", stream)
-    stream.write("\n")
-
-    P = load()
-    data = compute(P)
-    (out / "results.json").write_text(json.dumps(data, indent=2), encoding="utf-8")
-    params_html, results_html = _tables_html(P, data)
+def _provenance() -> dict:
     commit = _git("rev-parse", "--short", "HEAD") or "unknown"
+    dirty = _git("status", "--porcelain", "--untracked-files=no")
     date = _git("log", "-1", "--format=%cd", "--date=format:%Y-%m-%d") or "unknown"
-    env = ", ".join(f"{p} {md.version(p)}" for p in PACKAGES if _has(p))
-    toc = "".join(f"<li><a href='{html.escape(page.name)}'>{html.escape(title)}</a></li>"
-                  for _, page, title in result.pages)
+    versions = []
+    for p in PACKAGES:
+        with contextlib.suppress(md.PackageNotFoundError):
+            versions.append(f"{p} {md.version(p)}")
+    return {"commit": commit + (" with uncommitted changes" if dirty else ""),
+            "short": commit, "date": date, "python": sys.version.split()[0],
+            "packages": ", ".join(versions)}
+
+
+def _task(stem: str) -> int | None:
+    m = re.match(r"task(\d+)", stem)
+    return int(m.group(1)) if m else None
+
+
+def _contents_html(entries, numbers: dict | None) -> str:
+    """The contents: one line per entry, with its page number where known."""
+    lines = []
+    for kind, target, title in entries:
+        if kind == "part":
+            lines.append(f"<li class='part-line'>{html.escape(title)}</li>")
+            continue
+        num = (numbers or {}).get(target)
+        page = str(num) if num else "&#8199;&#8199;"
+        cls = " class='failed'" if kind == "failed" else ""
+        lines.append(f"<li{cls}><a href='#{html.escape(target)}'>{html.escape(title)}</a>"
+                     f"<span class='leader'></span><span class='page'>{page}</span></li>")
+    return "<ol class='contents'>" + "".join(lines) + "</ol>"
+
+
+FRONT_CSS = """
+.cover h1 { font-size: 24pt; margin-top: 12mm; }
+.cover .sub { font-size: 14pt; color: #333; margin-bottom: 10mm; }
+.cover h2 { margin-top: 10mm; }
+.cover dl { display: grid; grid-template-columns: 32mm auto; row-gap: 0.4em; }
+.cover dt { font-weight: bold; } .cover dd { margin: 0; }
+ol.contents { list-style: none; padding: 0; font-size: 11pt; }
+ol.contents li { display: flex; align-items: baseline; margin: 0.25em 0; }
+ol.contents li.part-line { font-weight: bold; margin-top: 0.8em; }
+ol.contents .leader { flex: 1; border-bottom: 1px dotted #888; margin: 0 0.4em; }
+ol.contents a { color: inherit; text-decoration: none; }
+table.front { width: 100%; table-layout: fixed; }
+table.front td, table.front th { padding: 1px 4px; line-height: 1.25; }
+table.front td:nth-child(2), table.front td:nth-child(4) { overflow-wrap: normal; }
+table.front th.num { text-align: right; }
+table.front td.num { white-space: normal; }
+table.front tbody.keep { break-inside: avoid; }
+div.notes { break-inside: auto; } p.note { break-after: avoid; }
+ol.notes { margin: 0.2em 0 0.6em; padding-left: 2.2em; }
+@media screen { .cover h1 { margin-top: 0; } }
+"""
+
+
+def _front_html(prov, contents, data, P, titles, failures, extras) -> str:
+    """Cover (title, date, commit, versions, contents), key results and parameters."""
     fails = "".join(f"<li class='failed'>{html.escape(name)}: {html.escape(msg)}</li>"
-                    for name, msg in result.failures)
-    index = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>Nut-runner design "
-             f"workbook — report appendix</title><style>{CSS}</style></head><body>"
-             f"<h1>Nut-runner design workbook — report appendix</h1>"
-             f"<p>Commit {html.escape(commit)} of {html.escape(date)}. Python "
-             f"{sys.version.split()[0]}; {html.escape(env)}.</p>"
-             f"<h2>Contents</h2><ol id='toc'>{toc}</ol>"
+                    for name, msg in failures)
+    cover = (f"<section class='cover' id='cover'><h1>{TITLE}</h1>"
+             f"<p class='sub'>Report appendix: the executed notebooks of the model-based design "
+             f"of a cordless electric angle nut-runner</p><dl>"
+             f"<dt>Date</dt><dd>{html.escape(prov['date'])} (of the commit)</dd>"
+             f"<dt>Commit</dt><dd>{html.escape(prov['commit'])}</dd>"
+             f"<dt>Python</dt><dd>{html.escape(prov['python'])}</dd>"
+             f"<dt>Packages</dt><dd>{html.escape(prov['packages'])}</dd></dl>"
              + (f"<h2>Notebooks that failed</h2><ul id='failures'>{fails}</ul>" if fails else "")
-             + f"<h2>Key results</h2><p>The numbers of <code>python -m nutrunner_lib results "
-             f"--json</code>, SI units.</p>{results_html}"
-             f"<h2>Parameters</h2><p>Every value with its unit as printed in its source, the SI "
-             f"value used, and the source; assumptions are shaded.</p>{params_html}"
-             f"</body></html>")
-    (out / "index.html").write_text(index, encoding="utf-8")
-
-    if pdf:
-        chromium = find_chromium()
-        if chromium is None:
-            result.pdf_note = "PDF skipped: no Chromium found (Debian package 'chromium')"
-        else:
-            combined = out / "appendix.html"
-            parts = [index.replace("</body></html>", "")]
-            for stem, title, nb in bodies:
-                body, _ = HTMLExporter(template_name="basic").from_notebook_node(nb)
-                parts.append(f"<h2 id='{html.escape(stem)}'>{html.escape(title)}</h2>{body}")
-            combined.write_text("\n".join(parts) + "</body></html>", encoding="utf-8")
-            result.pdf = out / "appendix.pdf"
-            print_pdf(combined.resolve(), result.pdf.resolve(), chromium)
-    return result
+             + f"<h2 id='contents'>Contents</h2>{contents}</section>")
+    results = (f"<section class='front' id='key-results-section'>"
+               f"<h1 id='key-results-title'>Key results</h1><p>The headline numbers of every "
+               f"task, computed by the library from <code>data/</code> (the same numbers as "
+               f"<code>python -m nutrunner_lib results</code>; <code>results.json</code> holds "
+               f"them in SI units), to 4 significant digits.</p>"
+               f"{_key_results_html(data, titles, extras, {e.key for e in P.entries})}</section>")
+    params = (f"<section class='front' id='parameters-section'><h1 id='parameters-title'>"
+              f"Parameters</h1><p>Every entry of <code>data/</code> with its value and unit as "
+              f"printed in its source; estimates are shaded and numbered.</p>"
+              f"{_parameter_html(P)}</section>")
+    return cover + results + params
 
 
-def _has(package: str) -> bool:
+# --- the output folder -----------------------------------------------------------------------
+
+def _is_report(folder: Path) -> bool:
+    return (folder / MARKER).exists() or ((folder / "index.html").exists()
+                                          and (folder / "results.json").exists())
+
+
+def _new_folder(out: Path) -> Path:
+    """A fresh folder beside ``out`` to build into; refuses an ``out`` that is not a report."""
+    if out.exists() and not out.is_dir():
+        raise SystemExit(f"report --out: {out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not _is_report(out):
+        raise SystemExit(f"report --out: {out} holds files that are not a report (no "
+                         f"{MARKER}); name a new or empty folder")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    new = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    new.chmod(0o777 & ~umask)          # mkdtemp makes it private; a report is not
+    return new
+
+
+def _swap(new: Path, out: Path) -> None:
+    """Put the new report in place of the old one (signals held off meanwhile)."""
+    block = hasattr(signal, "pthread_sigmask")
+    if block:
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
-        md.version(package)
-        return True
-    except md.PackageNotFoundError:
-        return False
+        old = None
+        if out.exists():
+            old = out.parent / f".{out.name}.old-{os.getpid()}"
+            os.replace(out, old)
+        os.replace(new, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if block:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+
+
+def _committed_check(paths, force: bool) -> None:
+    """``--in-place``: refuse notebooks that differ from their committed version.
+
+    Also those that git cannot vouch for (no repository, not tracked); ``force`` allows all.
+    """
+    if force:
+        return
+    for path in paths:
+        path = Path(path).resolve()
+        where = path.parent
+        if _git("rev-parse", "--is-inside-work-tree", cwd=where) != "true":
+            raise SystemExit(f"report --in-place: {path} is not in a git repository, so its "
+                             f"edits cannot be protected; pass --force to overwrite it anyway")
+        tracked = _git("ls-files", "--error-unmatch", "--", str(path), cwd=where)
+        differs = _git("diff", "--quiet", "HEAD", "--", str(path), cwd=where) is None
+        if tracked is None or differs:
+            raise SystemExit(f"report --in-place: {path} differs from its committed version; "
+                             f"commit it, or pass --force to overwrite it")
+
+
+# --- the PDF ---------------------------------------------------------------------------------
+
+def _destinations(pdf: Path) -> dict:
+    """Named destinations of a PDF (the ids Chromium exported) -> page number (from 1)."""
+    pypdf = optional("pypdf")
+    reader = pypdf.PdfReader(str(pdf))
+    out = {}
+    for name, dest in reader.named_destinations.items():
+        with contextlib.suppress(Exception):
+            out[name.lstrip("/")] = reader.get_destination_page_number(dest) + 1
+    return out
 
 
 def pdf_page_count(path: Path) -> int:
-    """Number of pages of a PDF (counts its page objects)."""
-    data = Path(path).read_bytes()
-    return len(re.findall(rb"/Type\s*/Page(?![a-zA-Z])", data))
+    """Number of pages of a PDF."""
+    return len(optional("pypdf").PdfReader(str(path)).pages)
+
+
+def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer) -> int:
+    """Print the appendix, then again with the contents' page numbers filled in."""
+    numbers: dict | None = None
+    combined, pdf = out / "appendix.html", out / "appendix.pdf"
+    for _ in range(3):
+        doc = pages.page(f"{TITLE}: report appendix",
+                         front_for(_contents_html(entries, numbers)) + body, FRONT_CSS)
+        combined.write_text(doc, encoding="utf-8")
+        printer.print(combined, pdf)
+        found = _destinations(pdf)
+        wanted = {target: found.get(target) for kind, target, _ in entries if kind != "part"}
+        if wanted == numbers:
+            break
+        numbers = wanted
+    return pdf_page_count(pdf)
+
+
+# --- the build -------------------------------------------------------------------------------
+
+def _order(paths, out: Path) -> list[Path]:
+    """Longest notebooks first, by the previous build's timings.
+
+    So the parallel run does not end on one long notebook.
+    """
+    try:
+        previous = json.loads((out / TIMINGS).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return list(paths)
+    return sorted(paths, key=lambda p: -float(previous.get(p.name, 0.0)))
+
+
+class _Progress:
+    """A progress bar (tqdm, on a terminal) and a line per finished notebook.
+
+    The line gives the notebook's elapsed time and an estimate of the rest.
+    """
+
+    def __init__(self, total: int, jobs: int, stream):
+        self.total, self.jobs, self.stream, self.done = total, jobs, stream, 0
+        self.t0 = time.perf_counter()
+        tty = getattr(stream, "isatty", lambda: False)()
+        self.bar = optional("tqdm").tqdm(total=total, file=stream, unit="nb", leave=False,
+                                         disable=not tty, dynamic_ncols=True,
+                                         bar_format="{l_bar}{bar}| {n}/{total} [{elapsed}]")
+        self._say(f"executing {total} notebook(s), {jobs} at a time, each in a fresh kernel")
+
+    def _say(self, line: str) -> None:
+        if self.bar.disable:
+            print(line, file=self.stream, flush=True)
+        else:
+            self.bar.write(line, file=self.stream)
+
+    def __call__(self, outcome: Outcome) -> None:
+        self.done += 1
+        elapsed = time.perf_counter() - self.t0
+        left = self.total - self.done
+        eta = f", about {elapsed / self.done * left:.0f} s left" if left else ""
+        state = "ok" if outcome.ok else "FAILED"
+        self._say(f"  {outcome.path.stem:<38} {outcome.seconds:6.1f} s  {state:<6} "
+                  f"[{self.done}/{self.total}{eta}]")
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def build_report(out: str | Path = "report", *, in_place: bool = False, force: bool = False,
+                 pdf: bool = True, notebooks=None, jobs: int | None = None, code: bool = False,
+                 extras: bool = True, paper: str = "a4", browser: str | None = None,
+                 stream=sys.stderr) -> ReportResult:
+    """Execute the notebooks and write the appendix; see the module docstring.
+
+    Raises
+    ------
+    Interrupted
+        On SIGINT or SIGTERM (under :func:`.notebooks.handle_signals`): every kernel is killed
+        and the partial build removed, the previous report is left as it was.
+    SystemExit
+        With a one-line message for bad arguments (``--out``, ``--in-place``, ``--paper``).
+    """
+    t_start = time.perf_counter()
+    out = Path(out)
+    if paper not in ("a4", "letter"):
+        raise SystemExit(f"report --paper: expected 'a4' or 'letter', got {paper!r}")
+    jobs = default_jobs() if jobs is None else jobs
+    paths = [Path(p) for p in notebooks] if notebooks else task_notebooks()
+    for p in paths:
+        if not p.is_file():
+            raise SystemExit(f"report: {p}: no such notebook")
+    if not extras:
+        paths = [p for p in paths if (_task(p.stem) or 0) < EXTRAS_FROM]
+    if in_place:
+        _committed_check(paths, force)
+    new = _new_folder(out)
+    result = ReportResult(out)
+    try:
+        _build(new, out, paths, result, in_place=in_place, pdf=pdf, jobs=jobs, code=code,
+               extras=extras, paper=paper, browser=browser, stream=stream)
+        (new / MARKER).write_text("written by python -m nutrunner_lib report\n")
+        _swap(new, out)
+    finally:
+        if new.exists():
+            shutil.rmtree(new, ignore_errors=True)
+    result.pages = [(stem, out / page.name, title) for stem, page, title in result.pages]
+    if result.pdf is not None:
+        result.pdf = out / result.pdf.name
+    result.seconds["total"] = time.perf_counter() - t_start
+    return result
+
+
+def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper, browser,
+           stream) -> None:
+    t0 = time.perf_counter()
+    progress = _Progress(len(paths), min(jobs, max(1, len(paths))), stream)
+    try:
+        outcomes = execute_all(_order(paths, out), jobs, on_done=progress, log_dir=new)
+    finally:
+        progress.close()
+    outcomes.sort(key=lambda o: paths.index(o.path))
+    result.seconds["notebooks"] = time.perf_counter() - t0
+    (new / TIMINGS).write_text(json.dumps({o.path.name: round(o.seconds, 2) for o in outcomes},
+                                          indent=1), encoding="utf-8")
+    for log in new.glob("*.kernel.log"):
+        log.unlink()
+
+    t1 = time.perf_counter()
+    bodies, titles, entries = [], {}, []
+    part_done = False
+    for o in outcomes:
+        task = _task(o.path.stem)
+        if task is not None and task >= EXTRAS_FROM and not part_done:
+            entries.append(("part", "", "Beyond the exercise"))
+            part_done = True
+        if not o.ok:
+            result.failures.append((o.path.name, o.error))
+            entries.append(("failed", o.path.stem, f"{o.path.stem}: FAILED ({o.error})"))
+            continue
+        if in_place:
+            write_atomic(o.path, notebook_text(o.notebook))
+        title = pages.notebook_title(o.notebook)
+        if task is not None:
+            titles[task] = title
+        page = new / f"{o.path.stem}.html"
+        nav = (f"<p class='note'><a href='index.html'>{TITLE}: contents</a></p>")
+        page.write_text(pages.page(title, nav + pages.render_notebook(o.notebook, "collapsed")),
+                        encoding="utf-8")
+        result.pages.append((o.path.stem, page, title))
+        entries.append(("task", o.path.stem, title))
+        head = ("<div class='part'>Beyond the exercise</div>"
+                if task == min((t for t in map(_task, (x.path.stem for x in outcomes))
+                                if t is not None and t >= EXTRAS_FROM), default=None)
+                else "")
+        bodies.append(f"<section class='task' id='{o.path.stem}'>{head}"
+                      f"{pages.render_notebook(o.notebook, 'shown' if code else 'hidden')}"
+                      f"</section>")
+    result.seconds["pages"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    P = load()
+    data = keyres.compute(P, studies=extras)
+    (new / "results.json").write_text(keyres.as_json(data), encoding="utf-8")
+    result.seconds["results"] = time.perf_counter() - t2
+    prov = _provenance()
+    front_entries = [("front", "key-results-title", "Key results"),
+                     ("front", "parameters-title", "Parameters")] + entries
+
+    def front(contents):
+        return _front_html(prov, contents, data, P, titles, result.failures, extras)
+
+    index_entries = [(k, t if k == "part" else f"{t}.html" if k == "task" else t, title)
+                     for k, t, title in entries]
+    index_contents = "<ol class='contents'>" + "".join(
+        f"<li class='part-line'>{html.escape(title)}</li>" if k == "part" else
+        f"<li class='failed'>{html.escape(title)}</li>" if k == "failed" else
+        f"<li><a href='{html.escape(t)}'>{html.escape(title)}</a></li>"
+        for k, t, title in index_entries) + "</ol>"
+    (new / "index.html").write_text(pages.page(f"{TITLE}: report appendix",
+                                               front(index_contents), FRONT_CSS),
+                                    encoding="utf-8")
+    if not pdf:
+        return
+    t3 = time.perf_counter()
+    try:
+        executable = find_browser(browser)
+    except BrowserNotFound as exc:
+        result.pdf_note = f"PDF skipped: {exc}"
+        return
+    footer = html.escape(f"{TITLE} · commit {prov['short']}")
+    with Printer(executable, paper, footer) as printer:
+        result.pdf_pages = _print_pdf(new, front, "".join(bodies),
+                                      front_entries, printer)
+    result.pdf = new / "appendix.pdf"
+    result.seconds["pdf"] = time.perf_counter() - t3
 
 
 def main(args) -> int:
-    res = build_report(args.out, in_place=args.in_place, force=args.force, pdf=not args.no_pdf,
-                       notebooks=args.notebooks or None)
-    print(f"report written to {res.out}/index.html ({len(res.pages)} pages)")
+    """``python -m nutrunner_lib report``: build and say where the report is.
+
+    Exit status 1 if a notebook failed, 130 or 143 if interrupted (SIGINT, SIGTERM).
+    """
+    try:
+        with handle_signals():
+            res = build_report(args.out, in_place=args.in_place, force=args.force,
+                               pdf=not args.no_pdf, notebooks=args.notebooks or None,
+                               jobs=args.jobs, code=args.code, extras=not args.no_extras,
+                               paper=args.paper, browser=args.browser)
+    except Interrupted as exc:
+        print(f"report interrupted ({signal.Signals(exc.signum).name}): every kernel was "
+              f"stopped and {args.out} was left as it was", file=sys.stderr)
+        return exc.exit_code
+    print(f"report written to {res.out}/index.html ({len(res.pages)} pages, "
+          f"{res.seconds['total']:.0f} s)")
     if res.pdf:
-        print(f"PDF: {res.pdf} ({pdf_page_count(res.pdf)} pages)")
+        print(f"PDF: {res.pdf} ({res.pdf_pages} pages)")
     elif res.pdf_note:
         print(res.pdf_note)
     for name, msg in res.failures:
         print(f"FAILED {name}: {msg}", file=sys.stderr)
     return 1 if res.failures else 0
-

@@ -1,0 +1,60 @@
+"""A pytest plugin for the notebooks under nbval: a kernel that dies fails at once, saying so.
+
+nbval waits for a cell's reply for its whole cell timeout (``--nbval-cell-timeout``; 2000 s
+by default) even when the kernel is gone, and then reports a timeout. With this plugin
+(``-p nutrunner_lib.workbook.nbval_guard``, set in ``pyproject.toml``) the wait is cut into
+slices of :data:`POLL` seconds and the kernel's process is checked between them: a dead
+kernel fails its cell within seconds with "the kernel died". A kernel that is alive but stuck
+still fails at the cell timeout (``pyproject.toml`` sets it to minutes).
+"""
+from __future__ import annotations
+
+import time
+from queue import Empty
+
+__all__ = ["KernelDied", "POLL", "pytest_configure"]
+
+#: Seconds between two checks that the kernel still lives.
+POLL = 1.0
+
+
+class KernelDied(RuntimeError):
+    """The notebook's kernel process ended while a cell was running."""
+
+
+def _exit_status(kernel) -> str:
+    try:
+        code = kernel.km.provisioner.process.returncode
+    except AttributeError:
+        return ""
+    if code is None:
+        return ""
+    return f" (killed by signal {-code})" if code < 0 else f" (exit code {code})"
+
+
+def _guarded(original):
+    def get_message(self, stream, timeout=None):
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            left = POLL if deadline is None else max(0.0, deadline - time.monotonic())
+            try:
+                return original(self, stream, timeout=min(POLL, left))
+            except Empty:
+                if not self.is_alive():
+                    raise KernelDied(f"the kernel died{_exit_status(self)} while this cell "
+                                     f"ran; the notebook's later cells cannot run") from None
+                if deadline is not None and time.monotonic() >= deadline:
+                    raise
+
+    get_message.nutrunner_guard = True
+    return get_message
+
+
+def pytest_configure(config) -> None:
+    """Wrap nbval's message wait so that it notices a dead kernel."""
+    try:
+        from nbval.kernel import RunningKernel
+    except ImportError:          # nbval not installed: nothing to guard
+        return
+    if not getattr(RunningKernel.get_message, "nutrunner_guard", False):
+        RunningKernel.get_message = _guarded(RunningKernel.get_message)

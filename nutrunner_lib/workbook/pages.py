@@ -1,0 +1,302 @@
+"""Executed notebooks as inert, offline HTML: the report's pages and the PDF's body.
+
+* Markdown is rendered with its LaTeX as MathML (Chromium draws MathML itself: no MathJax, no
+  network) and sanitised with nh3 (a ``<script>`` or an ``onerror`` in a markdown cell is
+  dropped); HTML outputs are sanitised the same way.
+* Every page carries a Content-Security-Policy that forbids scripts and anything from outside
+  the page (images are embedded as ``data:`` URLs; styles are inline).
+* Code is collapsible in the HTML pages (closed) and left out of the PDF unless asked for;
+  the test markers (``# NBVAL_IGNORE_OUTPUT`` and its reason) are never shown.
+* Live widget outputs are replaced by a note pointing to their static twins.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import re
+
+from .notebooks import optional
+
+__all__ = ["CSP", "CSS", "page", "render_notebook", "markdown_html", "mathml", "sanitise",
+           "notebook_title", "strip_markers", "slug"]
+
+#: No scripts, no fetches: only the page's own inline styles and embedded (data:) images.
+CSP = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; font-src data:; "
+       "form-action 'none'; base-uri 'none'")
+WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
+WIDGET_NOTE = ("[interactive tuner: open the notebook in JupyterLab to use it; the static "
+               "figure next to it shows the chosen design]")
+
+CSS = """
+@page { margin: 15mm 15mm 17mm 15mm; }
+html { font-family: "DejaVu Sans", "Liberation Sans", Arial, Helvetica, sans-serif;
+       font-size: 10.5pt; line-height: 1.38; color: #111; }
+body { max-width: 190mm; margin: 1.5em auto; padding: 0 1em; }
+h1 { font-size: 17pt; margin: 0 0 0.6em; } h2 { font-size: 13.5pt; margin: 1.2em 0 0.4em; }
+h3 { font-size: 11.5pt; margin: 1em 0 0.3em; } h4 { font-size: 10.5pt; }
+p { margin: 0.45em 0; }
+a { color: #0b4f8a; }
+pre, code { font-family: "DejaVu Sans Mono", "Liberation Mono", Menlo, Consolas, monospace; }
+pre { font-size: 10pt; line-height: 1.3; white-space: pre-wrap; overflow-wrap: anywhere;
+      margin: 0.3em 0; padding: 0.25em 0.5em; }
+code { font-size: 95%; }
+pre.out { background: #f6f6f6; border-left: 3px solid #ccc; }
+pre.err { background: #fdecec; border-left: 3px solid #b00020; }
+pre.code { background: #f3f6fa; border-left: 3px solid #7a9cc6; }
+details.code > summary { cursor: pointer; color: #555; font-size: 90%; }
+img { max-width: 100%; height: auto; }
+table { border-collapse: collapse; margin: 0.5em 0; max-width: 100%; font-size: 10pt; }
+caption { text-align: left; font-weight: bold; padding-bottom: 0.2em; }
+td, th { border-bottom: 1px solid #ccc; padding: 2px 6px; text-align: left;
+         vertical-align: top; overflow-wrap: break-word; }
+th { border-bottom: 1.5px solid #555; }
+/* a table of many columns fits the page: its cells may break anywhere */
+table:has(tr > :nth-child(8)) :is(th, td) { overflow-wrap: anywhere; padding: 2px 3px; }
+math[display="block"] { margin: 0.4em 0; overflow-wrap: normal; }
+.output math[display="block"] { margin: 0.2em 0; }
+.note { color: #555; }
+.failed { color: #b00020; font-weight: bold; }
+tr.estimate td { background: #fff4e0; }
+tr.group th { background: #eef2f6; border-bottom: 1px solid #999; padding-top: 4px; }
+td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-nums; }
+.part { font-size: 12pt; text-transform: uppercase; letter-spacing: 0.08em; color: #555;
+        border-bottom: 2px solid #555; margin-bottom: 0.8em; }
+@media print {
+  body { max-width: none; margin: 0; padding: 0; }
+  section.task, section.front { break-before: page; }
+  h1, h2, h3, h4, caption { break-after: avoid; }
+  img { max-height: 135mm; width: auto; break-inside: avoid; }
+  tr, math[display="block"] { break-inside: avoid; }
+  pre { break-inside: auto; }
+  details.code { display: none; }
+  a { color: inherit; text-decoration: none; }
+}
+"""
+
+_CODE_CSS = None
+
+
+def _code_css() -> str:
+    global _CODE_CSS
+    if _CODE_CSS is None:
+        from pygments.formatters import HtmlFormatter
+        _CODE_CSS = HtmlFormatter(style="default").get_style_defs("pre.code")
+    return _CODE_CSS
+
+
+def page(title: str, body: str, extra_css: str = "") -> str:
+    """A whole HTML page: the security policy, the styles, the title and the body."""
+    return (f"<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+            f"<meta http-equiv='Content-Security-Policy' content=\"{CSP}\">"
+            f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>{html.escape(title)}</title><style>{CSS}{_code_css()}{extra_css}</style>"
+            f"</head><body>\n{body}\n</body></html>\n")
+
+
+# --- sanitising ------------------------------------------------------------------------------
+
+def sanitise(fragment: str) -> str:
+    """HTML without scripts, event handlers, styles, frames or forms (nh3, a Rust sanitiser)."""
+    nh3 = optional("nh3")
+    tags = set(nh3.ALLOWED_TAGS) | {"details", "summary", "caption", "figure", "figcaption"}
+    attributes = {k: set(v) for k, v in nh3.ALLOWED_ATTRIBUTES.items()}
+    attributes["*"] = attributes.get("*", set()) | {"id", "class", "title"}
+    attributes.setdefault("img", set()).update({"src", "alt", "width", "height"})
+    return nh3.clean(fragment, tags=tags, attributes=attributes,
+                     url_schemes={"http", "https", "mailto", "data"}, link_rel=None)
+
+
+# --- mathematics -----------------------------------------------------------------------------
+
+_DISPLAY = re.compile(r"\$\$(.+?)\$\$", re.S)
+_INLINE = re.compile(r"(?<![\\$])\$([^$\n]{1,400}?)\$(?!\$)")
+
+
+def mathml(tex: str, display: bool) -> str:
+    """LaTeX to MathML (which Chromium renders natively, offline); the source on failure."""
+    import latex2mathml.converter
+
+    try:
+        out = latex2mathml.converter.convert(tex.strip(), display="block" if display
+                                             else "inline")
+    except Exception:   # an unsupported construct: show the LaTeX source
+        return f"<code>{html.escape(tex)}</code>"
+    # HTML5 knows <math> without a namespace
+    return out.replace(' xmlns="http://www.w3.org/1998/Math/MathML"', "")
+
+
+def _protect_math(source: str) -> tuple[str, list[str]]:
+    """Markdown with its formulas replaced by tokens (rendered after sanitising)."""
+    formulas = []
+
+    def keep(display):
+        def sub(m):
+            formulas.append(mathml(m.group(1), display))
+            return f"MATHTOKEN{len(formulas) - 1}X"
+        return sub
+
+    source = _DISPLAY.sub(keep(True), source)
+    return _INLINE.sub(keep(False), source), formulas
+
+
+def _restore_math(fragment: str, formulas: list[str]) -> str:
+    return re.sub(r"MATHTOKEN(\d+)X", lambda m: formulas[int(m.group(1))], fragment)
+
+
+# --- markdown --------------------------------------------------------------------------------
+
+def slug(text: str) -> str:
+    """An id for a heading: lower-case words joined by hyphens."""
+    text = re.sub(r"MATHTOKEN\d+X|<[^>]+>|&\w+;", "", text)
+    return re.sub(r"[^\w]+", "-", text.lower()).strip("-") or "section"
+
+
+_MARKDOWN = None
+
+
+def _markdown():
+    global _MARKDOWN
+    if _MARKDOWN is None:
+        mistune = optional("mistune")
+
+        class Renderer(mistune.HTMLRenderer):
+            def heading(self, text, level, **attrs):
+                return f"<h{level} id='{slug(text)}'>{text}</h{level}>\n"
+
+        _MARKDOWN = mistune.create_markdown(renderer=Renderer(escape=False),
+                                            plugins=["table", "strikethrough"])
+    return _MARKDOWN
+
+
+def markdown_html(source: str) -> str:
+    """Markdown to sanitised HTML with its formulas as MathML."""
+    protected, formulas = _protect_math(source)
+    return _restore_math(sanitise(_markdown()(protected)), formulas)
+
+
+# --- notebooks -------------------------------------------------------------------------------
+
+def notebook_title(nb) -> str:
+    """The text of the notebook's first level-1 heading (markup and formulas stripped)."""
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            for line in cell.source.splitlines():
+                if line.startswith("# "):
+                    return re.sub(r"[$*_`]", "", line[2:]).strip()
+    return "untitled"
+
+
+_MARKER = re.compile(r"^\s*#\s*NBVAL_\w+.*$")
+_REASON = re.compile(r"^\s*#\s*\(reason:.*$")
+
+
+def strip_markers(source: str) -> str:
+    """Code without the test suite's markers.
+
+    The markers are ``# NBVAL_...`` lines and the ``# (reason: ...)`` line that follows one.
+    """
+    out, after_marker = [], False
+    for line in source.splitlines():
+        if _MARKER.match(line):
+            after_marker = True
+            continue
+        if after_marker and _REASON.match(line):
+            continue
+        after_marker = False
+        out.append(line)
+    return "\n".join(out).strip("\n")
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+
+
+def _text(text) -> str:
+    text = "".join(text) if isinstance(text, list) else text
+    return html.escape(_ANSI.sub("", text).rstrip("\n"))
+
+
+def _latex_output(tex: str) -> str:
+    body = tex.strip()
+    for wrap in ("$$", "$"):
+        if body.startswith(wrap) and body.endswith(wrap) and len(body) > 2 * len(wrap):
+            body = body[len(wrap):-len(wrap)]
+            break
+    return mathml(body.replace("\\displaystyle", "", 1), True)
+
+
+def _data_html(data: dict) -> str:
+    """One rich output in the first form that a static page can show."""
+    if WIDGET_MIME in data:
+        return f"<pre class='out note'>{html.escape(WIDGET_NOTE)}</pre>"
+    for mime in ("image/png", "image/jpeg"):
+        if mime in data:
+            b64 = "".join(data[mime]).replace("\n", "")
+            return f"<img src='data:{mime};base64,{b64}' alt='figure'>"
+    if "image/svg+xml" in data:
+        svg = "".join(data["image/svg+xml"]).encode("utf-8")
+        return (f"<img src='data:image/svg+xml;base64,{base64.b64encode(svg).decode()}' "
+                f"alt='figure'>")
+    if "text/latex" in data:
+        return _latex_output("".join(data["text/latex"]))
+    if "text/html" in data:
+        return sanitise("".join(data["text/html"]))
+    if "text/markdown" in data:
+        return markdown_html("".join(data["text/markdown"]))
+    if "text/plain" in data:
+        return f"<pre class='out'>{_text(data['text/plain'])}</pre>"
+    return ""
+
+
+def _outputs_html(outputs) -> str:
+    parts = []
+    for out in outputs:
+        kind = out.get("output_type")
+        if kind == "stream":
+            parts.append(f"<pre class='out'>{_text(out.get('text', ''))}</pre>")
+        elif kind == "error":
+            parts.append(f"<pre class='err'>{_text(chr(10).join(out.get('traceback', [])))}"
+                         f"</pre>")
+        elif kind in ("display_data", "execute_result"):
+            parts.append(_data_html(out.get("data", {})))
+    # consecutive text outputs read as one block
+    return re.sub(r"</pre><pre class='out'>", "\n", "".join(parts))
+
+
+def _code_html(source: str) -> str:
+    from pygments import highlight
+    from pygments.formatters import HtmlFormatter
+    from pygments.lexers import PythonLexer
+
+    return ("<pre class='code'>" + highlight(source, PythonLexer(), HtmlFormatter(nowrap=True))
+            .rstrip("\n") + "</pre>")
+
+
+def render_notebook(nb, code: str = "collapsed") -> str:
+    """The body of an executed notebook as HTML.
+
+    Parameters
+    ----------
+    nb : NotebookNode
+        An executed notebook.
+    code : {"collapsed", "shown", "hidden"}
+        Code cells' source: in a closed ``<details>`` (the HTML pages), printed (the PDF with
+        ``--code``) or left out (the PDF by default).
+    """
+    if code not in ("collapsed", "shown", "hidden"):
+        raise ValueError(f"code: expected 'collapsed', 'shown' or 'hidden', got {code!r}")
+    parts = []
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            parts.append(f"<div class='md'>{markdown_html(cell.source)}</div>")
+        elif cell.cell_type == "code":
+            src = strip_markers(cell.source)
+            block = ""
+            if src and code == "shown":
+                block = _code_html(src)
+            elif src and code == "collapsed":
+                block = f"<details class='code'><summary>code</summary>{_code_html(src)}</details>"
+            outs = _outputs_html(cell.get("outputs", []))
+            if block or outs:
+                parts.append(f"<div class='cell'>{block}"
+                             + (f"<div class='output'>{outs}</div>" if outs else "") + "</div>")
+    return "\n".join(parts)
