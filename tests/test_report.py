@@ -1,120 +1,310 @@
-"""The report appendix, built into a temporary folder (slow: executes every task notebook)."""
+"""The report appendix, built once for the whole module through the README's command.
+
+One build (``python -m nutrunner_lib report``, about a minute and a half on two cores) is
+shared by every check of it; the other tests use small notebooks of their own.
+"""
+import hashlib
 import json
 import re
 import subprocess
 import sys
+import time
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
 
-from nutrunner_lib.studies.results import compute
-from nutrunner_lib.workbook.report import find_chromium, pdf_page_count
+from nutrunner_lib.studies import results as keyres
+from nutrunner_lib.workbook import pages as pg
+from nutrunner_lib.workbook.browser import BrowserNotFound, find_browser
+from nutrunner_lib.workbook.report import EXTRAS_FROM, _destinations
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pdf_pages  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
+ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS = ROOT / "notebooks"
+TASKS = sorted(NOTEBOOKS.glob("task*.ipynb"))
+A4 = (595.28, 841.89)            # [pt]
+FRONT_AND_EXERCISE_PAGES = 70    # tasks 1-12 and the front matter, at most
+TOTAL_PAGES = 100                # with the part beyond the exercise
 
-NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+
+def _browser():
+    try:
+        return find_browser()
+    except BrowserNotFound:
+        return None
+
+
+BROWSER = _browser()
+needs_browser = pytest.mark.skipif(BROWSER is None, reason="no Chromium-based browser found "
+                                   "(the PDF and the browser checks need one)")
 
 
 def _digests():
-    import hashlib
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(NOTEBOOKS.glob("*.ipynb"))}
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in TASKS}
 
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("report")
+    out = tmp_path_factory.mktemp("report") / "report"
     before = _digests()
+    t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "report", "--out", str(out)],
-                          capture_output=True, text=True, timeout=1200)
-    return out, proc, before
+                          capture_output=True, text=True, timeout=1200, cwd=ROOT)
+    seconds = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return {"out": out, "proc": proc, "before": before, "seconds": seconds}
 
 
-def test_index_lists_all_tasks_and_matches_results(report):
-    out, proc, _ = report
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    index = (out / "index.html").read_text(encoding="utf-8")
-    toc = re.search(r"<ol id='toc'>(.*?)</ol>", index, re.S).group(1)
-    for nb in sorted(NOTEBOOKS.glob("task*.ipynb")):
-        assert nb.stem in toc
-    assert "id='failures'" not in index
-    shown = dict(re.findall(r"<td>results</td><td>([^<]+)</td><td class='value'>([^<]+)</td>",
-                            index))
-    data = compute()
-    assert set(shown) == set(data["results"])
-    for key, value in data["results"].items():
-        assert json.loads(shown[key]) == pytest.approx(value, rel=1e-12), key
-    assert json.loads((out / "results.json").read_text()) == json.loads(json.dumps(data))
+@pytest.fixture(scope="module")
+def pdf(report):
+    path = report["out"] / "appendix.pdf"
+    if not path.exists():
+        pytest.skip("no PDF: " + report["proc"].stdout[-300:])
+    return {"path": path, "pages": pdf_pages.read(path), "dest": _destinations(path)}
 
 
-def test_every_page_exists_with_figures(report):
-    out, _, _ = report
-    pages = sorted(out.glob("task*.html"))
-    assert len(pages) == len(list(NOTEBOOKS.glob("task*.ipynb"))) >= 13
-    for page in pages:
+def _html_pages(out):
+    return [out / "index.html", *sorted(out.glob("task*.html")), out / "appendix.html"]
+
+
+# --- the command and its pages ---------------------------------------------------------------
+
+def test_quiet_progress_with_times(report):
+    err = report["proc"].stderr
+    assert "WARNING" not in err and "IPKernelApp" not in err and "Traceback" not in err, err
+    for nb in TASKS:
+        assert re.search(rf"{nb.stem}\s+\d+\.\d s\s+ok", err), nb.stem
+    assert "s left]" in err
+
+
+def test_every_task_page_has_its_title_and_figures(report):
+    out = report["out"]
+    import nbformat
+    for nb_path in TASKS:
+        page = out / f"{nb_path.stem}.html"
         text = page.read_text(encoding="utf-8")
+        title = pg.notebook_title(nbformat.read(nb_path, as_version=4))
+        assert title.startswith("Task ")
+        assert re.search(r"<title>(.*?)</title>", text).group(1) == pg.html.escape(title)
         assert "data:image/png;base64" in text, page.name
         assert "application/vnd.jupyter.widget-view+json" not in text
-    # formulas are MathML (offline), not LaTeX source waiting for MathJax
+        assert "<details class='code'>" in text          # code collapsible
     first = (out / "task01_dc_motor_models.html").read_text(encoding="utf-8")
     assert first.count("<math") > 10 and "$\\omega$" not in first
 
 
-@pytest.mark.skipif(find_chromium() is None, reason="Chromium is not installed (Debian package "
-                    "'chromium'); the PDF needs it")
-def test_pdf_has_pages(report):
-    out, _, _ = report
-    pdf = out / "appendix.pdf"
-    assert pdf.is_file() and pdf_page_count(pdf) > len(list(out.glob("task*.html")))
+def test_sympy_results_are_mathematics_not_tuples(report):
+    for stem in ("task01_dc_motor_models", "task06_rundown_model", "task11_operator_model"):
+        text = (report["out"] / f"{stem}.html").read_text(encoding="utf-8")
+        assert "Eq(" not in text and "Derivative(" not in text and "Matrix([" not in text, stem
+        assert "<mtable>" in text, stem                   # matrices as MathML tables
+
+
+def test_no_markers_anchors_or_test_only_lines(report):
+    for page in _html_pages(report["out"]):
+        text = page.read_text(encoding="utf-8")
+        assert "NBVAL" not in text and "¶" not in text and "(reason:" not in text, page.name
+
+
+class _Refs(HTMLParser):
+    """Every reference a page makes: (tag, attribute, value)."""
+
+    def __init__(self):
+        super().__init__()
+        self.refs, self.tags, self.csp = [], [], None
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append(tag)
+        attrs = dict(attrs)
+        if tag == "meta" and attrs.get("http-equiv", "").lower() == "content-security-policy":
+            self.csp = attrs.get("content")
+        for name in ("src", "href", "data", "poster", "srcset", "action"):
+            if attrs.get(name):
+                self.refs.append((tag, name, attrs[name]))
+
+
+def test_pages_are_offline_and_inert(report):
+    for page in _html_pages(report["out"]):
+        text = page.read_text(encoding="utf-8")
+        parser = _Refs()
+        parser.feed(text)
+        assert parser.csp and "default-src 'none'" in parser.csp, page.name
+        assert "script-src" not in parser.csp                # falls back to 'none'
+        assert "script" not in parser.tags and "link" not in parser.tags, page.name
+        for tag, name, value in parser.refs:
+            if tag == "a" and name == "href":                 # a plain link in text is fine
+                continue
+            assert value.startswith("data:") or not re.match(r"^([a-z]+:)?//", value), (
+                page.name, tag, value)
+        assert not re.search(r"@import|url\((?!['\"]?data:)", text), page.name
+        assert not re.search(r"\son[a-z]+\s*=", text), page.name   # no event handlers
+
+
+def _number_texts(html_table: str):
+    cells = re.findall(r"<td class='num'>(.*?)</td>", html_table)
+    for cell in cells:
+        yield from re.findall(r"[−-]?\d+(?:\.\d+)?(?:·10[⁻⁰¹²³⁴⁵⁶⁷⁸⁹]+)?", cell)
+
+
+def _significant(number: str) -> int:
+    mantissa = number.split("·")[0].lstrip("−-")
+    digits = mantissa.replace(".", "").lstrip("0")
+    if "." not in mantissa:
+        digits = digits.rstrip("0")                           # 10370: 4 digits
+    return len(digits)
+
+
+_SUP = str.maketrans("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789")
+
+
+def _parse(number: str) -> float:
+    mantissa, _, exponent = number.partition("·10")
+    value = float(mantissa.replace("−", "-"))
+    return value * 10 ** int(exponent.translate(_SUP)) if exponent else value
+
+
+def test_front_tables_in_engineering_units_to_four_digits(report):
+    index = (report["out"] / "index.html").read_text(encoding="utf-8")
+    tables = re.findall(r"<table id='(key-results|parameters)'.*?</table>", index, re.S)
+    assert len(tables) == 2
+    for table in re.findall(r"<table id='(?:key-results|parameters)'.*?</table>", index, re.S):
+        numbers = list(_number_texts(table))
+        assert len(numbers) > 50
+        too_long = [n for n in numbers if _significant(n) > 4]
+        assert not too_long, too_long
+    # every result is shown, in its display unit, agreeing with the raw SI number
+    data = json.loads((report["out"] / "results.json").read_text())
+    rows = dict(re.findall(r"<tr data-key='([^']+)'><td>.*?</td><td>.*?</td>"
+                           r"<td class='num'>(.*?)</td>", index))
+    for key, value in data["results"].items():
+        assert key in rows, key
+        if isinstance(value, list) or key.endswith(".reached"):
+            continue
+        info = keyres.key_info(key)
+        shown = rows[key]
+        if shown.startswith("&lt;"):
+            assert abs(value) < keyres.TINY, key
+            continue
+        first = next(iter(re.findall(r"[−-]?\d+(?:\.\d+)?(?:·10[⁻⁰¹²³⁴⁵⁶⁷⁸⁹]+)?", shown)))
+        assert _parse(first) == pytest.approx(value / info.factor(), rel=6e-4, abs=1e-12), key
+    assert "none (no mode is damped less than" in rows["task06.f_osc"]
+    assert "rpm" in rows["task02.omega_no_load"]
+    # results.json stays raw SI: the numbers of `results --json`
+    assert data["results"]["task10.stress_friction"] > 1e8          # Pa, not MPa
+    assert "0.043500000000000004" not in index and "2818300604" not in index
+
+
+def test_estimates_marked_in_the_parameter_table(report):
+    index = (report["out"] / "index.html").read_text(encoding="utf-8")
+    table = re.search(r"<table id='parameters'.*?</table>", index, re.S).group(0)
+    assert table.count("class='estimate'") >= 10
+    assert "estimate E1" in table and "battery.mass" in index
 
 
 def test_notebooks_untouched_without_in_place(report):
-    _, _, before = report
-    assert _digests() == before
+    assert _digests() == report["before"]
 
 
-def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
-    import nbformat
-    from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+# --- the PDF ---------------------------------------------------------------------------------
 
-    from nutrunner_lib.workbook.report import build_report
-    good, bad = tmp_path / "task01_good.ipynb", tmp_path / "task02_bad.ipynb"
-    for path, src in ((good, "print('fine')"), (bad, "raise ValueError('broken on purpose')")):
-        nb = new_notebook(cells=[new_markdown_cell(f"# {path.stem}"), new_code_cell(src)])
-        nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                     "language": "python"}
-        nbformat.write(nb, path)
-    res = build_report(tmp_path / "out", pdf=False, notebooks=[good, bad])
-    assert [p[0] for p in res.pages] == ["task01_good"]
-    assert res.failures and res.failures[0][0] == "task02_bad.ipynb"
-    assert "broken on purpose" in res.failures[0][1] and "cell 1" in res.failures[0][1]
-    index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
-    assert "task02_bad.ipynb" in index and "broken on purpose" in index
+@needs_browser
+def test_pdf_is_a4_and_within_the_page_bounds(pdf):
+    pages = pdf["pages"]
+    assert all(abs(p.width - A4[0]) < 1 and abs(p.height - A4[1]) < 1 for p in pages)
+    first_extra = min(v for k, v in pdf["dest"].items()
+                      if re.match(r"task(\d+)_", k) and int(k[4:6]) >= EXTRAS_FROM)
+    assert first_extra - 1 <= FRONT_AND_EXERCISE_PAGES, first_extra
+    assert len(pages) <= TOTAL_PAGES
 
 
-def test_same_inputs_give_identical_pages(tmp_path):
-    import nbformat
-    from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
-
-    from nutrunner_lib.workbook.report import build_report
-    nbp = tmp_path / "task01_tiny.ipynb"
-    nb = new_notebook(cells=[new_markdown_cell("# Tiny, with $\\omega_1$"),
-                             new_code_cell("import numpy as np\nprint(np.arange(3) / 7)")])
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    nbformat.write(nb, nbp)
-    pages = []
-    for k in range(2):
-        build_report(tmp_path / f"out{k}", pdf=False, notebooks=[nbp])
-        pages.append(((tmp_path / f"out{k}" / "task01_tiny.html").read_bytes(),
-                      (tmp_path / f"out{k}" / "index.html").read_bytes()))
-    assert pages[0] == pages[1]
-    assert b"<math" in pages[0][0]
+@needs_browser
+def test_pdf_footer_numbers_pages_and_names_the_commit(pdf):
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                            capture_output=True, text=True).stdout.strip()
+    n = len(pdf["pages"])
+    for p in pdf["pages"]:
+        assert f"{p.number} / {n}" in p.footer_text.replace("\n", " "), p.number
+        assert commit in p.footer_text
 
 
-def test_in_place_refuses_uncommitted_edits(monkeypatch, tmp_path):
-    from nutrunner_lib.workbook import report
-    monkeypatch.setattr(report, "_dirty", lambda path: True)
-    with pytest.raises(SystemExit, match="uncommitted edits"):
-        report.build_report(tmp_path, in_place=True, pdf=False)
+@needs_browser
+def test_pdf_has_no_blank_or_near_empty_pages(pdf):
+    starts = sorted(set(pdf["dest"][k] for k in pdf["dest"]
+                        if k.startswith("task") or k.endswith("-title")))
+    last_of_section = {s - 1 for s in starts} | {len(pdf["pages"])}
+    for p in pdf["pages"]:
+        assert p.body_text.strip() or p.images, f"page {p.number} is blank"
+        if p.number not in last_of_section:
+            assert p.fill >= 0.25, f"page {p.number} is only {p.fill:.0%} full"
+
+
+@needs_browser
+def test_pdf_text_is_at_least_10_pt(pdf):
+    """Body text, tables and output are 10 pt or more; what is smaller is the sub- and
+    superscripts of formulas and symbols, and the 9 pt footer (not counted).
+    """
+    total, large = 0, 0
+    for p in pdf["pages"]:
+        if not p.sizes:
+            continue
+        chars = sum(p.sizes.values())
+        body = sum(c for size, c in p.sizes.items() if size >= 9.95)
+        assert p.sizes.most_common(1)[0][0] >= 9.95, (p.number, p.sizes.most_common(4))
+        assert body >= 0.7 * chars, (p.number, p.sizes.most_common(4))
+        total, large = total + chars, large + body
+    assert large >= 0.9 * total
+
+
+@needs_browser
+def test_pdf_contents_give_the_right_page_numbers(report, pdf):
+    html = (report["out"] / "appendix.html").read_text(encoding="utf-8")
+    listed = dict(re.findall(r"<a href='#([^']+)'>[^<]*</a><span class='leader'></span>"
+                             r"<span class='page'>(\d+)</span>", html))
+    assert len(listed) == len(TASKS) + 2
+    for target, page in listed.items():
+        assert pdf["dest"][target] == int(page), target
+    # each task starts a page under its own title
+    for nb in TASKS:
+        start = pdf["pages"][pdf["dest"][nb.stem] - 1]
+        assert re.match(r"(BEYOND THE EXERCISE)?Task \d+", start.body_text), nb.stem
+
+
+@needs_browser
+def test_pdf_has_no_markers_code_or_raw_sympy(pdf):
+    text = "".join(p.body_text for p in pdf["pages"])
+    assert "NBVAL" not in text and "¶" not in text
+    assert "apply_style()" not in text and "import numpy as np" not in text   # code hidden
+    assert "Eq(" not in text and "Derivative(" not in text
+    assert "BEYOND THE EXERCISE" in text
+
+
+@needs_browser
+def test_printed_layout_clips_nothing(report):
+    """In Chromium's print emulation at the text width, no element's content is wider than
+    its box and nothing reaches past the right margin.
+    """
+    from playwright.sync_api import sync_playwright
+
+    js = """() => {
+      const right = document.body.getBoundingClientRect().right, bad = [];
+      for (const el of document.querySelectorAll('body *')) {
+        const r = el.getBoundingClientRect();
+        if (r.right > right + 0.5 || (el.clientWidth > 0 && el.scrollWidth > el.clientWidth + 1))
+          bad.push(el.tagName + ': ' + (el.textContent || '').slice(0, 60));
+      }
+      return bad;
+    }"""
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(BROWSER))
+        try:
+            page = browser.new_page(viewport={"width": 680, "height": 1000})  # 180 mm
+            page.emulate_media(media="print")
+            page.goto((report["out"] / "appendix.html").as_uri())
+            assert page.evaluate(js) == []
+        finally:
+            browser.close()

@@ -310,7 +310,7 @@ KEY_INFO = {
     "task02.alpha_max": _I("largest angular acceleration in the step", "α_max", "rad/s²"),
     # task 3
     "task03.k_p": _I("chosen proportional gain", "k_p", "V·s/rad"),
-    "task03.k_d": _I("chosen derivative gain", "k_d", "V·ms/rad"),
+    "task03.k_d": _I("chosen derivative gain", "k_d", "V·s²/rad"),
     "task03.overshoot_pct": _I("overshoot of the 12 rad/s step", "M_p", "%"),
     "task03.u_max": _I("largest voltage", "u_max", "V"),
     "task03.i_max": _I("largest current", "i_max", "A"),

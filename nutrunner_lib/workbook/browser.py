@@ -24,8 +24,8 @@ ENV_VAR = "NUTRUNNER_BROWSER"
 #: Programs looked up on PATH, in order.
 NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "chrome",
          "microsoft-edge", "microsoft-edge-stable", "msedge")
-#: Paper sizes [mm].
-PAPER = {"a4": (210.0, 297.0), "letter": (215.9, 279.4)}
+#: Paper sizes for the browser (its own "A4" is 8.27 x 11.7 in, a point taller than ISO A4).
+PAPER = {"a4": {"width": "210mm", "height": "297mm"}, "letter": {"format": "Letter"}}
 
 
 class BrowserNotFound(RuntimeError):
@@ -167,14 +167,13 @@ class Printer:
 
     def print(self, html_path: Path, pdf_path: Path) -> None:
         """Print one HTML file to a PDF file."""
-        width, height = PAPER[self.paper]
         self._page.goto(Path(html_path).resolve().as_uri(), wait_until="load")
         footer = (f"<div style='font-family: DejaVu Sans, Arial, sans-serif; font-size: 9pt; "
                   f"color: #444; width: 100%; margin: 0 15mm; display: flex; "
                   f"justify-content: space-between'><span>{self.footer}</span>"
                   f"<span><span class='pageNumber'></span> / <span class='totalPages'></span>"
                   f"</span></div>")
-        self._page.pdf(path=str(pdf_path), width=f"{width}mm", height=f"{height}mm",
+        self._page.pdf(path=str(pdf_path), **PAPER[self.paper],
                        margin={"top": "15mm", "bottom": "17mm", "left": "15mm",
                                "right": "15mm"},
                        display_header_footer=True, header_template="<span></span>",

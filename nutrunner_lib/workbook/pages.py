@@ -182,7 +182,7 @@ def notebook_title(nb) -> str:
         if cell.cell_type == "markdown":
             for line in cell.source.splitlines():
                 if line.startswith("# "):
-                    return re.sub(r"[$*_`]", "", line[2:]).strip()
+                    return re.sub(r"[$*`]", "", line[2:]).strip()
     return "untitled"
 
 

@@ -1,0 +1,421 @@
+"""The report's parts on small notebooks of their own: failures, signals, dead kernels, atomic
+writes, --in-place, sanitising (checked in Chromium), browser discovery, number formatting.
+"""
+import json
+import os
+import re
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import nbformat
+import pint
+import pytest
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+from nutrunner_lib.studies import results as keyres
+from nutrunner_lib.workbook import notebooks, pages, report
+from nutrunner_lib.workbook.browser import ENV_VAR, BrowserNotFound, find_browser
+from nutrunner_lib.workbook.cli import main as cli_main
+from nutrunner_lib.workbook.report import build_report, eng
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _browser():
+    try:
+        return find_browser()
+    except BrowserNotFound:
+        return None
+
+
+BROWSER = _browser()
+
+
+def make_notebook(path, *cells, title=None):
+    nb = new_notebook(cells=[new_markdown_cell(f"# {title or path.stem}")]
+                      + [new_code_cell(c) if not c.startswith("md:") else
+                         new_markdown_cell(c[3:]) for c in cells])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    nbformat.write(nb, path)
+    return path
+
+
+def _our_kernels(marker):
+    """Kernel processes that carry ``marker`` in their environment (ours, not a colleague's)."""
+    found = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            env = (proc / "environ").read_bytes()
+            cmd = (proc / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if marker.encode() in env and b"ipykernel" in cmd:
+            found.append(int(proc.name))
+    return found
+
+
+# --- failures and reproducibility ------------------------------------------------------------
+
+def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
+    good = make_notebook(tmp_path / "task01_good.ipynb", "print('fine')")
+    bad = make_notebook(tmp_path / "task02_bad.ipynb", "raise ValueError('broken on purpose')")
+    res = build_report(tmp_path / "out", pdf=False, notebooks=[good, bad])
+    assert [p[0] for p in res.pages] == ["task01_good"]
+    assert res.failures and res.failures[0][0] == "task02_bad.ipynb"
+    assert "broken on purpose" in res.failures[0][1] and "cell 1" in res.failures[0][1]
+    index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
+    assert "task02_bad.ipynb" in index and "broken on purpose" in index
+
+
+def test_same_inputs_give_identical_pages(tmp_path):
+    nbp = make_notebook(tmp_path / "task01_tiny.ipynb", "import numpy as np\n"
+                        "print(np.arange(3) / 7)", title="Tiny, with $\\omega_1$")
+    out = []
+    for k in range(2):
+        build_report(tmp_path / f"out{k}", pdf=False, notebooks=[nbp])
+        out.append(((tmp_path / f"out{k}" / "task01_tiny.html").read_bytes(),
+                    (tmp_path / f"out{k}" / "index.html").read_bytes()))
+    assert out[0] == out[1]
+    assert b"<math" in out[0][0]
+
+
+def test_extras_left_out_and_code_on_request(tmp_path):
+    a = make_notebook(tmp_path / "task01_a.ipynb", "# NBVAL_IGNORE_OUTPUT\n# (reason: test)\n"
+                      "x = 40 + 2\nprint(x)")
+    b = make_notebook(tmp_path / "task13_b.ipynb", "print('extra')")
+    res = build_report(tmp_path / "out", pdf=False, notebooks=[a, b], extras=False)
+    assert [p[0] for p in res.pages] == ["task01_a"]
+    page = (tmp_path / "out" / "task01_a.html").read_text(encoding="utf-8")
+    text = re.sub(r"<[^>]+>", "", page)
+    assert "x = 40 + 2" in text and "NBVAL" not in page and "(reason:" not in page
+    if BROWSER is not None:
+        res = build_report(tmp_path / "out2", notebooks=[a, b], code=True)
+        combined = (tmp_path / "out2" / "appendix.html").read_text(encoding="utf-8")
+        assert "<pre class='code'>" in combined and "Beyond the exercise" in combined
+        res = build_report(tmp_path / "out3", notebooks=[a, b], paper="letter")
+        from pypdf import PdfReader
+        box = PdfReader(str(res.pdf)).pages[0].mediabox
+        assert (round(float(box.width)), round(float(box.height))) == (612, 792)
+        combined = (tmp_path / "out3" / "appendix.html").read_text(encoding="utf-8")
+        assert "<pre class='code'>" not in combined
+
+
+def test_bad_arguments_give_one_line_errors(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        cli_main(["report", "--jobs", "0"])
+    assert "--jobs/-j: expected a whole number >= 1, got '0'" in capsys.readouterr().err
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "thesis.tex").write_text("precious")
+    with pytest.raises(SystemExit, match="holds files that are not a report"):
+        build_report(tmp_path / "mine", pdf=False, notebooks=[])
+    assert (tmp_path / "mine" / "thesis.tex").read_text() == "precious"
+    with pytest.raises(SystemExit, match="no such notebook"):
+        build_report(tmp_path / "out", pdf=False, notebooks=[tmp_path / "missing.ipynb"])
+    with pytest.raises(ValueError, match="jobs: expected a whole number"):
+        notebooks.execute_all([], jobs=0)
+
+
+# --- signals and dead kernels ----------------------------------------------------------------
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_stops_report_kills_kernels_and_keeps_the_old_report(tmp_path, sig, code):
+    fast = make_notebook(tmp_path / "task01_fast.ipynb", "print('quick')")
+    slow = make_notebook(tmp_path / "task02_slow.ipynb", "import time\ntime.sleep(120)")
+    out = tmp_path / "report"
+    build_report(out, pdf=False, notebooks=[fast])
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    marker = f"NUTRUNNER_TEST_{uuid.uuid4().hex}"
+    env = dict(os.environ, **{marker: "1"})
+    proc = subprocess.Popen([sys.executable, "-m", "nutrunner_lib", "report", "--out",
+                             str(out), "--no-pdf", "--jobs", "1", str(fast), str(slow)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=ROOT)
+    lines = []
+    deadline = time.monotonic() + 120
+    for line in proc.stderr:                     # wait until the first notebook is done
+        lines.append(line)
+        if "task01_fast" in line or time.monotonic() > deadline:
+            break
+    time.sleep(1.0)                              # the slow notebook's kernel is running
+    assert _our_kernels(marker), "the slow notebook's kernel should be running"
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    try:
+        stdout, stderr = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail("report did not stop within 10 s of the signal")
+    assert time.monotonic() - t0 < 10
+    assert proc.returncode == code, stderr
+    assert "interrupted" in stderr
+    time.sleep(0.5)
+    assert _our_kernels(marker) == []
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".report.")] == []
+
+
+def test_refresh_goes_on_past_a_dead_kernel_and_names_it(tmp_path):
+    good = make_notebook(tmp_path / "a_good.ipynb", "print(6 * 7)")
+    dying = make_notebook(tmp_path / "b_dying.ipynb",
+                          "import os, signal\nos.kill(os.getpid(), signal.SIGKILL)")
+    later = make_notebook(tmp_path / "c_later.ipynb", "print('after')")
+    dying_bytes = dying.read_bytes()
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "refresh", "--jobs", "1",
+                           str(good), str(dying), str(later)], capture_output=True, text=True,
+                          timeout=120, cwd=ROOT)
+    assert time.monotonic() - t0 < 60
+    assert proc.returncode == 1
+    last = proc.stderr.strip().splitlines()[-1]
+    assert "b_dying.ipynb" in last and "the kernel died" in last, proc.stderr
+    assert dying.read_bytes() == dying_bytes
+    for path, text in ((good, "42"), (later, "after")):
+        outputs = nbformat.read(path, as_version=4).cells[1].outputs
+        assert outputs and text in outputs[0]["text"]
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_nbval_fails_a_dead_kernel_quickly_and_says_so(tmp_path):
+    nbp = make_notebook(tmp_path / "dying.ipynb", "print('alive')",
+                        "import os, signal\nos.kill(os.getpid(), signal.SIGKILL)", "print(1)")
+    nb = nbformat.read(nbp, as_version=4)
+    nb.cells[1].outputs = [nbformat.v4.new_output("stream", name="stdout", text="alive\n")]
+    nb.cells[1].execution_count = 1
+    nbformat.write(nb, nbp)
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-c", str(ROOT / "pyproject.toml"),
+                           "--rootdir", str(tmp_path), str(nbp), "-q"],
+                          capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert time.monotonic() - t0 < 60
+    assert proc.returncode == 1
+    assert "the kernel died" in proc.stdout, proc.stdout[-2000:]
+
+
+def test_pyproject_gives_nbval_a_cell_timeout_of_minutes():
+    import tomllib
+    opts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"][
+        "ini_options"]["addopts"]
+    timeout = int(re.search(r"--nbval-cell-timeout[= ](\d+)", opts).group(1))
+    assert 60 <= timeout <= 600
+    assert "nutrunner_lib.workbook.nbval_guard" in opts
+
+
+# --- atomic writes and --in-place ------------------------------------------------------------
+
+def test_write_atomic_keeps_mode_and_survives_a_crash(tmp_path, monkeypatch):
+    path = tmp_path / "task.ipynb"
+    path.write_text("old")
+    path.chmod(0o640)
+    notebooks.write_atomic(path, "new")
+    assert path.read_text() == "new" and stat.S_IMODE(path.stat().st_mode) == 0o640
+
+    def crash(*args):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", crash)
+    with pytest.raises(OSError, match="disk full"):
+        notebooks.write_atomic(path, "newer")
+    assert path.read_text() == "new"
+    assert [p.name for p in tmp_path.iterdir()] == ["task.ipynb"]
+
+
+def _git(cwd, *args):
+    subprocess.run(["git", *args], cwd=cwd, check=True, capture_output=True,
+                   env=dict(os.environ, GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t",
+                            GIT_COMMITTER_NAME="t", GIT_COMMITTER_EMAIL="t@t"))
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
+def test_in_place_refuses_edits_and_unprotected_notebooks(tmp_path):
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    nbp = make_notebook(plain / "task01_x.ipynb", "print(1)")
+    with pytest.raises(SystemExit, match="not in a git repository.*--force"):
+        build_report(tmp_path / "o1", pdf=False, notebooks=[nbp], in_place=True)
+    build_report(tmp_path / "o2", pdf=False, notebooks=[nbp], in_place=True, force=True)
+    assert nbformat.read(nbp, as_version=4).cells[1].outputs      # written back
+
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    _git(repo, "init", "-q")
+    nbq = make_notebook(repo / "task01_y.ipynb", "print(2)")
+    with pytest.raises(SystemExit, match="differs from its committed version"):   # untracked
+        build_report(tmp_path / "o3", pdf=False, notebooks=[nbq], in_place=True)
+    _git(repo, "add", ".")
+    _git(repo, "commit", "-qm", "x")
+    build_report(tmp_path / "o4", pdf=False, notebooks=[nbq], in_place=True)
+    nb = nbformat.read(nbq, as_version=4)
+    assert nb.cells[1].outputs
+    nb.cells[1].source = "print(3)   # a student's edit"
+    nbformat.write(nb, nbq)
+    edited = nbq.read_bytes()
+    with pytest.raises(SystemExit, match="differs from its committed version"):
+        build_report(tmp_path / "o5", pdf=False, notebooks=[nbq], in_place=True)
+    assert nbq.read_bytes() == edited
+
+
+# --- inert pages -----------------------------------------------------------------------------
+
+ATTACK = ("md:Text <script>document.title = 'PWNED-script';</script>\n\n"
+          "<img src='x' onerror=\"document.title = 'PWNED-onerror'\">\n\n"
+          "<a href='javascript:alert(1)'>link</a>")
+
+
+def test_sanitiser_drops_scripts_handlers_and_javascript_links():
+    out = pages.markdown_html(ATTACK[3:] + "\n\nwith $x^2$ kept")
+    assert "<script" not in out and "onerror" not in out and "javascript:" not in out
+    assert "PWNED" not in out                      # the script's text is gone too
+    assert "<math" in out and "<img" in out
+
+
+@pytest.mark.skipif(BROWSER is None, reason="no Chromium-based browser found")
+def test_markdown_script_and_onerror_do_not_run_in_chromium(tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    nbp = make_notebook(tmp_path / "task01_attack.ipynb", "print('x')", ATTACK)
+    build_report(tmp_path / "out", pdf=False, notebooks=[nbp])
+    built = tmp_path / "out" / "task01_attack.html"
+    # the control: the same markdown, unsanitised and without the policy, does run
+    control = tmp_path / "control.html"
+    control.write_text("<!DOCTYPE html><html><head><title>control</title></head><body>"
+                       + pages._markdown()(ATTACK[3:]) + "</body></html>")
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(BROWSER))
+        try:
+            page = browser.new_page()
+            page.goto(control.as_uri())
+            page.wait_for_timeout(500)
+            assert page.title().startswith("PWNED")
+            page.goto(built.as_uri())
+            page.wait_for_timeout(500)
+            assert page.title() == "task01_attack"
+            assert page.evaluate("document.querySelectorAll('script, [onerror]').length") == 0
+        finally:
+            browser.close()
+
+
+# --- browser discovery -----------------------------------------------------------------------
+
+def _fake(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("#!/bin/sh\n")
+    path.chmod(0o755)
+    return path
+
+
+def _nothing_on_path(name):
+    return None
+
+
+@pytest.mark.parametrize("system, rel", [
+    ("linux", "usr/bin/chromium"),
+    ("linux", "opt/google/chrome/google-chrome"),
+    ("linux", "snap/bin/chromium"),
+    ("darwin", "Applications/Google Chrome.app/Contents/MacOS/Google Chrome"),
+    ("darwin", "Applications/Microsoft Edge.app/Contents/MacOS/Microsoft Edge"),
+])
+def test_browser_found_in_the_usual_places(tmp_path, system, rel):
+    exe = _fake(tmp_path / "root" / rel)
+    found = find_browser(system=system, environ={"HOME": str(tmp_path / "home")},
+                         root=tmp_path / "root", which=_nothing_on_path)
+    assert found == exe
+
+
+@pytest.mark.parametrize("var, rel", [
+    ("PROGRAMFILES", "Google/Chrome/Application/chrome.exe"),
+    ("PROGRAMFILES(X86)", "Microsoft/Edge/Application/msedge.exe"),
+    ("LOCALAPPDATA", "Chromium/Application/chrome.exe"),
+])
+def test_browser_found_on_windows(tmp_path, var, rel):
+    exe = _fake(tmp_path / var / rel)
+    environ = {"USERPROFILE": str(tmp_path / "user"), var: str(tmp_path / var)}
+    assert find_browser(system="win32", environ=environ, root=tmp_path / "nowhere",
+                        which=_nothing_on_path) == exe
+
+
+@pytest.mark.parametrize("system, cache, rel", [
+    ("linux", ".cache/ms-playwright", "chromium-1187/chrome-linux/chrome"),
+    ("darwin", "Library/Caches/ms-playwright",
+     "chromium-1187/chrome-mac/Chromium.app/Contents/MacOS/Chromium"),
+])
+def test_playwright_chromium_found(tmp_path, system, cache, rel):
+    home = tmp_path / "home"
+    _fake(home / cache / "chromium-1100" / Path(rel).relative_to("chromium-1187"))
+    newest = _fake(home / cache / rel)
+    assert find_browser(system=system, environ={"HOME": str(home)}, root=tmp_path / "root",
+                        which=_nothing_on_path) == newest
+
+
+def test_browser_override_and_clear_message(tmp_path):
+    usual = _fake(tmp_path / "root" / "usr/bin/chromium")
+    mine = _fake(tmp_path / "my" / "chrome")
+    env = {"HOME": str(tmp_path)}
+    kw = dict(system="linux", root=tmp_path / "root", which=_nothing_on_path)
+    assert find_browser(**kw, environ=env) == usual
+    assert find_browser(str(mine), **kw, environ=env) == mine
+    assert find_browser(**kw, environ={**env, ENV_VAR: str(mine)}) == mine
+    with pytest.raises(BrowserNotFound, match="--browser: .* is not a program"):
+        find_browser(str(tmp_path / "missing"), **kw, environ=env)
+    with pytest.raises(BrowserNotFound, match=f"{ENV_VAR}: .* is not a program"):
+        find_browser(**kw, environ={**env, ENV_VAR: str(tmp_path / "missing")})
+    usual.unlink()
+    with pytest.raises(BrowserNotFound) as err:
+        find_browser(**kw, environ=env)
+    assert "--browser PATH" in str(err.value) and ENV_VAR in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_no_browser_still_writes_the_html(tmp_path, monkeypatch):
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "no-such-browser"))
+    nbp = make_notebook(tmp_path / "task01_x.ipynb", "print(1)")
+    res = build_report(tmp_path / "out", notebooks=[nbp])
+    assert res.pdf is None and "PDF skipped" in res.pdf_note and ENV_VAR in res.pdf_note
+    assert (tmp_path / "out" / "task01_x.html").exists()
+
+
+# --- numbers ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("value, text", [
+    (0.00010999999999999999, "1.1·10⁻⁴"), (0.043500000000000004, "0.0435"),
+    (2818.300604452664, "2818"), (10367.0, "10370"), (546.5619694538241, "546.6"),
+    (-12960.585232982832, "−12960"), (120000.0, "120000"), (2818300604.452664, "2.818·10⁹"),
+    (0.0, "0"), (1.0, "1"), (0.99996, "1"), (9999.6, "10000"), (0.001, "0.001"),
+])
+def test_eng_four_significant_digits(value, text):
+    assert eng(value) == text
+
+
+def test_display_units_agree_with_pint():
+    ureg = pint.UnitRegistry()
+
+    def parse(unit):
+        unit = (unit.replace("·", "*").replace("²", "**2").replace("³", "**3")
+                .replace("°", "degree").replace("Ω", "ohm").replace("µ", "u"))
+        return ureg(unit)
+
+    for key, info in keyres.KEY_INFO.items():
+        si = keyres.UNITS.get(key)
+        if si in (None, "-", "%") or info.unit in ("-", "%"):
+            continue
+        for unit in filter(None, (info.unit, info.also)):
+            assert unit in keyres.DISPLAY_UNITS, (key, unit)
+            factor = (1 * parse(unit)).to(parse(si).units).magnitude
+            assert factor == pytest.approx(info.factor(unit), rel=1e-12), (key, unit)
+
+
+def test_every_result_key_has_a_description():
+    assert set(keyres.UNITS) <= set(keyres.KEY_INFO)
+    unknown = keyres.key_info("task99.new_stress")
+    assert unknown.description and unknown.unit == "-"
+    assert json.loads(keyres.as_json({"parameters": {}, "results": {"a": 1.5}})) == {
+        "parameters": {}, "results": {"a": 1.5}}
+    assert report.EXTRAS_FROM == 13
