@@ -52,6 +52,8 @@ td, th { border-bottom: 1px solid #ccc; padding: 2px 6px; text-align: left;
 th { border-bottom: 1.5px solid #555; }
 /* a table of many columns fits the page: its cells may break anywhere */
 table:has(tr > :nth-child(8)) :is(th, td) { overflow-wrap: anywhere; padding: 2px 3px; }
+math { font-family: "DejaVu Math TeX Gyre", "Latin Modern Math", "STIX Two Math",
+       "Cambria Math", math; }   /* a font with a MATH table: brackets stretch */
 math[display="block"] { margin: 0.4em 0; overflow-wrap: normal; }
 .output math[display="block"] { margin: 0.2em 0; }
 .note { color: #555; }
@@ -109,7 +111,8 @@ def sanitise(fragment: str) -> str:
 # --- mathematics -----------------------------------------------------------------------------
 
 _DISPLAY = re.compile(r"\$\$(.+?)\$\$", re.S)
-_INLINE = re.compile(r"(?<![\\$])\$([^$\n]{1,400}?)\$(?!\$)")
+# inline: on one line, or over a line break inside a paragraph (not across a blank line)
+_INLINE = re.compile(r"(?<![\\$])\$((?:[^$\n]|\n(?![ \t]*\n)){1,600}?)\$(?!\$)")
 
 
 def mathml(tex: str, display: bool) -> str:
