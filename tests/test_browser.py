@@ -287,7 +287,7 @@ PROMPTS_JS = """() => Array.from(
     c => (c.querySelector('.jp-InputPrompt')?.textContent || '').trim())"""
 
 TRACEBACKS_JS = """() => Array.from(
-    document.querySelectorAll('.jp-NotebookPanel .jp-OutputArea-output'),
+    document.querySelectorAll('.jp-NotebookPanel:not(.lm-mod-hidden) .jp-OutputArea-output'),
     o => o.textContent || '').filter(t => t.includes('Traceback'))"""
 
 
@@ -389,10 +389,15 @@ def _prompts(page) -> list[str]:
     return page.evaluate(PROMPTS_JS)
 
 
+VISIBLE = ".jp-NotebookPanel:not(.lm-mod-hidden)"
+
+
 def _open(page, lab: Lab, notebook: str) -> None:
+    """Open ``notebook`` (a fresh page load: earlier notebooks' tabs stay hidden behind it)."""
     page.goto(lab.url(notebook), wait_until="domcontentloaded")
-    page.locator(".jp-NotebookPanel").filter(has=page.locator(".jp-Notebook")).first \
+    page.locator(VISIBLE).filter(has=page.locator(".jp-Notebook")).first \
         .wait_for(state="visible")
+
     _poll(lambda: len(_prompts(page)) == lab.n_code[notebook], PAGE_LOAD_MS / 1000,
           f"the {lab.n_code[notebook]} code cells of {notebook} to render", page)
     _wait_kernel_idle(lab, page, notebook)
@@ -420,7 +425,7 @@ def _run_all(page, lab: Lab, notebook: str) -> None:
 
 
 def _tuner(page, index: int = 0):
-    cells = page.locator(".jp-CodeCell").filter(has=page.locator(".widget-slider"))
+    cells = page.locator(f"{VISIBLE} .jp-CodeCell").filter(has=page.locator(".widget-slider"))
     cells.nth(index).wait_for(state="visible")
     return cells.nth(index)
 
@@ -468,7 +473,7 @@ def _design_value(lab: Lab, key: str):
 
 
 def _table_row_text(page, key: str) -> str:
-    rows = page.locator(".jp-OutputArea-output tr").filter(has_text=key)
+    rows = page.locator(f"{VISIBLE} .jp-OutputArea-output tr").filter(has_text=key)
     return rows.first.inner_text() if rows.count() else ""
 
 
@@ -570,8 +575,13 @@ LATENCY_ARM_JS = """(index) => {
         + '.jp-CodeCell')).filter(c => c.querySelector('.widget-slider'));
     const img = cells[index].querySelector('img.widget-image');
     let t0 = null;
-    const onKey = (e) => { if (e.key === 'Enter') { t0 = performance.now(); } };
-    document.addEventListener('keydown', onKey, {capture: true, once: true});
+    const onKey = (e) => {
+        if (e.key === 'Enter') {
+            t0 = performance.now();
+            document.removeEventListener('keydown', onKey, {capture: true});
+        }
+    };
+    document.addEventListener('keydown', onKey, {capture: true});
     const obs = new MutationObserver(() => {
         if (t0 !== null) { window.__nr_latency = performance.now() - t0; obs.disconnect(); }
     });

@@ -45,7 +45,8 @@ from ..sim import batch
 from ..studies import tightening as tg
 
 __all__ = ["clamp_routes", "tuner_latency", "sweep_throughput", "import_time",
-           "workbook_time", "kernel_floor", "report_time", "machine", "run_all", "main"]
+           "workbook_time", "kernel_floor", "report_time", "machine", "run_all", "main",
+           "browser_latency"]
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -172,6 +173,27 @@ def sweep_throughput(n: int = 10_000, repeat: int = 3) -> list[dict]:
                      "runs_per_s": count / dt, "outcomes": {k: int(v) for k, v in
                                                             outcomes.items()}})
     return rows
+
+
+#: Where the browser test writes the latencies it measured per tuner.
+BROWSER_LATENCY = ROOT / "tests" / "artifacts" / "browser" / "latency.json"
+
+
+def browser_latency() -> list[dict]:
+    """Per tuner, the time from the input event to the new plot image in a real browser.
+
+    Runs the browser test's latency case (JupyterLab driven by headless Chromium through
+    Playwright: each tuner's notebook run, then a gain typed and submitted twelve times) and
+    reads what it recorded. Empty where Chromium or Playwright is missing (the test skips).
+    """
+    BROWSER_LATENCY.unlink(missing_ok=True)
+    cmd = [sys.executable, "-m", "pytest", "tests/test_browser.py", "-q", "-p",
+           "no:cacheprovider", "-k", "latency"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    if proc.returncode != 0 or not BROWSER_LATENCY.is_file():
+        raise RuntimeError(f"bench: the browser latency test failed:\n{proc.stdout[-2000:]}")
+    return [{"case": case, **{k: v for k, v in r.items() if k != "times_ms"}}
+            for case, r in json.loads(BROWSER_LATENCY.read_text(encoding="utf-8")).items()]
 
 
 def import_time(repeat: int = 5) -> float:
@@ -314,7 +336,8 @@ def run_all(quick: bool = False, moves: int = 25, report_only: bool = False) -> 
     dict
         ``machine``, ``clamping`` (:func:`clamp_routes`), ``tuner_latency``, ``sweep``
         (:func:`sweep_throughput`), ``import_s`` [s] and, unless ``quick``, ``workbook_s`` [s]
-        serially and with two workers and ``report``.
+        serially and with two workers, ``browser_latency`` (:func:`browser_latency`) and
+        ``report``.
     """
     if report_only:
         return {"machine": machine(), "report": report_vs_floor()}
@@ -322,6 +345,7 @@ def run_all(quick: bool = False, moves: int = 25, report_only: bool = False) -> 
            tuner_latency(moves), "sweep": sweep_throughput(), "import_s": import_time()}
     if not quick:
         out["workbook_s"] = {"serial": workbook_time(1), "two workers": workbook_time(2)}
+        out["browser_latency"] = browser_latency()
         out["report"] = report_vs_floor()
     return out
 
@@ -359,6 +383,11 @@ def table(res: dict) -> str:
                      f"{_verdict(r['runs_per_s'] >= 5000 and r['seconds'] <= 2.0)} |")
     lines.append(f"| import nutrunner_lib (fresh interpreter) | {res['import_s']:.2f} s | ≤ 2 s |"
                  f" {_verdict(res['import_s'] <= 2.0)} |")
+    for r in res.get("browser_latency", []):
+        ok = r["median_ms"] <= 150 and r["max_ms"] <= 400
+        lines.append(f"| browser: input event to the new plot image, {r['case']} tuner | median "
+                     f"{r['median_ms']:.0f} ms, max {r['max_ms']:.0f} ms ({r['moves']} moves) "
+                     f"| median ≤ 150 ms, max ≤ 400 ms | {_verdict(ok)} |")
     if "workbook_s" in res:
         w = res["workbook_s"]
         lines.append(f"| workbook under nbval, serial | {w['serial']:.0f} s | ≤ 60 s | "
