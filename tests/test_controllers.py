@@ -130,3 +130,18 @@ def test_reduced_pd_loop_is_the_zero_inductance_limit(P):
 def test_reduced_p_loop_cannot_overshoot(P):
     res = simulate_lti(pd_reduced_state_space(P.motor, PDGains(5.0)), time_grid(2e-3, 401), 12)
     assert np.all(np.diff(res["omega"]) >= -1e-12)
+
+
+def test_the_pd_loop_by_matrix_exponential_equals_forced_response_and_the_diagram(P):
+    """The tuner's fast route, python-control's forced_response and the block diagram's
+    interconnect give the same step response (three independent computations)."""
+    t = time_grid(4e-3, 801)
+    fast = simulate_pd(P.motor, P.pd_gains, 12.0, t, method="exact")
+    lti = simulate_pd(P.motor, P.pd_gains, 12.0, t, method="lti")
+    diagram = simulate_pd(P.motor, P.pd_gains, 12.0, t, diagram=True)
+    for name in ("i", "omega", "alpha", "u"):
+        scale = np.max(np.abs(lti[name]))
+        np.testing.assert_allclose(fast[name], lti[name], rtol=0, atol=1e-11 * scale)
+        np.testing.assert_allclose(fast[name], diagram[name], rtol=0, atol=1e-9 * scale)
+    with pytest.raises(ParameterError, match="uniform time grid"):
+        simulate_pd(P.motor, P.pd_gains, 12.0, np.array([0.0, 1e-4, 3e-4]), method="exact")

@@ -39,7 +39,7 @@ SOLVER_WINDOW = 0.5
 
 
 def simulate_pd(p: MotorParams, gains: PDGains, omega_ref: float, t=None,
-                diagram: bool = False, method: str = "lti") -> SimResult:
+                diagram: bool = False, method: str | None = None) -> SimResult:
     """Step response of the PD loop to ``omega_ref`` [rad/s].
 
     Parameters
@@ -55,13 +55,15 @@ def simulate_pd(p: MotorParams, gains: PDGains, omega_ref: float, t=None,
     diagram : bool
         If true, simulate the block-diagram model (``interconnect``); otherwise the closed-loop
         state space (the same physics, faster to build).
-    method : {'lti', 'exact'}
-        ``'lti'``: python-control's ``forced_response``; ``'exact'``: the loop's matrix
-        exponential by repeated squaring, without python-control (the tuner's route, about
-        20 times faster; the two agree to rounding, a test). ``'exact'`` needs the state space
-        (``diagram=False``).
+    method : {'exact', 'lti'}, optional
+        ``'exact'`` (the default for the state space): the loop's matrix exponential by
+        repeated squaring, without python-control, about 20 times faster; ``'lti'`` (the
+        default for the block diagram): python-control's ``forced_response``. The two agree to
+        rounding (a test).
     """
     omega_ref = require("omega_ref", omega_ref, "finite", "simulate_pd")
+    if method is None:
+        method = "lti" if diagram else "exact"
     if method not in ("lti", "exact") or (method == "exact" and diagram):
         raise ParameterError(f"simulate_pd: method = {method!r} (diagram = {diagram}): expected "
                              f"'lti', or 'exact' with the state space")

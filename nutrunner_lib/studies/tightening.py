@@ -9,7 +9,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sl
 
 from ..checks import require
 from ..controllers import limits
@@ -24,6 +23,7 @@ from ..models import bolt as boltm
 from ..models import drivetrain as dtm
 from ..models import human
 from ..params import Parameters
+from ..sim.exact import propagate
 from ..sim.loop import simulate_speed_loop
 from ..sim.metrics import time_to_fraction
 from ..sim.results import LoopRun, SimResult
@@ -351,7 +351,8 @@ def rebound(P: Parameters, run: LoopRun, t_end: float = 1.0, n: int = 2001,
     y0 = np.array([x1["theta"], x1["phi_m"] - d.n * x1["phi_n"], x1["omega_theta"],
                    x1["omega_m"]])
     t2 = np.linspace(0.0, max(t_end - stop1.t, 0.0), n)
-    Y = np.array([sl.expm(A2 * tt) @ y0 for tt in t2]).T
+    # the uniform samples by repeated squaring of one step's matrix exponential (exact)
+    Y = propagate(A2, y0, t2[1] - t2[0], n - 1).T if t2[-1] > 0 else np.tile(y0, (n, 1)).T
     th = np.concatenate([res1["theta"], Y[0][1:]])
     wth = np.concatenate([res1["omega_theta"], Y[2][1:]])
     twist1 = res1["theta"] + res1["phi_m"] / d.n - res1["phi_n"]
