@@ -491,6 +491,8 @@ def test_type_keep_and_run_all_again(lab, page, notebook, gain, value, key):
 def _keep_and_rerun(lab, page, notebook, gain, value, key):
     _open(page, lab, notebook)
     _run_all(page, lab, notebook)
+    case = next(c for c, (nb, _, _) in LATENCY_CASES.items() if nb == notebook)
+    _measure(page, case)
     tuner = _tuner(page)
     tuner.scroll_into_view_if_needed()
     page.screenshot(path=str(ARTIFACTS / f"{notebook[:6]}-1-run.png"))
@@ -519,6 +521,7 @@ def test_suggest_sets_exactly_the_suggested_value(lab, page):
 def _suggest(lab, page):
     _open(page, lab, TASK14)
     _run_all(page, lab, TASK14)
+    _measure(page, "task 14 (task 3's)")
     tuner = _tuner(page, 0)                                    # the task 3 tuner of task 14
     tuner.scroll_into_view_if_needed()
     before = _image_src(tuner)
@@ -543,30 +546,41 @@ def test_tuner_latency_in_the_browser(lab, page):
         assert r["median_ms"] < 2000, (case, r)
 
 
+#: Latencies measured so far in this session, by case (the tests that run a tuner's notebook
+#: anyway measure it there; the latency test measures the rest and writes them all).
+MEASURED: dict = {}
+
+
+def _measure(page, case: str) -> None:
+    """Time MOVES typed moves of the case's tuner in the open, already-run notebook."""
+    _notebook, index, gain = LATENCY_CASES[case]
+    tuner = _tuner(page, index)
+    tuner.scroll_into_view_if_needed()
+    box = _readout(tuner, gain)
+    start = float(box.input_value())
+    times = []
+    for k in range(MOVES):
+        value = f"{start * (1.02 if k % 2 == 0 else 0.99):.4g}"
+        page.evaluate(LATENCY_ARM_JS, index)
+        box.click()
+        page.keyboard.press("ControlOrMeta+a")
+        page.keyboard.type(value)
+        page.keyboard.press("Enter")
+        times.append(_poll(lambda: page.evaluate("() => window.__nr_latency"), UPDATE_S,
+                           f"the {case} tuner's image after {gain} = {value}", page))
+    _type_gain(page, tuner, gain, f"{start:.4g}")         # back where it started
+    MEASURED[case] = {"moves": MOVES, "median_ms": float(sorted(times)[MOVES // 2]),
+                      "max_ms": float(max(times)), "times_ms": times}
+
+
 def _latencies(lab, page) -> dict:
-    results = {}
-    for case, (notebook, index, gain) in LATENCY_CASES.items():
-        _open(page, lab, notebook)
-        _run_all(page, lab, notebook)
-        tuner = _tuner(page, index)
-        tuner.scroll_into_view_if_needed()
-        box = _readout(tuner, gain)
-        start = float(box.input_value())
-        times = []
-        for k in range(MOVES):
-            value = f"{start * (1.02 if k % 2 == 0 else 0.99):.4g}"
-            page.evaluate(LATENCY_ARM_JS, index)
-            box.click()
-            page.keyboard.press("ControlOrMeta+a")
-            page.keyboard.type(value)
-            page.keyboard.press("Enter")
-            ms = _poll(lambda: page.evaluate("() => window.__nr_latency"), UPDATE_S,
-                       f"the {case} tuner's image after {gain} = {value}", page)
-            times.append(ms)
-        results[case] = {"moves": MOVES, "median_ms": float(sorted(times)[MOVES // 2]),
-                         "max_ms": float(max(times)), "times_ms": times}
-    LATENCY_FILE.write_text(json.dumps(results, indent=1), encoding="utf-8")
-    return results
+    for case, (notebook, _index, _gain) in LATENCY_CASES.items():
+        if case not in MEASURED:
+            _open(page, lab, notebook)
+            _run_all(page, lab, notebook)
+            _measure(page, case)
+    LATENCY_FILE.write_text(json.dumps(MEASURED, indent=1), encoding="utf-8")
+    return dict(MEASURED)
 
 
 LATENCY_ARM_JS = """(index) => {
