@@ -46,7 +46,7 @@ from ..checks import ParameterError
 from ..controllers import limits
 from ..controllers.pi import PIGains, SpeedLoop, make_held_speed_loop, make_speed_loop
 from ..params import Parameters
-from .exact import HERMITE_SAFETY, REFINE, _hermite, augment, expm, hermite_peak
+from .exact import HERMITE_SAFETY, REFINE, Settling, _hermite, augment, expm, hermite_peak
 
 __all__ = ["Strategy", "Batch", "Family", "clamp_family", "tool_fixed_family", "held_family",
            "run_batch", "STEP", "COAST_STEP"]
@@ -64,6 +64,9 @@ RAMP_STEP, RAMP_MIN_STEPS = 1e-3, 10
 COMPACT_MIN = 256
 #: Bounds on the work of one call: samples, and drive steps per sample (t_max / step).
 MAX_SAMPLES, MAX_STEPS = 1_000_000, 1_000_000
+#: Every this many steps, the samples whose nut has come to rest (below this fraction of the
+#: largest nut speed of their run) are checked for a certain stall.
+STALL_CHECK_STEPS, REST_FRACTION = 50, 1e-3
 
 _DRIVE, _COAST, _DONE = 0, 1, 2
 _SLOTS = ("stop", "upper limit", "lower limit", "yield", "snug", "nut stops")
@@ -186,7 +189,7 @@ def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
 class Batch:
     """Per-sample results of :func:`run_batch` (arrays of length N, SI units)."""
 
-    outcome: np.ndarray      # 'stopped', 'saturated' or 'not reached'
+    outcome: np.ndarray      # 'stopped', 'saturated', 'stalled' (certain) or 'not reached'
     t_stop: np.ndarray       # switch-off time [s] (nan if none)
     x_stop: np.ndarray       # loop state (plant, z) at the switch-off, (N, n+1)
     T_stop: np.ndarray       # sensed torque at the switch-off [N·m]
@@ -514,6 +517,8 @@ class _BatchRun:
         over = (S.stage == _DRIVE) & (S.t >= t_max)
         if np.any(over):
             self._finish(S, np.flatnonzero(over))
+        if self.steps % STALL_CHECK_STEPS == 0:
+            self._stalls(S)
         live = S.stage != _DONE
         if not np.any(live):
             return False
@@ -544,6 +549,29 @@ class _BatchRun:
                                    ge[found] if gr.size else None,
                                    lo if gr.size else None, hi if gr.size else None)
         return True
+
+    def _stalls(self, S: _Samples) -> None:
+        """End the drive of the samples that certainly settle without another event.
+
+        Samples whose nut has come to rest (below ``REST_FRACTION`` of the largest speed of
+        their run) are judged by the certificate of :class:`~nutrunner_lib.sim.exact.Settling`
+        on their current mode's matrix and active event rows; a certain stall is finished as
+        ``'stalled'`` instead of running to ``t_max``.
+        """
+        rest = (S.stage == _DRIVE) & (np.abs(S.Y[:, self.fam.w_nut]) <
+                                      REST_FRACTION * np.maximum(S.w_max, 1e-300))
+        done = []
+        for j in np.flatnonzero(rest):
+            active = [e for e in range(len(_SLOTS)) if not np.array_equal(S.R[j, e], self.never)]
+            rows = {_SLOTS[e]: S.R[j, e] for e in active}
+            if "stop" not in rows:
+                continue
+            if Settling(S.A[j], rows).margin(S.Y[j]) < 0:
+                done.append(j)
+        if done:
+            done = np.array(done)
+            self.outcome[S.ids[done]] = "stalled"
+            self._finish(S, done)
 
     def _locate_and_apply(self, S: _Samples, j, hit, Yn, g1, s1, graze, graze_slot, lo, hi):
         """Locate the earliest event of each hit row on the exact solution, then apply it.
