@@ -1,5 +1,6 @@
-"""Layer 7 — the commands: the command line, notebook execution, the report and benchmarks.
+"""Layer 7 — the commands.
 
-The modules: ``cli`` (``python -m nutrunner_lib``), ``notebooks`` (execution and refresh),
-``report`` (the appendix) and ``bench`` (benchmarks).
+``cli`` (``python -m nutrunner_lib``), ``notebooks`` (execution and refresh), ``report`` (the
+appendix, with ``pages`` and ``browser``), ``bench`` (benchmarks) and ``nbval_guard`` (a
+pytest plugin for the notebooks).
 """

@@ -12,7 +12,11 @@ One run measures, as medians of repeated trials:
 * the whole sensitivity study of task 16 (every estimate one at a time, then the Monte Carlo);
 * the start-up import time of the package (a fresh interpreter);
 * the whole workbook under nbval, serially and with two workers (pytest-xdist) — skipped with
-  ``--quick``.
+  ``--quick``;
+* the report command's wall time (all notebooks, pages and PDF, in a fresh process) against
+  its floor measured in the same run: one fresh kernel per notebook that only imports what
+  the notebook imports, as many at once as the report runs — skipped with ``--quick``, alone
+  with ``--report``.
 
 The targets come from the issue that asked for these numbers; each row says whether it is met.
 """
@@ -26,6 +30,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -42,7 +47,8 @@ from ..studies import sensitivity
 from ..studies import tightening as tg
 
 __all__ = ["clamp_routes", "tuner_latency", "sweep_throughput", "sensitivity_time",
-           "import_time", "workbook_time", "machine", "run_all", "main"]
+           "import_time", "workbook_time", "kernel_floor", "report_time", "machine", "run_all",
+           "main", "browser_latency"]
 
 #: Wall time [s] the task 16 study must stay within on the 2-core machine (issue 17).
 SENSITIVITY_TARGET = 15.0
@@ -192,6 +198,28 @@ def sensitivity_time(repeat: int = 3) -> dict:
             "samples": s.mc.samples}
 
 
+#: Where the browser test writes the latencies it measured per tuner.
+BROWSER_LATENCY = ROOT / "tests" / "artifacts" / "browser" / "latency.json"
+
+
+def browser_latency() -> list[dict]:
+    """Per tuner, the time from the input event to the new plot image in a real browser.
+
+    Runs the browser test's latency case (JupyterLab driven by headless Chromium through
+    Playwright: each tuner's notebook run, then a gain typed and submitted twelve times) and
+    reads what it recorded. Empty where Chromium or Playwright is missing (the test skips).
+    """
+    BROWSER_LATENCY.unlink(missing_ok=True)
+    cmd = [sys.executable, "-m", "pytest", "tests/test_browser.py", "-q", "-p",
+           "no:cacheprovider", "-k", "latency"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    if proc.returncode != 0 or not BROWSER_LATENCY.is_file():
+        raise RuntimeError(f"bench: the browser latency test failed:\n{proc.stdout[-2000:]}")
+    return [{"case": case, **{k: v for k, v in r.items() if k != "times_ms"}}
+            for case, r in json.loads(BROWSER_LATENCY.read_text(encoding="utf-8")).items()]
+
+
+
 def import_time(repeat: int = 5) -> float:
     """Median time [s] of ``import nutrunner_lib`` in a fresh interpreter."""
     code = ("import time; t = time.perf_counter(); import nutrunner_lib; "
@@ -213,6 +241,84 @@ def workbook_time(workers: int = 1) -> float:
     if proc.returncode != 0:
         raise RuntimeError(f"bench: the workbook failed under nbval:\n{proc.stdout[-2000:]}")
     return dt
+
+
+def _import_cell(path: Path) -> str:
+    """The import statements of a notebook's code cells (top-level lines), as one cell."""
+    import nbformat
+
+    nb = nbformat.read(path, as_version=4)
+    lines = [line for cell in nb.cells if cell.cell_type == "code"
+             for line in cell.source.splitlines()
+             if line.startswith(("import ", "from ")) and not line.rstrip().endswith("(")]
+    return "\n".join(lines)
+
+
+def kernel_floor(jobs: int | None = None, paths=None) -> float:
+    """Wall time [s] of the report's floor: a fresh kernel per notebook, only importing.
+
+    For every task notebook a fresh kernel runs the notebook's imports, ``jobs`` at once
+    (as the report runs them).
+    """
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook
+
+    from .notebooks import execute_all, task_notebooks
+
+    paths = list(paths or task_notebooks())
+    with tempfile.TemporaryDirectory() as tmp:
+        stubs = []
+        for path in paths:
+            nb = new_notebook(cells=[new_code_cell(_import_cell(path))])
+            nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                         "language": "python"}
+            stub = Path(tmp) / path.name
+            nbformat.write(nb, stub)
+            stubs.append(stub)
+        t0 = time.perf_counter()
+        outcomes = execute_all(stubs, jobs)
+        dt = time.perf_counter() - t0
+    failed = [o.path.name for o in outcomes if not o.ok]
+    if failed:
+        raise RuntimeError(f"bench: the imports of {', '.join(failed)} failed")
+    return dt
+
+
+def report_time(jobs: int | None = None) -> dict:
+    """Wall time [s] of ``python -m nutrunner_lib report`` in a fresh process.
+
+    The PDF included; with the PDF's page count.
+    """
+    from .report import pdf_page_count
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "report"
+        cmd = [sys.executable, "-m", "nutrunner_lib", "report", "--out", str(out)]
+        if jobs:
+            cmd += ["--jobs", str(jobs)]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        dt = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise RuntimeError(f"bench: the report failed:\n{proc.stderr[-2000:]}")
+        pdf = out / "appendix.pdf"
+        pages = pdf_page_count(pdf) if pdf.exists() else 0
+    return {"seconds": dt, "pdf_pages": pages}
+
+
+def report_vs_floor(jobs: int | None = None) -> dict:
+    """The report's wall time and its floor, measured one after the other in this run.
+
+    The floor is measured twice, before and after the report; its smaller time counts.
+    """
+    from .notebooks import default_jobs
+
+    jobs = jobs or default_jobs()
+    floor_before = kernel_floor(jobs)
+    rep = report_time(jobs)
+    floor = min(floor_before, kernel_floor(jobs))
+    return {"jobs": jobs, "report_s": rep["seconds"], "pdf_pages": rep["pdf_pages"],
+            "floor_s": floor, "ratio": rep["seconds"] / floor}
 
 
 def machine() -> dict:
@@ -237,28 +343,35 @@ def machine() -> dict:
             "control": control.__version__, "date": time.strftime("%Y-%m-%d")}
 
 
-def run_all(quick: bool = False, moves: int = 25) -> dict:
+def run_all(quick: bool = False, moves: int = 25, report_only: bool = False) -> dict:
     """Run every benchmark.
 
     Parameters
     ----------
     quick : bool
-        Skip the workbook under nbval (the slow part).
+        Skip the workbook runs (under nbval and the report).
     moves : int
         Slider moves per tuner (:func:`tuner_latency`).
+    report_only : bool
+        Only the report against its floor.
 
     Returns
     -------
     dict
         ``machine``, ``clamping`` (:func:`clamp_routes`), ``tuner_latency``, ``sweep``
         (:func:`sweep_throughput`), ``sensitivity`` (:func:`sensitivity_time`), ``import_s``
-        [s] and, unless ``quick``, ``workbook_s`` [s] serially and with two workers.
+        [s] and, unless ``quick``, ``workbook_s`` [s] serially and with two workers,
+        ``browser_latency`` (:func:`browser_latency`) and ``report``.
     """
+    if report_only:
+        return {"machine": machine(), "report": report_vs_floor()}
     out = {"machine": machine(), "clamping": clamp_routes(), "tuner_latency":
            tuner_latency(moves), "sweep": sweep_throughput(), "sensitivity": sensitivity_time(),
            "import_s": import_time()}
     if not quick:
         out["workbook_s"] = {"serial": workbook_time(1), "two workers": workbook_time(2)}
+        out["browser_latency"] = browser_latency()
+        out["report"] = report_vs_floor()
     return out
 
 
@@ -272,6 +385,8 @@ def table(res: dict) -> str:
     lines = [f"Machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}, numpy "
              f"{m['numpy']}, scipy {m['scipy']}, python-control {m['control']}; {m['date']}.",
              "", "| measurement | value | target | |", "|---|---|---|---|"]
+    if "clamping" not in res:
+        return "\n".join(lines + _report_rows(res))
     cl = res["clamping"]
     for r in cl["rows"]:
         lines.append(f"| clamping run: {r['route']} | {r['median_ms']:.2f} ms "
@@ -299,12 +414,28 @@ def table(res: dict) -> str:
                      f"{_verdict(st['seconds'] <= SENSITIVITY_TARGET)} |")
     lines.append(f"| import nutrunner_lib (fresh interpreter) | {res['import_s']:.2f} s | ≤ 2 s |"
                  f" {_verdict(res['import_s'] <= 2.0)} |")
+    for r in res.get("browser_latency", []):
+        ok = r["median_ms"] <= 150 and r["max_ms"] <= 400
+        lines.append(f"| browser: input event to the new plot image, {r['case']} tuner | median "
+                     f"{r['median_ms']:.0f} ms, max {r['max_ms']:.0f} ms ({r['moves']} moves) "
+                     f"| median ≤ 150 ms, max ≤ 400 ms | {_verdict(ok)} |")
     if "workbook_s" in res:
         w = res["workbook_s"]
         lines.append(f"| workbook under nbval, serial | {w['serial']:.0f} s | ≤ 60 s | "
                      f"{_verdict(w['serial'] <= 60)} |")
         lines.append(f"| workbook under nbval, two workers | {w['two workers']:.0f} s | | |")
-    return "\n".join(lines)
+    return "\n".join(lines + _report_rows(res))
+
+
+def _report_rows(res: dict) -> list[str]:
+    if "report" not in res:
+        return []
+    r = res["report"]
+    return [f"| report floor: a fresh kernel per notebook importing what it imports, "
+            f"{r['jobs']} at once | {r['floor_s']:.0f} s | | |",
+            f"| report, PDF included ({r['pdf_pages']} pages), {r['jobs']} notebooks at once | "
+            f"{r['report_s']:.0f} s = {r['ratio']:.2f} x the floor | ≤ 120 s, ≤ 1.5 x the floor | "
+            f"{_verdict(r['report_s'] <= 120 and r['ratio'] <= 1.5)} |"]
 
 
 def main(args) -> int:
@@ -313,14 +444,15 @@ def main(args) -> int:
     Parameters
     ----------
     args : argparse.Namespace
-        The parsed command line: ``quick``, ``moves`` and ``json`` (print JSON instead of the
-        markdown table of :func:`table`).
+        The parsed command line: ``quick``, ``moves``, ``report`` and ``json`` (print JSON
+        instead of the markdown table of :func:`table`).
 
     Returns
     -------
     int
         The exit status, 0.
     """
-    res = run_all(quick=args.quick, moves=args.moves)
+    res = run_all(quick=args.quick, moves=args.moves,
+                  report_only=getattr(args, "report", False))
     print(json.dumps(res, indent=2) if args.json else table(res))
     return 0
