@@ -532,7 +532,12 @@ def _held_results(fam, res, stopped, idx, designs, k_p, k_i, k_nut, vals, stress
     sub = [designs[j] for j in idx[rows]]
     picked = batch.Batch(*(getattr(res, f.name)[rows] if f.name != "steps" else res.steps
                            for f in dataclasses.fields(batch.Batch)))
-    theta, E, _ = _held_second_pass(fam, picked, k_p[rows], k_i[rows], k_nut[rows], sub)
+    theta, E, x_stop = _held_second_pass(fam, picked, k_p[rows], k_i[rows], k_nut[rows], sub)
+    # the second pass propagates the same matrices again: it must land on the batch's stop
+    scale = np.max(np.abs(picked.x_stop), axis=1, keepdims=True)
+    if not np.all(np.abs(x_stop - picked.x_stop) <= 1e-6 * scale):
+        raise RuntimeError("sensitivity: the held run's second pass does not reproduce the "
+                           "batch's switch-off state")
     for r, j, Q, th, e in zip(rows, idx[rows], sub, theta, E, strict=True):
         vals["tool_angle_max"][j] = th
         vals["E_tightening"][j] = e
