@@ -75,7 +75,7 @@ def main(argv=None) -> int:
                        help="print the code cells in the PDF (the HTML pages always have "
                             "them, collapsed)")
     p_rep.add_argument("--no-extras", action="store_true",
-                       help="leave out tasks 13-15 (the part 'Beyond the exercise')")
+                       help="leave out tasks 13-16 (the part 'Beyond the exercise')")
     p_rep.add_argument("--paper", choices=("a4", "letter"), default="a4",
                        help="paper size of the PDF (default: a4)")
     p_rep.add_argument("--browser", metavar="PATH",

@@ -14,7 +14,7 @@
   holds the raw SI numbers of ``results --json``. A notebook that fails is listed with its
   failing cell, and the rest of the report is still written.
 * ``DIR/appendix.pdf``: cover, contents with page numbers, the front tables, tasks 1-12, and
-  tasks 13-15 as a part "Beyond the exercise" (``--no-extras`` leaves it out); A4 (or
+  tasks 13-16 as a part "Beyond the exercise" (``--no-extras`` leaves it out); A4 (or
   ``--paper letter``), page numbers and the commit in the footer, code only with ``--code``.
   Printed by a Chromium-based browser (:mod:`.browser`); where none is found the HTML is still
   written and a one-line message says so.
