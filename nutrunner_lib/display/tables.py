@@ -157,13 +157,14 @@ def spread_table(study, title=None) -> Table:
     for r in sensitivity.RESULTS:
         sp = mc.spread(r.name)
         y0 = study.oat.nominal.values[r.name][0]
+        cov = sp["cov"]
         rows.append([r.name, r.unit, _num(y0), _num(sp["mean"]), _num(sp["p05"]),
-                     _num(sp["p95"]), "0" if sp["cov"] == 0 or not sp["cov"] >= 1e-9
-                     else fmt(100 * sp["cov"], 3), fmt(sp["reached_pct"], 4)])
+                     _num(sp["p95"]), "—" if np.isnan(cov) else "0" if cov < 1e-8
+                     else fmt(100 * cov, 3), fmt(sp["reached_pct"], 4)])
     return Table(["result", "unit", "nominal", "mean", "5 %", "95 %", "CoV [%]", "reached [%]"],
                  rows, title or f"Spread over {mc.samples} Monte Carlo draws (seed {mc.seed})",
-                 ["CoV: standard deviation over |mean|; 0 below 1e-9 % (rounding). Statistics "
-                  "over the draws whose run reached its target."])
+                 ["CoV: standard deviation over |mean|; 0 below 1e-6 % (rounding), — without "
+                  "draws. Statistics over the draws whose run reached its target."])
 
 
 def _num(x: float) -> str:
