@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["REL_TOL", "OVERSHOOT_TOL_PCT", "SS_ERROR_TOL", "SWITCH_OFF_SPEED_FRACTION",
-           "ZETA_MIN", "overshoot_pct", "overshoots", "voltage_exceeded", "voltage_reached",
+           "ZETA_MIN", "SPEED_RESOLUTION", "as_zero", "overshoot_pct", "overshoots",
+           "voltage_exceeded", "voltage_reached",
            "current_exceeded", "steady_error_left", "speed_low_at_switch_off", "damped_enough",
            "GainRange", "GAIN_SANITY", "TUNING_RANGES", "tuning_range"]
 
@@ -41,6 +42,21 @@ SWITCH_OFF_SPEED_FRACTION = 0.9
 #: requirement of the automatic tuning (MATLAB's pidtune aims at a 60° phase margin, about
 #: zeta = 0.6 for a dominant pair).
 ZETA_MIN = 0.6
+
+
+#: Speed differences [rad/s] below this are the simulations' round-off, not a result: the
+#: solver's relative tolerance 1e-9 of a motor speed of a few hundred rad/s is about 1e-7.
+SPEED_RESOLUTION = 1e-6
+
+
+def as_zero(value, tol):
+    """``value``, or exactly 0 where its magnitude is below the computation's tolerance ``tol``.
+
+    For display: an overshoot of 2e-13 % or a speed error of 5e-10 rad/s is the answer 0,
+    shown as 0 rather than as noise.
+    """
+    value = float(value)
+    return 0.0 if abs(value) < tol else value
 
 
 def overshoot_pct(peak, final):

@@ -23,7 +23,8 @@ from ..models.human import HoldParams
 from ..models.motor import MotorParams
 from .limits import GAIN_SANITY
 
-__all__ = ["PIGains", "SmoothRamp", "SpeedLoop", "make_speed_loop", "make_held_speed_loop",
+__all__ = ["PIGains", "SmoothRamp", "LinearRamp", "SpeedLoop", "make_speed_loop",
+           "make_held_speed_loop",
            "control_law", "speed_loop_rhs", "sensed_torque", "torque_event", "nut_reversal",
            "pi_by_cancellation"]
 
@@ -66,6 +67,9 @@ class SmoothRamp:
     final: float = checked("finite")
     t_acc: float = checked("positive")
 
+    #: Weight of the sine term of the exact route's exosystem (:mod:`nutrunner_lib.sim.exact`).
+    sine_weight = 1.0
+
     def __post_init__(self):
         check_dataclass(self)
 
@@ -93,6 +97,53 @@ class SmoothRamp:
 
 
 @dataclass(frozen=True)
+class LinearRamp:
+    """The assignment's reference: a constant acceleration to ``final`` in ``t_acc``, then hold.
+
+    ``r(t) = final t/t_acc`` up to ``t_acc``, then ``final`` (the ramp-then-constant block of
+    the exercise's *Components.mdl*). Its acceleration jumps at both ends of the ramp, unlike
+    :class:`SmoothRamp`'s; both reach the same speed in the same time.
+
+    Parameters
+    ----------
+    final : float
+        Final value [rad/s].
+    t_acc : float
+        Duration of the acceleration [s].
+    """
+
+    final: float = checked("finite")
+    t_acc: float = checked("positive")
+
+    #: Weight of the sine term of the exact route's exosystem (:mod:`nutrunner_lib.sim.exact`):
+    #: 0, the ramp is the exosystem's linear part alone.
+    sine_weight = 0.0
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+    def __call__(self, t):
+        """The reference at time ``t``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time [s]; before 0 the reference is 0, after ``t_acc`` it is ``final``.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The reference [rad/s], of the shape of ``t``.
+        """
+        return self.final * np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0)
+
+    def rate(self, t):
+        """Time derivative of the reference [rad/s²]: ``final/t_acc`` during the ramp, else 0."""
+        t = np.asarray(t, float)
+        return np.where((t > 0) & (t < self.t_acc), self.final / self.t_acc, 0.0)
+
+
+@dataclass(frozen=True)
 class SpeedLoop:
     """A PI speed loop around the 4th-order drive train (plant matrices precomputed).
 
@@ -113,7 +164,7 @@ class SpeedLoop:
     C: np.ndarray            # output rows, named by output_names
     D: np.ndarray
     gains: PIGains
-    reference: SmoothRamp    # measured-speed reference [rad/s, motor shaft]
+    reference: SmoothRamp | LinearRamp   # measured-speed reference [rad/s, motor shaft]
     U_max: float             # [V]
     T_target: float = np.inf  # sensed torque at which the tool switches off [N·m]
     anti_windup: bool = True

@@ -100,10 +100,12 @@ def key_table(prefix: str, P: Parameters | None = None) -> Table:
     data = results.compute(P, studies=prefix >= "task13",
                            drivetrain=prefix >= "task06")["results"]
 
-    def show(v):   # round-off-level results (a zero error) shown as a bound, not as noise
+    def show(k, v):   # round-off: 0 below the computation's tolerance, else a bound
+        if isinstance(v, float) and abs(v) < results.TOLERANCE.get(k, 0.0):
+            return "0"
         tiny = isinstance(v, float) and 0 < abs(v) < results.TINY
         return f"< {results.TINY:g}" if tiny else fmt(v, 5)
 
     return Table(["key", "value", "unit"],
-                 [[k, show(v), results.UNITS.get(k, "")] for k, v in data.items()
+                 [[k, show(k, v), results.UNITS.get(k, "")] for k, v in data.items()
                   if k.startswith(prefix)], title=f"Key results: {prefix} (SI)")

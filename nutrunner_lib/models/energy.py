@@ -8,7 +8,7 @@ import numpy as np
 from ..checks import check_dataclass, checked, require
 from .motor import MotorParams
 
-__all__ = ["Battery", "EnergyModel", "Ledger", "tightenings_per_charge"]
+__all__ = ["Battery", "EnergyModel", "Ledger", "cycle_energy", "tightenings_per_charge"]
 
 
 @dataclass(frozen=True)
@@ -147,12 +147,22 @@ class Ledger:
         return abs(self.residual) / abs(self.E_el)
 
 
+def cycle_energy(E_clamp: float, other_share: float = 1.0) -> float:
+    """Electrical energy of a whole tightening cycle [J]: ``E_clamp (1 + other_share)``.
+
+    The clamping phase ``E_clamp`` [J] plus run-down and alignment, taken as ``other_share``
+    times the clamping phase (the assignment's rule: the same amount, 1).
+    """
+    E_clamp = require("E_clamp", E_clamp, "positive", "cycle_energy")
+    other_share = require("other_share", other_share, "nonnegative", "cycle_energy")
+    return E_clamp * (1.0 + other_share)
+
+
 def tightenings_per_charge(battery: Battery, E_clamp: float, other_share: float = 1.0) -> float:
     """Tightenings per battery charge [-]: ``V Q / (E_clamp (1 + other_share))``.
 
     ``other_share`` is the energy of run-down and alignment relative to the clamping phase (the
-    assignment: the same amount, 1). Converter and battery losses are not included.
+    assignment: the same amount, 1): the divisor is :func:`cycle_energy`. Converter and battery
+    losses are not included.
     """
-    E_clamp = require("E_clamp", E_clamp, "positive", "tightenings_per_charge")
-    other_share = require("other_share", other_share, "nonnegative", "tightenings_per_charge")
-    return battery.energy / (E_clamp * (1.0 + other_share))
+    return battery.energy / cycle_energy(E_clamp, other_share)

@@ -16,7 +16,9 @@ __all__ = ["MotorSymbols", "SYMBOLS", "motor_equations", "motor_state_space",
            "reduced_motor_equation", "reduced_motor_transfer_function", "motor_poles",
            "numeric", "to_control_tf", "DT", "drivetrain_lagrange", "drivetrain_numeric",
            "drivetrain_energies", "drivetrain_state_space", "lagrange_matrices", "HOLD",
-           "hold_energies", "hold_lagrange", "hold_numeric"]
+           "hold_energies", "hold_lagrange", "hold_numeric", "drivetrain_newton",
+           "hold_newton", "hold_lagrange_equations", "newton_minus_lagrange", "BOLT",
+           "bolt_torque_on_nut"]
 
 
 @dataclass(frozen=True)
@@ -220,6 +222,53 @@ def drivetrain_energies():
     return T, V, F
 
 
+def drivetrain_newton():
+    """The drive train's equations of motion by Newton: one free body per inertia.
+
+    The transmission torque on the load side, ``T_L = k_t (phi_1/n - phi_2) + d_t (phi_1'/n -
+    phi_2')`` (spring and damper on the load-side twist), drives the load and, through the
+    gear, brakes the motor with ``T_L/n``. The motor side: ``J_1 phi_1'' = g_u u - d_m phi_1' -
+    T_L/n`` (motor torque per volt, its own damping — friction and back-EMF — and the gear's
+    reaction). The load side: ``J_2 phi_2'' = T_L - d_j phi_2' - k_nut phi_2`` (the nut damper
+    and the bolt, zero in the rundown). Returns the two equations, written as ``inertia ×
+    acceleration = sum of torques``, and ``T_L``.
+    """
+    t = SYMBOLS.t
+    u = sp.Symbol("u")
+    p1, p2 = sp.Function("phi_1")(t), sp.Function("phi_2")(t)
+    T_L = DT.k_t * (p1 / DT.n - p2) + DT.d_t * (p1.diff(t) / DT.n - p2.diff(t))
+    motor_side = sp.Eq(DT.J_1 * p1.diff(t, 2), DT.g_u * u - DT.d_m * p1.diff(t) - T_L / DT.n)
+    load_side = sp.Eq(DT.J_2 * p2.diff(t, 2), T_L - DT.d_j * p2.diff(t) - DT.k_nut * p2)
+    return [motor_side, load_side], T_L
+
+
+def newton_minus_lagrange(newton, lagrange):
+    """Row by row, Newton's equation minus Lagrange's, simplified: zeros where they agree.
+
+    Both are brought to the form ``lhs - rhs = 0`` with the accelerations on the left, so two
+    derivations of the same model give a list of zeros.
+    """
+    return [sp.simplify((a.lhs - a.rhs) - (b.lhs - b.rhs))
+            for a, b in zip(newton, lagrange, strict=True)]
+
+
+#: Symbols of the bolt seen from the nut: axial stiffness and pitch.
+BOLT = sp.symbols("k_ax P", positive=True)
+
+
+def bolt_torque_on_nut():
+    """The bolt's torque on the nut by Newton, and the rotational stiffness it implies.
+
+    A nut angle ``phi`` stretches the bolt by ``x = P phi/(2 pi)``; the bolt force ``k_ax x``
+    acts on the thread, whose lead turns it into the torque ``k_ax x P/(2 pi)`` against the
+    nut's rotation. Returns ``(torque, k_rot)`` with ``k_rot = k_ax (P/2 pi)^2``.
+    """
+    k_ax, pitch = BOLT
+    phi = sp.Symbol("varphi_2")
+    torque = k_ax * (pitch * phi / (2 * sp.pi)) * pitch / (2 * sp.pi)
+    return torque, sp.simplify(torque / phi)
+
+
 def drivetrain_state_space():
     """Symbolic ``A, B`` of ``x' = A x + B u``, and the output rows of twist and sensed torque.
 
@@ -296,3 +345,33 @@ def hold_numeric(expr, motor, dt, hold, k_nut=0.0):
     """Substitute parameters into a 6th-order expression."""
     J, k_o, d_o = HOLD
     return drivetrain_numeric(expr.subs({J: hold.J, k_o: hold.k, d_o: hold.d}), motor, dt, k_nut)
+
+
+def hold_newton():
+    """The 6th-order model by Newton: free bodies of the tool, the rotor and the load side.
+
+    The transmission torque ``T_L = k_t tw + d_t tw'`` on the twist ``tw = theta + phi_m/n -
+    phi_n`` drives the nut, brakes the rotor through the gear (``T_L/n``, the rotor turning
+    relative to the tool) and turns the tool back: the reaction of the gear-tooth force on the
+    tool frame, ``-T_L`` about the nut axis. The operator's spring and damper hold the tool.
+    Returns the three equations (``inertia × acceleration = sum of torques``) and ``T_L``.
+    """
+    t = SYMBOLS.t
+    u = sp.Symbol("u")
+    J, k_o, d_o = HOLD
+    th, pm, pn = (sp.Function(f)(t) for f in ("theta", "phi_m", "phi_n"))
+    tw = th + pm / DT.n - pn
+    T_L = DT.k_t * tw + DT.d_t * tw.diff(t)
+    tool = sp.Eq(J * th.diff(t, 2), -k_o * th - d_o * th.diff(t) - T_L)
+    rotor = sp.Eq(DT.J_1 * pm.diff(t, 2), DT.g_u * u - DT.d_m * pm.diff(t) - T_L / DT.n)
+    load = sp.Eq(DT.J_2 * pn.diff(t, 2), T_L - DT.d_j * pn.diff(t) - DT.k_nut * pn)
+    return [tool, rotor, load], T_L
+
+
+def hold_lagrange_equations():
+    """The 6th-order model's equations ``M q'' + D q' + K q = B u``, row by row (from Lagrange)."""
+    q, _, _, _ = hold_energies()
+    M, D, K, B = hold_lagrange()
+    t, u = SYMBOLS.t, sp.Symbol("u")
+    return [sp.Eq(sum(M[k, j] * q[j].diff(t, 2) + D[k, j] * q[j].diff(t) + K[k, j] * q[j]
+                      for j in range(3)), B[k] * u) for k in range(3)]

@@ -4,7 +4,9 @@ The closed loop of :class:`~nutrunner_lib.controllers.pi.SpeedLoop` is linear in
 *modes* — the controller output inside its limits, saturated at ``+U_max``, saturated at
 ``-U_max`` — and the reference (:class:`~nutrunner_lib.controllers.pi.SmoothRamp`) is the output of
 a small linear *exosystem*: ``r = F (t/t_acc - sin(w t)/(2 pi))`` while it accelerates, ``r = F``
-after, with the states ``c = 1``, ``p = t``, ``s = sin w t``, ``co = cos w t``. Stacking plant,
+after, with the states ``c = 1``, ``p = t``, ``s = sin w t``, ``co = cos w t`` (the assignment's
+ramp-then-constant :class:`~nutrunner_lib.controllers.pi.LinearRamp` is the same without the
+sine term). Stacking plant,
 integral state ``z`` and exosystem gives an autonomous linear system ``Y' = A_m Y`` per mode and
 reference phase, which is advanced *exactly* by its matrix exponential: there is no truncation
 error at any step size. The step only sets how finely the event functions are watched between
@@ -86,7 +88,8 @@ def augment(L: SpeedLoop) -> Augmented:
     for phase in (0, 1):
         r = np.zeros(d)
         if phase == 0:
-            r[ip], r[is_] = F / t_acc, -F / (2 * np.pi)
+            # the smooth ramp's sine term; the assignment's linear ramp has none
+            r[ip], r[is_] = F / t_acc, -F / (2 * np.pi) * L.reference.sine_weight
         else:
             r[ic] = F
         r_rows.append(r)

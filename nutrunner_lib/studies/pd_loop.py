@@ -43,7 +43,8 @@ class PDReport:
         sp = self.speed
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"),
                 ("k_d", f"{self.gains.k_d:.4g} V·s²/rad"),
-                ("overshoot", f"{sp.overshoot_pct:.3g} %"),
+                ("overshoot",
+                 f"{limits.as_zero(sp.overshoot_pct, limits.OVERSHOOT_TOL_PCT):.3g} %"),
                 ("rise time 10–90 %", f"{sp.rise_time * 1e3:.3g} ms"),
                 ("settling time (2 %)", f"{sp.settling_time * 1e3:.3g} ms"),
                 ("final speed", f"{sp.final:.4g} rad/s"),

@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 
+from ..controllers import limits
 from ..models import bolt as boltm
 from ..models import drivetrain, energy, gearbox, motor
 from ..params import Parameters, load
@@ -18,7 +19,7 @@ from ..sim.solver import simulate_lti, time_grid
 from . import pd_loop, strategies, tightening
 
 __all__ = ["task02_step", "compute", "as_json", "as_table", "unreached", "UNITS", "TASK",
-           "TINY"]
+           "TINY", "TOLERANCE"]
 
 #: Unit of every key (SI, as the contract lists).
 UNITS = {
@@ -37,6 +38,7 @@ UNITS = {
     "drivetrain.d_t": "N·m·s/rad", "drivetrain.d_j": "N·m·s/rad", "bolt.k_axial": "N/m",
     "bolt.pitch": "m", "bolt.mu": "-", "bolt.r_s": "m", "bolt.A_s": "m²", "bolt.R_p02": "Pa",
     "task06.omega_motor_1V": "rad/s", "task06.omega_nut_1V": "rad/s", "task06.tau_mech": "s",
+    "task06.tau_mech_nut": "s", "task06.tau_twist": "s",
     "task06.f_osc": "Hz", "task06.f_torsion_undamped": "Hz",
     "task07.k_p": "V·s/rad", "task07.k_i": "V/rad", "task07.overshoot_pct": "%",
     "task07.ss_error": "rad/s", "task07.u_max": "V",
@@ -49,12 +51,14 @@ UNITS = {
     "task10.angle_reduced": "rad", "task10.twist_load": "rad", "task10.twist_motor": "rad",
     "task10.stress_reduced": "Pa", "task10.equivalent_stress_reduced": "Pa",
     "task10.overrun_angle": "rad", "task06.f_damped_pairs": "Hz",
+    "task10.T_target_as_asked": "N·m", "task10.angle_as_asked": "rad",
+    "task10.stress_as_asked": "Pa",
     "operator.m": "kg", "operator.k": "N/m", "operator.d": "N·s/m", "operator.r": "m",
     "tool.J_T": "kg·m²", "task11.k_p": "V·s/rad", "task11.k_i": "V/rad", "task11.T_target": "N·m",
     "task11.tool_angle_max": "rad", "task11.twist_load": "rad",
-    "task11.tool_angle_at_switch_off": "rad",
+    "task11.tool_angle_switch_off": "rad",
     "task11.twist_load_tool_fixed": "rad", "task11.t_stop": "s", "task12.E_tightening": "J",
-    "task12.n_tightenings": "-", "task12.ledger_residual_rel": "-",
+    "task12.n_tightenings": "-", "task12.ledger_residual_rel": "-", "task12.E_cycle": "J",
     "task13.F_mean_torque": "N", "task13.F_mean_angle": "N", "task13.F_mean_gradient": "N",
     "task13.F_cov_torque_pct": "%", "task13.F_cov_angle_pct": "%",
     "task13.F_cov_gradient_pct": "%", "task13.below_F_min_torque_pct": "%",
@@ -141,7 +145,10 @@ def _drivetrain_results(P: Parameters, params: dict, res: dict, notes: dict) -> 
     # task 6
     w1, w2 = drivetrain.steady_speeds(P.motor, dt, 1.0)
     res["task06.omega_motor_1V"], res["task06.omega_nut_1V"] = w1, w2
-    res["task06.tau_mech"] = tightening.rundown_time_constant(P)
+    step = tightening.rundown_step(P)
+    res["task06.tau_mech"] = tightening.rundown_time_constant(P, step)
+    res["task06.tau_mech_nut"] = tightening.rundown_time_constant_nut(P, step)
+    res["task06.tau_twist"] = tightening.twist_relaxation_time(P)
     modes = drivetrain.modes(drivetrain.state_space(P.motor, dt).A)
     res["task06.f_osc"] = modes.oscillation_hz
     res["task06.f_damped_pairs"] = modes.frequencies_hz
@@ -172,6 +179,14 @@ def _drivetrain_results(P: Parameters, params: dict, res: dict, notes: dict) -> 
     c = tightening.clamp_report(P, tightening.clamp_run(P, P.clamp_pi_gains, mu=b.mu), mu=b.mu)
     if _reached(res, "task10.friction", c, notes):
         res["task10.F_friction"], res["task10.stress_friction"] = c.F, c.stress
+    try:       # the question as asked: the tension close to yield at the model's friction
+        asked = tightening.target_as_asked(P)
+    except ValueError as exc:         # a design whose loop cannot reach that torque
+        notes["task10.as_asked"] = str(exc)
+    else:
+        res["task10.T_target_as_asked"] = asked.T_target
+        res["task10.angle_as_asked"] = asked.angle
+        res["task10.stress_as_asked"] = asked.stress
     T_red = P.design.task10.T_target_reduced
     run = tightening.clamp_run(P, P.clamp_final_gains, mu=b.mu, T_target=T_red)
     c = tightening.clamp_report(P, run, mu=b.mu)
@@ -219,7 +234,7 @@ def _held_results(P: Parameters, params: dict, res: dict, notes: dict) -> None:
     after = tightening.rebound(P, run)
     res.update({"task11.tool_angle_max": float(max(np.max(np.abs(run["theta"])),
                                                    np.max(np.abs(after["theta"])))),
-                "task11.tool_angle_at_switch_off": abs(run.stop.state["theta"]),
+                "task11.tool_angle_switch_off": abs(run.stop.state["theta"]),
                 "task11.twist_load": float(max(np.max(np.abs(run["twist"])),
                                                np.max(np.abs(after["twist"]))))})
     if fixed.stop.reached:
@@ -227,6 +242,7 @@ def _held_results(P: Parameters, params: dict, res: dict, notes: dict) -> None:
     res["task11.t_stop"] = run.stop.t
     led = run.ledger()
     res["task12.E_tightening"] = led.E_el
+    res["task12.E_cycle"] = energy.cycle_energy(led.E_el, P.design.task12.other_phases_share)
     res["task12.n_tightenings"] = float(np.floor(energy.tightenings_per_charge(
         P.battery, led.E_el, P.design.task12.other_phases_share)))
     res["task12.ledger_residual_rel"] = led.relative_residual
@@ -256,3 +272,9 @@ def as_table(data: dict) -> str:
 
 #: Below this magnitude a result is shown as a bound in notebook tables.
 TINY = 1e-6
+
+#: The computation's tolerance of the results that are zero in fact: below it a value is
+#: round-off, shown as 0 (an overshoot of 2e-13 %, a steady-state error of 5e-10 rad/s).
+TOLERANCE = {"task03.overshoot_pct": limits.OVERSHOOT_TOL_PCT,
+             "task07.overshoot_pct": limits.OVERSHOOT_TOL_PCT,
+             "task07.ss_error": limits.SPEED_RESOLUTION}

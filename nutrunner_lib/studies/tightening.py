@@ -29,11 +29,13 @@ from ..sim.metrics import time_to_fraction
 from ..sim.results import LoopRun, SimResult
 from ..sim.solver import simulate_lti, simulate_until, time_grid
 
-__all__ = ["rundown_step", "rundown_time_constant", "rundown_reference", "rundown_run",
+__all__ = ["rundown_step", "rundown_time_constant", "rundown_time_constant_nut",
+           "twist_relaxation_time", "rundown_reference", "rundown_run",
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
            "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off",
            "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report",
-           "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations"]
+           "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations",
+           "AsAsked", "target_as_asked"]
 
 
 def rundown_step(P: Parameters, u=1.0, t_end=0.05, n=5001):
@@ -46,6 +48,29 @@ def rundown_time_constant(P: Parameters, step=None) -> float:
     step = step or rundown_step(P)
     w_ss = dtm.steady_speeds(P.motor, P.drivetrain, 1.0)[0] * step["u"][0]
     return time_to_fraction(step.time, step["omega_1"], 1 - np.exp(-1), w_ss)
+
+
+def rundown_time_constant_nut(P: Parameters, step=None) -> float:
+    """Time constant of the rundown model seen at the nut [s]: 63.2 % time of the nut speed.
+
+    Slower than the motor side's (:func:`rundown_time_constant`): within microseconds the nut
+    takes only the share ``d_t/(d_t + d_j)`` of the motor speed over ``n`` through the
+    transmission damper, and the rest follows as the twist relaxes through the dampers
+    (:func:`twist_relaxation_time`).
+    """
+    step = step or rundown_step(P)
+    w_ss = dtm.steady_speeds(P.motor, P.drivetrain, 1.0)[1] * step["u"][0]
+    return time_to_fraction(step.time, step["omega_2"], 1 - np.exp(-1), w_ss)
+
+
+def twist_relaxation_time(P: Parameters) -> float:
+    """Time constant [s] with which the transmission twist relaxes through the dampers.
+
+    ``(d_t + d_j)/k_t``: the transmission spring against the transmission and nut dampers in
+    parallel (the load inertia is negligible on this time scale).
+    """
+    d = P.drivetrain
+    return (d.d_t + d.d_j) / d.k_t
 
 
 def rundown_reference(P: Parameters) -> SmoothRamp:
@@ -107,9 +132,10 @@ class RundownReport:
             the peak voltage and current with their limits.
         """
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
-                ("overshoot (nut speed)", f"{self.overshoot_pct:.3g} %"),
-                ("steady-state error (nut)", f"{self.ss_error:.2e} rad/s"
-                 if abs(self.ss_error) >= 1e-6 else "< 1e-6 rad/s"),
+                ("overshoot (nut speed)",
+                 f"{limits.as_zero(self.overshoot_pct, limits.OVERSHOOT_TOL_PCT):.3g} %"),
+                ("steady-state error (nut)",
+                 f"{limits.as_zero(self.ss_error, limits.SPEED_RESOLUTION):.3g} rad/s"),
                 ("largest tracking error (nut)", f"{self.max_tracking_error:.3g} rad/s"),
                 ("peak voltage", f"{self.u_max:.3g} V (limit {self.U_limit:.3g} V)"),
                 ("peak current", f"{self.i_max:.3g} A (limit {self.I_limit:.3g} A)")]
@@ -417,7 +443,8 @@ class HeldReport:
             switch-off time and nut speed, the largest twist, and the peak voltage and current.
         """
         return [("k_p", f"{self.gains.k_p:.4g} V·s/rad"), ("k_i", f"{self.gains.k_i:.4g} V/rad"),
-                ("tool angle, largest", f"{np.degrees(self.tool_angle_max):.3g}° "
+                ("tool angle, largest until switch-off",
+                 f"{np.degrees(self.tool_angle_max):.3g}° "
                                         f"({self.tool_angle_max * self.r_operator * 1e3:.3g} mm "
                                         f"at the hand)"),
                 ("switch-off time", f"{self.t_stop:.3g} s" if self.reached else self.reason),
@@ -465,3 +492,62 @@ def held_target_for_criterion(P: Parameters, mu: float | None = None,
         mid = (lo + hi) / 2
         lo, hi = (mid, hi) if held_final_equivalent_stress(P, mid, mu) <= limit else (lo, mid)
     return lo
+
+
+@dataclass(frozen=True)
+class AsAsked:
+    """Task 10 as the assignment asks it: the torque target that brings the tension to yield.
+
+    At the model's friction: the sensed torque at switch-off ``T_target`` [N·m] at which the
+    bolt's tensile stress ``stress`` [Pa] is ``fraction`` of ``R_p0.2``, the nut angle
+    ``angle`` [rad] there, and the run that switches off at it.
+    """
+
+    T_target: float
+    angle: float
+    stress: float
+    fraction: float
+    mu: float
+    run: LoopRun
+
+
+def target_as_asked(P: Parameters, fraction: float | None = None, mu: float | None = None,
+                    gains: PIGains | None = None, tol: float = 1e-9) -> AsAsked:
+    """The torque target at which the tensile stress at switch-off is ``fraction`` of yield.
+
+    The assignment's criterion: the bolt's tensile stress close to its yield strength —
+    ``fraction`` (default: the design's yield fraction) times ``R_p0.2`` in tension, at the
+    friction ``mu`` (default: the model's, ``bolt.mu``), with the controller ``gains`` (default:
+    the final task 10 design). The nut angle for that force is fixed by the bolt; the target is
+    the sensed torque when the nut gets there, found by secant steps on simulated runs (the
+    sensed torque includes the nut damping at the speed of the switch-off). ``tol`` is the
+    relative tolerance on the angle.
+    """
+    fraction = P.design.task10.yield_fraction if fraction is None else \
+        require("fraction", fraction, "fraction", "target_as_asked")
+    mu = P.bolt.mu if mu is None else require("mu", mu, "friction", "target_as_asked")
+    gains = gains or P.clamp_final_gains
+    b = dataclasses.replace(P.bolt, mu=mu)
+    F = fraction * b.R_p02 * b.A_s
+    angle = boltm.angle_from_force(b, F)
+
+    def angle_at(T):
+        run = clamp_run(P, gains, mu=mu, T_target=T)
+        if not run.stop.reached:
+            raise ValueError(f"target_as_asked: a target of {T:.4g} N·m is not reached "
+                             f"({run.stop.reason})")
+        return run.stop.state[dtm.NUT_ANGLE_STATE] - angle, run
+
+    T0 = boltm.thread_torque(b, F) + P.drivetrain.d_j * P.design.task09.omega_ref
+    T1 = 1.02 * T0
+    g0, run = angle_at(T0)
+    g1, run = angle_at(T1)
+    for _ in range(20):
+        if abs(g1) <= tol * angle or g1 == g0:
+            break
+        T0, T1, g0 = T1, T1 - g1 * (T1 - T0) / (g1 - g0), g1
+        g1, run = angle_at(T1)
+    else:
+        raise RuntimeError("target_as_asked: the secant steps did not converge")
+    phi = run.stop.state[dtm.NUT_ANGLE_STATE]
+    return AsAsked(T1, phi, boltm.stress(b, boltm.force_from_angle(b, phi)), fraction, mu, run)
