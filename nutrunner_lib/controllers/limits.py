@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["REL_TOL", "OVERSHOOT_TOL_PCT", "SS_ERROR_TOL", "SWITCH_OFF_SPEED_FRACTION",
-           "ZETA_MIN", "SPEED_RESOLUTION", "as_zero", "overshoot_pct", "overshoots",
-           "voltage_exceeded", "voltage_reached",
-           "current_exceeded", "steady_error_left", "speed_low_at_switch_off", "damped_enough",
+           "ZETA_MIN", "SPEED_RESOLUTION", "RULE_REL_TOL", "as_zero", "overshoot_pct",
+           "overshoots", "voltage_exceeded", "voltage_reached", "current_exceeded",
+           "steady_error_left", "speed_low_at_switch_off", "damped_enough",
            "GainRange", "GAIN_SANITY", "TUNING_RANGES", "tuning_range"]
 
 #: Relative tolerance at a limit: a peak within this fraction of a limit counts as at the limit
@@ -43,6 +43,11 @@ SWITCH_OFF_SPEED_FRACTION = 0.9
 #: zeta = 0.6 for a dominant pair).
 ZETA_MIN = 0.6
 
+
+#: How close [relative] a design value must be to the value of a notebook's rule to count as
+#: following it: the rounding the design values carry (two significant digits, or a round
+#: number). A rounded-up value (task 3's k_d) may lie up to twice this above its rule.
+RULE_REL_TOL = 0.05
 
 #: Speed differences [rad/s] below this are the simulations' round-off, not a result: the
 #: solver's relative tolerance 1e-9 of a motor speed of a few hundred rad/s is about 1e-7.
