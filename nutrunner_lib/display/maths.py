@@ -8,13 +8,29 @@ from __future__ import annotations
 
 import sympy as sp
 
-__all__ = ["Equations", "equation"]
+__all__ = ["Equations", "equation", "plain"]
 
 
 def equation(name, expr) -> sp.Eq:
     """``name = expr`` as an unevaluated equation (``name`` a string or a sympy symbol)."""
     lhs = sp.Symbol(name) if isinstance(name, str) else name
     return sp.Eq(lhs, expr, evaluate=False)
+
+
+def plain(expr) -> str:
+    """A sympy expression or equation as compact one-line text, for an answer line.
+
+    Functions of time print as their names (``i`` for ``i(t)``), first derivatives as
+    ``di/dt``, an equation as ``lhs = rhs``.
+    """
+    if isinstance(expr, sp.Equality):
+        return f"{plain(expr.lhs)} = {plain(expr.rhs)}"
+    reps = {d: sp.Symbol(f"d{d.expr.func.__name__}/dt") for d in expr.atoms(sp.Derivative)
+            if isinstance(d.expr, sp.core.function.AppliedUndef) and d.derivative_count == 1}
+    out = expr.subs(reps)
+    out = out.subs({f: sp.Symbol(f.func.__name__)
+                    for f in out.atoms(sp.core.function.AppliedUndef)})
+    return sp.sstr(out)
 
 
 class Equations:

@@ -1,0 +1,111 @@
+"""A student's own valid design never stops a notebook: every notebook runs for design variants.
+
+Each variant is a temporary copy of ``data/design.toml`` with some keys changed the way a
+student would change them (the tuners' "Keep", or an edit): a non-integer stage ratio; another
+friction coefficient within the assignment's range together with kept gains from each tuner's
+slider range that respect the limits. Only the notebooks that read a changed key
+(``params.READ_BY``) are executed, in fresh kernels pointed at the copy (``NUTRUNNER_DESIGN``),
+with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant
+breaks (a rule it departs from) show as failed lines.
+"""
+import os
+import shutil
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from nutrunner_lib import load
+from nutrunner_lib.controllers import limits
+from nutrunner_lib.controllers.pd import PDGains
+from nutrunner_lib.controllers.pi import PIGains
+from nutrunner_lib.display import answers
+from nutrunner_lib.display.checks import STRICT_ENV
+from nutrunner_lib.params import DESIGN_ENV, DESIGN_FILE, tasks_reading, write_design_values
+from nutrunner_lib.studies import pd_loop, tightening
+from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, notebook_client
+
+#: The variants: name -> design keys changed (SI values).
+VARIANTS = {
+    "non-integer stage ratio": {"gear.n_stage": 8.7},
+    "other friction and kept gains": {
+        "bolt.mu": 0.12,
+        "task03.k_p": 1.6, "task03.k_d": 1.4e-4,
+        "task07.k_p": 0.2, "task07.k_i": 50.0,
+        "task09.p.k_p": 1.5, "task09.pi.k_p": 0.15, "task09.pi.k_i": 40.0,
+        "task10.k_p": 0.12, "task10.k_i": 33.0,
+    },
+}
+
+#: Where a variant departs from a notebook's rule, that notebook must show a failed check line.
+SHOWS_A_FAILED_CHECK = {"non-integer stage ratio": (5,), "other friction and kept gains": (7,)}
+
+
+def _notebook(task: int) -> Path:
+    (path,) = NOTEBOOK_DIR.glob(f"task{task:02d}_*.ipynb")
+    return path
+
+
+def _text(nb) -> str:
+    out = []
+    for cell in nb.cells:
+        for o in cell.get("outputs", []):
+            out.append(o.get("text", "") or o.get("data", {}).get("text/plain", ""))
+    return "\n".join(out)
+
+
+@pytest.fixture(scope="module", params=list(VARIANTS), ids=lambda v: v.replace(" ", "-"))
+def variant(request, tmp_path_factory):
+    """The variant's design file, written by the library's own writer (as Keep writes)."""
+    name = request.param
+    path = tmp_path_factory.mktemp("design") / "design.toml"
+    shutil.copy(DESIGN_FILE, path)
+    assert write_design_values(VARIANTS[name], path)
+    return name, path
+
+
+def test_the_variant_is_a_valid_design(variant):
+    """Each changed value is within its range and the design respects every limit."""
+    name, path = variant
+    P = load(design=path)
+    for key, value in VARIANTS[name].items():
+        task, _, gain = key.rpartition(".")
+        if gain in ("k_p", "k_i", "k_d"):
+            rng = limits.tuning_range({"task09.p": "task09", "task09.pi": "task09",
+                                       "task10": "task11"}.get(task, task), gain)
+            assert rng.lo <= value <= rng.hi, key
+    assert P.design.friction.low <= P.bolt.mu <= P.design.friction.high
+    assert pd_loop.evaluate_pd(P.motor, P.pd_gains, P.omega_ref, P.U_max,
+                               P.I_max).violations == []
+    assert tightening.rundown_report(P, tightening.rundown_run(P)).violations == []
+    for gains, mu, target in ((P.clamp_p_gains, 0.0, None), (P.clamp_pi_gains, 0.0, None),
+                              (P.clamp_final_gains, P.bolt.mu,
+                               P.design.task10.T_target_reduced)):
+        c = tightening.clamp_report(P, tightening.clamp_run(P, gains, mu=mu, T_target=target),
+                                    mu=mu)
+        assert not tightening.stop_violations(c.reached, c.u_max, c.i_max, P.U_max, P.I_max)
+    assert isinstance(P.pd_gains, PDGains) and isinstance(P.rundown_gains, PIGains)
+
+
+def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
+    name, path = variant
+    monkeypatch.setenv(DESIGN_ENV, str(path))
+    monkeypatch.setenv(STRICT_ENV, "0")
+    assert os.environ[DESIGN_ENV] == str(path)
+    tasks = tasks_reading(VARIANTS[name])
+    failed = []
+    for task in tasks:
+        nb_path = _notebook(task)
+        nb = nbformat.read(nb_path, as_version=4)
+        try:
+            notebook_client(nb, nb_path, timeout=300).execute()
+        except Exception as exc:            # noqa: BLE001 - name the notebook and the error
+            failed.append(f"{nb_path.name}: {str(exc).strip().splitlines()[-1]}")
+            continue
+        text = _text(nb)
+        if task in SHOWS_A_FAILED_CHECK[name]:
+            assert "[FAILED]" in text, f"{nb_path.name}: the departure is not shown"
+        if name == "other friction and kept gains" and task == 7:
+            got = {a["key"]: a["value_si"] for a in answers.collect(nb)["answers"]}
+            assert got["task07.k_p"] == VARIANTS[name]["task07.k_p"]   # the kept gain is used
+    assert not failed, "notebooks that failed for a valid design:\n" + "\n".join(failed)
