@@ -123,8 +123,10 @@ def _math_to_mathml(nb) -> None:
 
 
 def _execute(path: Path):
-    """Execute a notebook in a fresh kernel; return ``(notebook, None)`` or ``(None, message)``
-    where the message names the failing cell (its number and first line) and the error.
+    """Execute a notebook in a fresh kernel.
+
+    Returns ``(notebook, None)``, or ``(None, message)`` where the message names the failing cell
+    (its number and first line) and the error.
     """
     import nbformat
     from nbclient.exceptions import CellExecutionError
