@@ -17,7 +17,7 @@ import pytest
 from nutrunner_lib.studies import results as keyres
 from nutrunner_lib.workbook import pages as pg
 from nutrunner_lib.workbook.browser import BrowserNotFound, find_browser
-from nutrunner_lib.workbook.report import EXTRAS_FROM, _destinations
+from nutrunner_lib.workbook.report import EXTRAS_FROM, PART_ID, _destinations
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import pdf_pages  # noqa: E402
@@ -181,7 +181,12 @@ def test_front_tables_in_engineering_units_to_four_digits(report):
     data = json.loads((report["out"] / "results.json").read_text())
     rows = dict(re.findall(r"<tr data-key='([^']+)'><td>.*?</td><td>.*?</td>"
                            r"<td class='num'>(.*?)</td>", index))
+    top = {f"{keyres.ELASTICITY}{r}.{inp}" for r, (inp, _e) in
+           keyres.top_drivers(data["results"]).items() if inp is not None}
     for key, value in data["results"].items():
+        if key.startswith(keyres.ELASTICITY) and key not in top:
+            assert key not in rows, key      # only each result's largest is shown
+            continue
         assert key in rows, key
         if isinstance(value, list) or key.endswith(".reached"):
             continue
@@ -218,7 +223,10 @@ def test_pdf_is_a4_and_within_the_page_bounds(pdf):
     assert all(abs(p.width - A4[0]) < 1 and abs(p.height - A4[1]) < 1 for p in pages)
     first_extra = min(v for k, v in pdf["dest"].items()
                       if re.match(r"task(\d+)_", k) and int(k[4:6]) >= EXTRAS_FROM)
-    assert first_extra - 1 <= FRONT_AND_EXERCISE_PAGES, first_extra
+    part = pdf["dest"][PART_ID]            # the part opens with the tasks' own studies
+    assert part <= first_extra
+    assert part - 1 <= FRONT_AND_EXERCISE_PAGES, part
+    assert pdf["pages"][part - 1].body_text.startswith("BEYOND THE EXERCISE")
     assert len(pages) <= TOTAL_PAGES
 
 
@@ -235,7 +243,7 @@ def test_pdf_footer_numbers_pages_and_names_the_commit(pdf):
 @needs_browser
 def test_pdf_has_no_blank_or_near_empty_pages(pdf):
     starts = sorted(set(pdf["dest"][k] for k in pdf["dest"]
-                        if k.startswith("task") or k.endswith("-title")))
+                        if k.startswith("task") or k.endswith("-title") or k == PART_ID))
     last_of_section = {s - 1 for s in starts} | {len(pdf["pages"])}
     for p in pdf["pages"]:
         assert p.body_text.strip() or p.images, f"page {p.number} is blank"
@@ -265,7 +273,8 @@ def test_pdf_contents_give_the_right_page_numbers(report, pdf):
     html = (report["out"] / "appendix.html").read_text(encoding="utf-8")
     listed = dict(re.findall(r"<a href='#([^']+)'>[^<]*</a><span class='leader'></span>"
                              r"<span class='page'>(\d+)</span>", html))
-    assert len(listed) == len(TASKS) + 2
+    assert len(listed) == len(TASKS) + 4   # and answers, key results, parameters, the part
+    assert {"answers-title", "key-results-title", "parameters-title", PART_ID} <= set(listed)
     for target, page in listed.items():
         assert pdf["dest"][target] == int(page), target
     # each task starts a page under its own title

@@ -33,6 +33,59 @@ def plain(expr) -> str:
     return sp.sstr(out)
 
 
+#: Longest row of an equation, in characters of sympy's plain form (which is longer than what
+#: is drawn): a long sum is continued on further rows, so that the rendered rows fit a page.
+ROW_WIDTH = 80
+
+
+def _term_groups(expr, first_width: int) -> list[list]:
+    """The terms of a sum in rows of at most ``ROW_WIDTH`` characters (of their plain form)."""
+    terms = expr.as_ordered_terms() if isinstance(expr, sp.Add) else [expr]
+    groups, current, width = [], [], first_width
+    for term in terms:
+        w = len(sp.sstr(term)) + 3
+        if current and width + w > ROW_WIDTH:
+            groups.append(current)
+            current, width = [], 8
+        current.append(term)
+        width += w
+    groups.append(current)
+    return groups
+
+
+def _signed(group, first: bool) -> str:
+    """LaTeX of a row of terms, each with its sign (the very first without a ``+``)."""
+    text = ""
+    for j, term in enumerate(group):
+        negative = term.could_extract_minus_sign()
+        body = sp.latex(-term if negative else term)
+        if first and j == 0:
+            text = f"-{body}" if negative else body
+        else:
+            text += f" {'-' if negative else '+'} {body}"
+    return text
+
+
+def _rows(item) -> list[str]:
+    r"""The aligned LaTeX rows of one item: ``lhs &= ...`` then ``&\quad + ...`` rows.
+
+    A long sum on the right is continued on further rows; a long sum on the left of a short
+    right side (Newton's ``... = 0``) likewise, with ``= rhs`` at the end of its last row.
+    """
+    if not isinstance(item, sp.Equality):
+        return [f"& {sp.latex(item)}"]
+    lhs, rhs = item.lhs, item.rhs
+    if len(sp.sstr(lhs)) > ROW_WIDTH and len(sp.sstr(rhs)) < 20:
+        groups = _term_groups(lhs, 0)
+        rows = [("& " if k == 0 else "&\\quad ") + _signed(g, k == 0)
+                for k, g in enumerate(groups)]
+        rows[-1] += f" = {sp.latex(rhs)}"
+        return rows
+    groups = _term_groups(rhs, len(sp.sstr(lhs)) + 3)
+    return [f"{sp.latex(lhs)} &= {_signed(g, True)}" if k == 0 else
+            f"&\\quad {_signed(g, False)}" for k, g in enumerate(groups)]
+
+
 class Equations:
     """Several sympy equations or expressions, displayed as one aligned block.
 
@@ -48,10 +101,7 @@ class Equations:
     def _repr_latex_(self) -> str:
         rows = []
         for item in self.items:
-            if isinstance(item, sp.Equality):
-                rows.append(f"{sp.latex(item.lhs)} &= {sp.latex(item.rhs)}")
-            else:
-                rows.append(f"& {sp.latex(item)}")
+            rows += _rows(item)
         return "$\\begin{aligned}" + " \\\\[4pt] ".join(rows) + "\\end{aligned}$"
 
     def __repr__(self) -> str:

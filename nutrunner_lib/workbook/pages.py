@@ -28,7 +28,7 @@ WIDGET_NOTE = ("[interactive tuner: open the notebook in JupyterLab to use it; t
                "figure next to it shows the chosen design]")
 
 CSS = """
-@page { margin: 15mm 15mm 17mm 15mm; }
+@page { margin: 13mm 13mm 16mm 13mm; }
 html { font-family: "DejaVu Sans", "Liberation Sans", Arial, Helvetica, sans-serif;
        font-size: 10.5pt; line-height: 1.38; color: #111; }
 body { max-width: 190mm; margin: 1.5em auto; padding: 0 1em; }
@@ -64,10 +64,14 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
 .part { font-size: 12pt; text-transform: uppercase; letter-spacing: 0.08em; color: #555;
         border-bottom: 2px solid #555; margin-bottom: 0.8em; }
 @media print {
+  /* dense but readable: 10 pt, a tighter leading; figures at most 80 mm high */
+  html { font-size: 10pt; line-height: 1.27; }
+  p { margin: 0.35em 0; } h2 { margin: 0.9em 0 0.3em; } h3 { margin: 0.8em 0 0.25em; }
+  pre { line-height: 1.2; }
   body { max-width: none; margin: 0; padding: 0; }
   section.task, section.front { break-before: page; }
   h1, h2, h3, h4, caption { break-after: avoid; }
-  img { max-height: 135mm; width: auto; break-inside: avoid; }
+  img { max-height: 80mm; width: auto; break-inside: avoid; }
   tr, math[display="block"] { break-inside: avoid; }
   pre { break-inside: auto; }
   details.code { display: none; }
@@ -218,13 +222,50 @@ def _text(text) -> str:
     return html.escape(_ANSI.sub("", text).rstrip("\n"))
 
 
+_ALIGNED = re.compile(r"\\begin\{aligned\}(.*?)\\end\{aligned\}", re.S)
+
+
 def _latex_output(tex: str) -> str:
+    """A ``text/latex`` output as MathML; an ``aligned`` block as one formula per row.
+
+    latex2mathml has no ``aligned`` environment (it would draw the ``&`` and run every row into
+    one line far wider than the page), so its rows become formulas of their own, stacked.
+    """
     body = tex.strip()
     for wrap in ("$$", "$"):
         if body.startswith(wrap) and body.endswith(wrap) and len(body) > 2 * len(wrap):
             body = body[len(wrap):-len(wrap)]
             break
-    return mathml(body.replace("\\displaystyle", "", 1), True)
+    body = body.replace("\\displaystyle", "", 1)
+    m = _ALIGNED.fullmatch(body.strip())
+    if m:
+        rows = [r.replace("&", "", 1).strip() for r in _top_level_rows(m.group(1))]
+        return "".join(mathml(r, True) for r in rows if r)
+    return mathml(body, True)
+
+
+def _top_level_rows(tex: str) -> list[str]:
+    r"""The rows of an ``aligned`` body, split at its own ``\\``.
+
+    With an optional ``[4pt]`` after it; not at the row breaks of a matrix or other environment
+    inside it.
+    """
+    rows, depth, start, k = [], 0, 0, 0
+    while k < len(tex):
+        if tex.startswith("\\begin{", k):
+            depth += 1
+        elif tex.startswith("\\end{", k):
+            depth -= 1
+        elif tex.startswith("\\\\", k) and depth == 0:
+            rows.append(tex[start:k])
+            k += 2
+            m = re.match(r"\[[^\]]*\]", tex[k:])
+            k += m.end() if m else 0
+            start = k
+            continue
+        k += 1
+    rows.append(tex[start:])
+    return rows
 
 
 def _data_html(data: dict) -> str:

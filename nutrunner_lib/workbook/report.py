@@ -25,6 +25,7 @@ or failed build leaves the previous report as it was.
 from __future__ import annotations
 
 import contextlib
+import copy
 import html
 import importlib.metadata as md
 import json
@@ -40,6 +41,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..display import answers
 from ..params import load
 from ..studies import results as keyres
 from . import pages
@@ -64,6 +66,10 @@ PACKAGES = ("numpy", "scipy", "sympy", "control", "matplotlib", "pint", "ipywidg
 #: Tasks from this number on are the studies beyond the exercise.
 EXTRAS_FROM = 13
 MARKER = ".nutrunner-report"
+#: Where the key results of the tasks beyond the exercise go, at the head of their part.
+EXTRAS_KEYS = "<!--nutrunner: extras key results-->"
+#: The id of the part beyond the exercise (its line in the PDF's contents links to it).
+PART_ID = "beyond-the-exercise"
 TIMINGS = ".timings.json"
 
 
@@ -139,17 +145,28 @@ def _value_cells(key: str, value) -> tuple[str, str]:
     return text, unit
 
 
-def _key_results_html(data: dict, titles: dict, extras: bool, given=()) -> str:
+def _key_results_html(data: dict, titles: dict, extras: bool, given=(),
+                      part: str = "exercise") -> str:
     """The key results grouped by task: description, symbol, value, unit.
 
-    After them the parameters the computations used that are not entries of data/ (those
-    are ``given``, in the parameter table).
+    ``part='exercise'``: tasks 1-12 (the front matter), then the parameters the computations
+    used that are not entries of data/ (those are ``given``, in the parameter table).
+    ``part='extras'``: the tasks beyond the exercise (the head of their part); of task 16's
+    elasticities only each result's largest, the others are in ``results.json``.
     """
     groups: dict = {}
+    top = {f"{keyres.ELASTICITY}{r}.{inp}" for r, (inp, _e) in
+           keyres.top_drivers(data["results"]).items() if inp is not None}
     for key in data["results"]:
         task = keyres.task_of(key)
-        if task is not None and (extras or task < EXTRAS_FROM):
-            groups.setdefault(task, []).append(key)
+        if task is None:
+            continue
+        if part == "exercise" and task >= EXTRAS_FROM:
+            continue
+        if part == "extras" and (task < EXTRAS_FROM or not extras or
+                                 (key.startswith(keyres.ELASTICITY) and key not in top)):
+            continue
+        groups.setdefault(task, []).append(key)
     rows = []
     for task in sorted(groups):
         title = titles.get(task, f"Task {task}")
@@ -160,6 +177,8 @@ def _key_results_html(data: dict, titles: dict, extras: bool, given=()) -> str:
             rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(info.description)}"
                         f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
                         f"<td>{html.escape(unit)}</td></tr>")
+    if part == "extras":
+        return _front_table(rows)
     rows.append("<tr class='group'><th colspan='4'>Parameters computed from data/ (the "
                 "others are in the parameter table)</th></tr>")
     for key, v in data["parameters"].items():
@@ -170,11 +189,35 @@ def _key_results_html(data: dict, titles: dict, extras: bool, given=()) -> str:
         rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(info.description)}"
                     f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
                     f"<td>{html.escape(unit)}</td></tr>")
-    return ("<table id='key-results' class='front'><colgroup><col style='width:49%'>"
+    return _front_table(rows, "key-results")
+
+
+def _front_table(rows, table_id: str = "") -> str:
+    ident = f" id='{table_id}'" if table_id else ""
+    return (f"<table{ident} class='front'><colgroup><col style='width:49%'>"
             "<col style='width:13%'><col style='width:25%'><col style='width:13%'></colgroup>"
             "<thead><tr><th>result</th><th>symbol</th><th class='num'>value</th><th>unit</th>"
             "</tr></thead><tbody>" + "".join(rows)
             + "</tbody></table>")
+
+
+def _answers_html(found: list[dict], titles: dict) -> str:
+    """The Answers of the task notebooks, task by task.
+
+    What each notebook's Answers section printed, collected from its outputs.
+    """
+    rows = []
+    for rec in sorted((r for r in found if r["task"] is not None and r["answers"]),
+                      key=lambda r: r["task"]):
+        title = titles.get(rec["task"], rec["title"])
+        rows.append(f"<tr class='group'><th colspan='3'>{html.escape(title)}</th></tr>")
+        for a in rec["answers"]:
+            rows.append(f"<tr><td>{html.escape(a['label'])}. {html.escape(a['question'])}</td>"
+                        f"<td>{html.escape(a['shown'])}</td></tr>")
+    return ("<table id='answers' class='front'><colgroup><col style='width:48%'>"
+            "<col style='width:52%'></colgroup><thead><tr>"
+            "<th>question</th><th>answer</th></tr></thead><tbody>"
+            + "".join(rows) + "</tbody></table>")
 
 
 #: Entries of data/ that are identifiers, not quantities (named below the table instead).
@@ -274,12 +317,12 @@ def _contents_html(entries, numbers: dict | None) -> str:
     """The contents: one line per entry, with its page number where known."""
     lines = []
     for kind, target, title in entries:
-        if kind == "part":
+        if kind == "part" and not target:
             lines.append(f"<li class='part-line'>{html.escape(title)}</li>")
             continue
         num = (numbers or {}).get(target)
         page = str(num) if num else "&#8199;&#8199;"
-        cls = " class='failed'" if kind == "failed" else ""
+        cls = {"failed": " class='failed'", "part": " class='part-line'"}.get(kind, "")
         lines.append(f"<li{cls}><a href='#{html.escape(target)}'>{html.escape(title)}</a>"
                      f"<span class='leader'></span><span class='page'>{page}</span></li>")
     return "<ol class='contents'>" + "".join(lines) + "</ol>"
@@ -302,14 +345,18 @@ table.front td:nth-child(2), table.front td:nth-child(4) { overflow-wrap: normal
 table.front th.num { text-align: right; }
 table.front td.num { white-space: normal; }
 table.front tbody.keep { break-inside: avoid; }
+table#answers td { overflow-wrap: anywhere; word-break: break-word; }
 div.notes { break-inside: auto; } p.note { break-after: avoid; }
 ol.notes { margin: 0.2em 0 0.6em; padding-left: 2.2em; }
 @media screen { .cover h1 { margin-top: 0; } }
+/* the key results and the parameters follow on from the answers, without a page of their own */
+@media print { section.front.flow { break-before: auto; margin-top: 1.5em; } }
 """
 
 
-def _front_html(prov, contents, data, P, titles, failures, extras) -> str:
-    """Cover (title, date, commit, versions, contents), key results and parameters."""
+def _front_html(prov, contents, data, P, titles, failures, extras, answers=(),
+                extras_keys: str = "") -> str:
+    """Cover (title, date, commit, versions, contents), answers, key results and parameters."""
     fails = "".join(f"<li class='failed'>{html.escape(name)}: {html.escape(msg)}</li>"
                     for name, msg in failures)
     cover = (f"<section class='cover' id='cover'><h1>{TITLE}</h1>"
@@ -321,20 +368,45 @@ def _front_html(prov, contents, data, P, titles, failures, extras) -> str:
              f"<dt>Packages</dt><dd>{html.escape(prov['packages'])}</dd></dl>"
              + (f"<h2>Notebooks that failed</h2><ul id='failures'>{fails}</ul>" if fails else "")
              + f"<h2 id='contents'>Contents</h2>{contents}</section>")
-    results = (f"<section class='front' id='key-results-section'>"
-               f"<h1 id='key-results-title'>Key results</h1><p>The headline numbers of every "
-               f"task, computed by the library from <code>data/</code> (the same numbers as "
+    answered = (f"<section class='front' id='answers-section'><h1 id='answers-title'>Answers"
+                f"</h1><p>The questions of each task, paraphrased, with the answers its "
+                f"notebook computed; each task's Answers section gives the reason for each."
+                f"</p>{_answers_html(answers, titles)}"
+                f"</section>") if any(r["answers"] for r in answers) else ""
+    results = (f"<section class='front flow' id='key-results-section'>"
+               f"<h1 id='key-results-title'>Key results</h1><p>The headline numbers of tasks "
+               f"1-12, computed by the library from <code>data/</code> (the same numbers as "
                f"<code>python -m nutrunner_lib results</code>; <code>results.json</code> holds "
                f"them in SI units), to 4 significant digits.</p>"
                f"{_key_results_html(data, titles, extras, {e.key for e in P.entries})}</section>")
-    params = (f"<section class='front' id='parameters-section'><h1 id='parameters-title'>"
+    params = (f"<section class='front flow' id='parameters-section'><h1 id='parameters-title'>"
               f"Parameters</h1><p>Every entry of <code>data/</code> with its value and unit as "
               f"printed in its source; estimates are shaded and numbered.</p>"
               f"{_parameter_html(P)}</section>")
-    return cover + results + params
+    return cover + answered + results + extras_keys + params
 
 
 # --- the output folder -----------------------------------------------------------------------
+
+#: The heading that opens a task notebook's studies beyond the task (after its Answers).
+BEYOND = re.compile(r"^#+\s*Beyond the task", re.M)
+
+
+def _split_beyond(nb):
+    """The notebook up to its "Beyond the task" section, and that section (or None).
+
+    In the PDF, the studies beyond a task go to the part beyond the exercise, so that the
+    exercise part holds the tasks themselves; the HTML pages keep each notebook whole.
+    """
+    cells = nb["cells"]
+    k = next((i for i, c in enumerate(cells) if c.get("cell_type") == "markdown"
+              and BEYOND.search("".join(c.get("source", "")))), None)
+    if k is None:
+        return nb, None
+    own, rest = copy.deepcopy(nb), copy.deepcopy(nb)
+    own["cells"], rest["cells"] = cells[:k], cells[k:]
+    return own, rest
+
 
 def _is_report(folder: Path) -> bool:
     return (folder / MARKER).exists() or ((folder / "index.html").exists()
@@ -422,7 +494,7 @@ def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer) -> in
         combined.write_text(doc, encoding="utf-8")
         printer.print(combined, pdf)
         found = _destinations(pdf)
-        wanted = {target: found.get(target) for kind, target, _ in entries if kind != "part"}
+        wanted = {target: found.get(target) for kind, target, _ in entries if target}
         if wanted == numbers:
             break
         numbers = wanted
@@ -540,9 +612,12 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
     t1 = time.perf_counter()
     bodies, titles, entries = [], {}, []
     part_done = False
+    beyond = []                  # the tasks' "Beyond the task" sections, for the second part
+    extras_bodies = []
     for o in outcomes:
         task = _task(o.path.stem)
-        if task is not None and task >= EXTRAS_FROM and not part_done:
+        is_extra = task is not None and task >= EXTRAS_FROM
+        if is_extra and not part_done:
             entries.append(("part", "", "Beyond the exercise"))
             part_done = True
         if not o.ok:
@@ -560,13 +635,27 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
                         encoding="utf-8")
         result.pages.append((o.path.stem, page, title))
         entries.append(("task", o.path.stem, title))
-        head = ("<div class='part'>Beyond the exercise</div>"
-                if task == min((t for t in map(_task, (x.path.stem for x in outcomes))
-                                if t is not None and t >= EXTRAS_FROM), default=None)
-                else "")
-        bodies.append(f"<section class='task' id='{o.path.stem}'>{head}"
-                      f"{pages.render_notebook(o.notebook, 'shown' if code else 'hidden')}"
-                      f"</section>")
+        mode = "shown" if code else "hidden"
+        if is_extra:
+            extras_bodies.append(f"<section class='task' id='{o.path.stem}'>"
+                                 f"{pages.render_notebook(o.notebook, mode)}</section>")
+            continue
+        own, rest = _split_beyond(o.notebook)
+        bodies.append(f"<section class='task' id='{o.path.stem}'>"
+                      f"{pages.render_notebook(own, mode)}</section>")
+        if rest is not None and extras:
+            beyond.append(f"<div class='beyond' id='{o.path.stem}-beyond'><h2>"
+                          f"{html.escape(title)}: beyond the task</h2>"
+                          f"{pages.render_notebook(rest, mode)}</div>")
+    if extras and (beyond or extras_bodies):
+        if not part_done:
+            entries.append(("part", "", "Beyond the exercise"))
+        # the part's line in the contents leads to its head (key results, tasks' studies)
+        entries = [("part", PART_ID, t) if k == "part" else (k, t_, t)
+                   for k, t_, t in entries]
+        bodies.append(f"<section class='task' id='{PART_ID}'><div class='part'>Beyond "
+                      "the exercise</div>" + EXTRAS_KEYS + "".join(beyond) + "</section>")
+        bodies += extras_bodies
     result.seconds["pages"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
@@ -575,11 +664,19 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
     (new / "results.json").write_text(keyres.as_json(data), encoding="utf-8")
     result.seconds["results"] = time.perf_counter() - t2
     prov = _provenance()
-    front_entries = [("front", "key-results-title", "Key results"),
-                     ("front", "parameters-title", "Parameters")] + entries
+    found = [answers.collect(o.notebook) for o in outcomes if o.ok]
+    front_entries = ([("front", "answers-title", "Answers")]
+                     if any(r["answers"] for r in found) else []) + \
+        [("front", "key-results-title", "Key results"),
+         ("front", "parameters-title", "Parameters")] + entries
+    extras_keys = (f"<section class='extras-keys' id='extras-key-results'><h2>Key results "
+                   f"beyond the exercise</h2><p>Of task 16's elasticities only each result's "
+                   f"largest; all of them are in <code>results.json</code>.</p>"
+                   f"{_key_results_html(data, titles, extras, part='extras')}</section>")
+    bodies = [b.replace(EXTRAS_KEYS, extras_keys) for b in bodies]
 
     def front(contents):
-        return _front_html(prov, contents, data, P, titles, result.failures, extras)
+        return _front_html(prov, contents, data, P, titles, result.failures, extras, found)
 
     index_entries = [(k, t if k == "part" else f"{t}.html" if k == "task" else t, title)
                      for k, t, title in entries]
@@ -588,9 +685,12 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
         f"<li class='failed'>{html.escape(title)}</li>" if k == "failed" else
         f"<li><a href='{html.escape(t)}'>{html.escape(title)}</a></li>"
         for k, t, title in index_entries) + "</ol>"
-    (new / "index.html").write_text(pages.page(f"{TITLE}: report appendix",
-                                               front(index_contents), FRONT_CSS),
-                                    encoding="utf-8")
+    # the index (HTML) shows the part beyond the exercise's key results in its front matter;
+    # the PDF shows them at the head of that part
+    index_front = _front_html(prov, index_contents, data, P, titles, result.failures, extras,
+                              found, extras_keys if extras else "")
+    (new / "index.html").write_text(pages.page(f"{TITLE}: report appendix", index_front,
+                                               FRONT_CSS), encoding="utf-8")
     if not pdf:
         return
     t3 = time.perf_counter()
