@@ -12,7 +12,6 @@ import os
 import shutil
 from pathlib import Path
 
-import nbformat
 import pytest
 
 from nutrunner_lib import load
@@ -23,7 +22,7 @@ from nutrunner_lib.display import answers
 from nutrunner_lib.display.checks import STRICT_ENV
 from nutrunner_lib.params import DESIGN_ENV, DESIGN_FILE, tasks_reading, write_design_values
 from nutrunner_lib.studies import pd_loop, tightening
-from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, notebook_client
+from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, execute_all
 
 #: The variants: name -> design keys changed (SI values).
 VARIANTS = {
@@ -94,14 +93,12 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
     assert os.environ[DESIGN_ENV] == str(path)
     tasks = tasks_reading(VARIANTS[name])
     failed = []
-    for task in tasks:
-        nb_path = _notebook(task)
-        nb = nbformat.read(nb_path, as_version=4)
-        try:
-            notebook_client(nb, nb_path, timeout=300).execute()
-        except Exception as exc:            # noqa: BLE001 - name the notebook and the error
-            failed.append(f"{nb_path.name}: {str(exc).strip().splitlines()[-1]}")
+    # fresh kernels, as many at once as there are cores (they inherit the environment above)
+    for task, outcome in zip(tasks, execute_all([_notebook(t) for t in tasks]), strict=True):
+        if not outcome.ok:
+            failed.append(f"{outcome.path.name}: {outcome.error}")
             continue
+        nb, nb_path = outcome.notebook, outcome.path
         text = _text(nb)
         if task in SHOWS_A_FAILED_CHECK[name]:
             assert "[FAILED]" in text, f"{nb_path.name}: the departure is not shown"

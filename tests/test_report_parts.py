@@ -74,6 +74,9 @@ def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
     assert "broken on purpose" in res.failures[0][1] and "cell 1" in res.failures[0][1]
     index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
     assert "task02_bad.ipynb" in index and "broken on purpose" in index
+    # the key results of the exercise, not those of studies whose notebooks are not in it
+    keys = json.loads((tmp_path / "out" / "results.json").read_text())["results"]
+    assert "task02.T_stall" in keys and not any(k.startswith(("task13.", "task16.")) for k in keys)
 
 
 def test_same_inputs_give_identical_pages(tmp_path):
@@ -91,7 +94,8 @@ def test_same_inputs_give_identical_pages(tmp_path):
 def test_extras_left_out_and_code_on_request(tmp_path):
     a = make_notebook(tmp_path / "task01_a.ipynb", "# NBVAL_IGNORE_OUTPUT\n# (reason: test)\n"
                       "x = 40 + 2\nprint(x)")
-    b = make_notebook(tmp_path / "task13_b.ipynb", "print('extra')")
+    # an extra without a study (the key results of tasks 13 and 16 cost seconds)
+    b = make_notebook(tmp_path / "task15_b.ipynb", "print('extra')")
     res = build_report(tmp_path / "out", pdf=False, notebooks=[a, b], extras=False)
     assert [p[0] for p in res.pages] == ["task01_a"]
     page = (tmp_path / "out" / "task01_a.html").read_text(encoding="utf-8")

@@ -32,7 +32,19 @@ CONTRACT_RESULTS = ["task02.i_stall", "task02.T_stall", "task02.omega_no_load", 
 
 
 @pytest.fixture(scope="module")
-def data():
+def cli():
+    """``results --json`` and ``results``, started at once (they run while ``data`` computes)."""
+    procs = [subprocess.Popen([sys.executable, "-m", "nutrunner_lib", "results", *extra],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for extra in (["--json"], [])]
+    yield procs
+    for proc in procs:
+        proc.kill()
+        proc.communicate()
+
+
+@pytest.fixture(scope="module")
+def data(cli):
     return results.compute()
 
 
@@ -63,13 +75,12 @@ def test_values_follow_the_models(data, P):
     assert r["task03.i_max"] == pytest.approx(rep.i_max)
 
 
-def test_cli_json_and_table():
-    out = subprocess.run([sys.executable, "-m", "nutrunner_lib", "results", "--json"],
-                         capture_output=True, text=True, check=True).stdout
+def test_cli_json_and_table(cli, data):
+    (out, err_json), (table, err_table) = (p.communicate(timeout=600) for p in cli)
+    assert [p.returncode for p in cli] == [0, 0], err_json + err_table
     parsed = json.loads(out)
+    assert parsed == json.loads(results.as_json(data))        # the library's numbers, exactly
     assert parsed["results"]["task03.overshoot_pct"] == 0
-    table = subprocess.run([sys.executable, "-m", "nutrunner_lib", "results"],
-                           capture_output=True, text=True, check=True).stdout
     assert "task02.omega_no_load" in table and "rad/s" in table
 
 

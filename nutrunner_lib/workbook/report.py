@@ -660,7 +660,9 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
 
     t2 = time.perf_counter()
     P = load()
-    data = keyres.compute(P, studies=extras)
+    # the studies' key results (seconds each) only for the study notebooks in this report
+    shown = {f"task{_task(o.path.stem):02d}" for o in outcomes if _task(o.path.stem)}
+    data = keyres.compute(P, studies=sorted(shown & set(keyres.STUDIES)) if extras else False)
     (new / "results.json").write_text(keyres.as_json(data), encoding="utf-8")
     result.seconds["results"] = time.perf_counter() - t2
     prov = _provenance()
