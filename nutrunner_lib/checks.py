@@ -10,8 +10,8 @@ import dataclasses
 import math
 import numbers
 
-__all__ = ["ParameterError", "CONDITIONS", "require", "checked", "field_condition",
-           "check_dataclass", "check_kwargs"]
+__all__ = ["ParameterError", "CONDITIONS", "shown", "with_unit", "require", "checked",
+           "field_condition", "check_dataclass", "check_kwargs"]
 
 
 class ParameterError(ValueError):
@@ -38,6 +38,32 @@ CONDITIONS = {
 INTEGER_CONDITIONS = ("count", "seed")
 
 
+#: Longest text of a value an error message shows whole.
+SHOWN_CHARS = 40
+
+
+def shown(value) -> str:
+    """A value as an error message shows it: its repr, or for a huge number its magnitude.
+
+    >>> shown(10 ** 400)
+    '1.000e+400 (a whole number of 401 digits)'
+    """
+    text = repr(value)
+    if len(text) <= SHOWN_CHARS:
+        return text
+    if isinstance(value, int) and not isinstance(value, bool):
+        digits = str(abs(value))
+        sign = "-" if value < 0 else ""
+        return (f"{sign}{digits[0]}.{digits[1:4]}e+{len(digits) - 1} "
+                f"(a whole number of {len(digits)} digits)")
+    return text[:SHOWN_CHARS] + f"... ({len(text)} characters)"
+
+
+def with_unit(value, unit: str) -> str:
+    """``value unit`` for a message; a dimensionless unit ('' or '1') is left out."""
+    return shown(value) + ("" if unit in ("", "1") else f" {unit}")
+
+
 def require(name: str, value, condition: str = "positive", where: str = "") -> float:
     """Return ``value`` as a float if it satisfies ``condition``, else raise ParameterError.
 
@@ -57,14 +83,14 @@ def require(name: str, value, condition: str = "positive", where: str = "") -> f
     expected, test = CONDITIONS[condition]
     prefix = f"{where}: " if where else ""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(f"{prefix}{name} = {value!r}: expected {expected}, got a "
+        raise ParameterError(f"{prefix}{name} = {shown(value)}: expected {expected}, got a "
                              f"{type(value).__name__}")
     try:
         ok = math.isfinite(value) and test(value)
     except OverflowError:          # an integer too large for a float
         ok = False
     if not ok:
-        raise ParameterError(f"{prefix}{name} = {value!r}: expected {expected}")
+        raise ParameterError(f"{prefix}{name} = {shown(value)}: expected {expected}")
     return int(value) if condition in INTEGER_CONDITIONS else float(value)
 
 
@@ -99,7 +125,7 @@ def check_value(name: str, value, condition: str, sane: tuple | None, where: str
     value = require(name, value, condition, where)
     if sane is not None and not sane[0] <= value <= sane[1]:
         prefix = f"{where}: " if where else ""
-        raise ParameterError(f"{prefix}{name} = {value!r} is outside the sane range "
+        raise ParameterError(f"{prefix}{name} = {shown(value)} is outside the sane range "
                              f"[{sane[0]:g}, {sane[1]:g}]; check its unit")
     return value
 

@@ -40,6 +40,8 @@ from .checks import (
     checked,
     field_condition,
     require,
+    shown,
+    with_unit,
 )
 from .controllers.pd import PDGains
 from .controllers.pi import PIGains, SmoothRamp
@@ -525,7 +527,7 @@ def is_substitute_source(source: str) -> bool:
     return re.search(rf"\b{SUBSTITUTE_LABEL}\b", source) is not None
 
 
-def _flatten(table: dict, where_file: str, prefix: str = ""):
+def _flatten(table: dict, where_file: str, prefix: str = "", lines: dict | None = None):
     """The entries of a parsed data file: ``(key, item)`` for every table with a ``value``.
 
     A table that holds entry fields (``unit``, ``symbol``, ...) but no ``value`` is an entry
@@ -538,10 +540,11 @@ def _flatten(table: dict, where_file: str, prefix: str = ""):
         elif isinstance(item, dict) and any(f in item for f in _FIELD_NAMES):
             close = difflib.get_close_matches("value", [str(k) for k in item], n=1)
             hint = f" ({close[0]!r} is not a field; did you mean 'value'?)" if close else ""
-            raise ParameterError(f"{where_file}: {key}: missing field 'value'{hint}; expected "
+            at = f"{where_file}:{lines[key]}" if lines and key in lines else where_file
+            raise ParameterError(f"{at}: {key}: missing field 'value'{hint}; expected "
                                  f"the fields {list(_FIELD_NAMES[:5])}")
         elif isinstance(item, dict):
-            yield from _flatten(item, where_file, key + ".")
+            yield from _flatten(item, where_file, key + ".", lines)
         else:
             raise ParameterError(f"{where_file}: {key} = {item!r}: expected a table [{key}] "
                                  f"with value, unit, symbol, ...")
@@ -608,7 +611,7 @@ def convert(value, unit: str, si_unit: str, where: str) -> float:
         raise ParameterError(f"{where}: unit {unit!r} is not a known unit ({expected}): "
                              f"{type(exc).__name__}: {exc}") from None
     if not math.isfinite(si):
-        raise ParameterError(f"{where}: value = {value!r} {unit} is {si} in "
+        raise ParameterError(f"{where}: value = {with_unit(value, unit)} is {si} in "
                              f"[{si_unit or '1'}]: expected a finite number")
     return si
 
@@ -636,7 +639,7 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
     lines = _header_lines(text)
     entries = []
     expected_keys = [k for k, spec in SCHEMA.items() if spec[1] == kind]
-    for key, item in _flatten(data, where_file):
+    for key, item in _flatten(data, where_file, lines=lines):
         where = (f"{where_file}:{lines[key]}: {key}" if key in lines else f"{where_file}: {key}")
         if key not in SCHEMA:
             raise ParameterError(f"{where}: {_unknown_key_message(key, list(SCHEMA))} "
@@ -664,8 +667,9 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
         except OverflowError:             # an integer too large for a float
             finite = False
         if not finite:
-            raise ParameterError(f"{where}: value = {value!r}: expected a finite number in "
-                                 f"the unit {item['unit']!r}")
+            unit = "" if item["unit"] in ("", "1") else f" in the unit {item['unit']!r}"
+            raise ParameterError(f"{where}: value = {shown(value)}: expected a finite "
+                                 f"number{unit}")
         for field_name in ("symbol", "description", "source", "reasoning"):
             if field_name in item and not isinstance(item[field_name], str):
                 raise ParameterError(f"{where}: {field_name} = {item[field_name]!r}: expected "
@@ -768,12 +772,14 @@ def check_entry(key: str, value, unit: str, si_value: float, where: str) -> None
     condition, sane = condition_of(key)
     expected, test = CONDITIONS[condition]
     si_unit = SCHEMA[key][0] or "1"
+    in_si = "" if si_unit == "1" else f" (in {si_unit})"
     if not test(si_value):
-        raise ParameterError(f"{where}: value = {value!r} {unit}: expected {expected} "
-                             f"(in {si_unit})")
+        raise ParameterError(f"{where}: value = {with_unit(value, unit)}: expected "
+                             f"{expected}{in_si}")
     if sane is not None and not sane[0] <= si_value <= sane[1]:
-        raise ParameterError(f"{where}: value = {value!r} {unit} is outside the sane range "
-                             f"[{sane[0]:g}, {sane[1]:g}] {si_unit}; check its unit")
+        raise ParameterError(f"{where}: value = {with_unit(value, unit)} is outside the sane "
+                             f"range [{sane[0]:g}, {sane[1]:g}]"
+                             f"{'' if si_unit == '1' else ' ' + si_unit}; check its unit")
 
 
 def _build(v: dict, facts_name: str, design_name: str, entries,

@@ -21,13 +21,15 @@ ATTACKS = [
     ("facts", "[motor.L]\nvalue = 110\n", "[motor.L]\nvalue = 1e-300\n",
      r"parameters.toml:\d+: motor.L: .*sane range"),
     ("facts", "[scatter.stiffness_cov]\nvalue = 0.05", "[scatter.stiffness_cov]\nvalue = 0.9",
-     r"parameters.toml:\d+: scatter.stiffness_cov: .*sane range"),
+     r"parameters.toml:\d+: scatter.stiffness_cov: value = 0.9 is outside the sane range "
+     r"\[0, 0.3\]; check its unit"),
     ("design", "[gear.n_stage]\nvalue = 9", "[gear.n_stage]\nvalue = 1e6",
      r"design.toml: gear.n_stage = 1e\+06: expected at most gear.n_stage_max"),
     ("design", "[task07.t_acc]\nvalue = 0.05", "[task07.t_acc]\nvalue = 1e-9",
      r"design.toml:\d+: task07.t_acc: .*sane range"),
     ("design", "[task13.samples]\nvalue = 10000", "[task13.samples]\nvalue = 0.5",
-     r"design.toml:\d+: task13.samples: value = 0.5 1: expected a whole number"),
+     r"design.toml:\d+: task13.samples: value = 0.5: expected a whole number in "
+     r"\[1, 200,000\]$"),                      # a dimensionless value without a unit "1"
     ("design", "[task13.samples]\nvalue = 10000", "[task13.samples]\nvalue = 1e12",
      r"design.toml:\d+: task13.samples: .*whole number in \[1, 200,000\]"),
     ("design", "[task13.seed]\nvalue = 20261213", "[task13.seed]\nvalue = 1.5",
@@ -35,13 +37,15 @@ ATTACKS = [
     ("design", "[task03.k_p]\nvalue = 2.0", "[task03.k_p]\nvalue = 1e4",
      r"design.toml:\d+: task03.k_p: .*sane range"),
     ("facts", "value = 1.45\n", "value = " + "9" * 400 + "\n",
-     r"parameters.toml:\d+: motor.R: value = 9+: expected a finite number"),
+     r"parameters.toml:\d+: motor.R: value = 9\.999e\+399 \(a whole number of 400 digits\): "
+     r"expected a finite number in the unit 'Ω'$"),        # not the 400 digits
     ("facts", 'unit = "Ω"', 'unit = "1/0"', r"parameters.toml:\d+: motor.R: unit '1/0' is not a"),
     ("facts", 'unit = "Ω"', 'unit = "__import__(\'os\').system(\'true\')"',
      r"parameters.toml:\d+: motor.R: unit .* is not a unit"),
     ("facts", 'unit = "Ω"', 'unit = "ohm**ohm"', r"parameters.toml:\d+: motor.R: unit"),
     ("facts", "[motor.R]\nvalue = 1.45", "[motor.R]\nvaleu = 1.45",
-     r"parameters.toml: motor.R: missing field 'value' \('valeu' is not a field; did you mean"),
+     r"parameters.toml:\d+: motor.R: missing field 'value' \('valeu' is not a field; did you "
+     r"mean"),
     ("design", 'reasoning = "The rundown design of task 7 (see task09.pi.k_p)."',
      'reasoning = "x"\nsymbl = "k"', r"design.toml:\d+: task09.pi.k_i: unknown field\(s\) "
      r"\['symbl'\]; did you mean 'symbol'"),

@@ -66,7 +66,7 @@ def _load(facts, design):
     ("facts", 'source = "assumption"\nreasoning', 'source = "assumption"\nnotes',
      r"gear.n_stage_max: unknown field"),
     ("design", "[gear.n_stage]", "[motor.R]", r"design.toml:\d+: motor.R: this key is a fact"),
-    ("design", 'value = 9\n', 'value = 1\n', r"gear.n_stage: value = 1 1: expected a finite "
+    ("design", 'value = 9\n', 'value = 1\n', r"gear.n_stage: value = 1: expected a finite "
                                              r"number > 1"),
     ("design", 'unit = "V·s/rad"', 'unit = "V·s"', r"task03.k_p: unit 'V·s' does not carry"),
 ])
