@@ -273,7 +273,7 @@ R_G = '[gear.r_g]\nvalue = 16\nunit = "mm"'
                                                 r"fraction in \(0, 1\)"),
     ("low = 14\nhigh = 20", "spread_abs = -2", r"gear.r_g: spread_abs = -2.0 mm: expected > 0"),
     ("low = 1.15\nhigh = 1.4", "low = 0.9\nhigh = 1.4",
-     r"gear.C_gr: range end low: value = 0.9 1: expected a finite number > 1"),
+     r"gear.C_gr: range end low: value = 0.9: expected a finite number > 1$"),
     ('range_reasoning = """From a gearhead', 'range_note = """From a gearhead',
      r"gear.r_g: unknown field\(s\) \['range_note'\]"),
 ])

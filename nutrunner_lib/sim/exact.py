@@ -227,15 +227,21 @@ def hermite_peak(g0, g1, s0, s1):
     """Where and how high the unit-interval cubic Hermite peaks inside the interval.
 
     For intervals whose slopes say it rises then falls (``s0 > 0 > s1``: exactly one maximum),
-    by bisection on the derivative, vectorised. Returns ``(s_peak, value)``.
+    vectorised. The cubic's derivative is the quadratic ``a s^2 + b s + c`` with ``c = s0 > 0``
+    at ``s = 0`` and ``a + b + c = s1 < 0`` at ``s = 1``, so it has exactly one root in the
+    interval: taken in the cancellation-free form (the root ``c / q`` or ``q / a`` that lies in
+    ``[0, 1]``, ``q = -(b + sign(b) sqrt(b^2 - 4ac)) / 2``). Returns ``(s_peak, value)``.
     """
     g0, g1, s0, s1 = (np.asarray(v, float) for v in (g0, g1, s0, s1))
-    lo, hi = np.zeros_like(g0), np.ones_like(g0)
-    for _ in range(45):
-        mid = (lo + hi) / 2
-        _, der = _hermite(g0, g1, s0, s1, mid)
-        lo, hi = np.where(der > 0, mid, lo), np.where(der > 0, hi, mid)
-    s = (lo + hi) / 2
+    a = 6 * g0 + 3 * s0 - 6 * g1 + 3 * s1
+    b = -6 * g0 - 4 * s0 + 6 * g1 - 2 * s1
+    c = s0
+    disc = np.sqrt(np.maximum(b * b - 4 * a * c, 0.0))   # > 0 when c > 0 > a + b + c
+    q = -0.5 * (b + np.where(b >= 0, disc, -disc))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1, r2 = c / q, q / a
+    inside = np.isfinite(r1) & (r1 >= 0) & (r1 <= 1)
+    s = np.clip(np.where(inside, r1, np.where(np.isfinite(r2), r2, 0.5)), 0.0, 1.0)
     return s, _hermite(g0, g1, s0, s1, s)[0]
 
 
