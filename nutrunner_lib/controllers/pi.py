@@ -49,7 +49,51 @@ class PIGains:
 
 
 @dataclass(frozen=True)
-class SmoothRamp:
+class _Ramp:
+    """A reference that rises from 0 to ``final`` in ``t_acc``, then holds (the shared part).
+
+    A subclass gives the rise's shape ``_shape(tau)`` (0 at ``tau = 0``, 1 at ``tau = 1``) and
+    its slope ``_slope(tau)`` over ``tau = t/t_acc``.
+
+    Parameters
+    ----------
+    final : float
+        Final value [rad/s].
+    t_acc : float
+        Duration of the acceleration [s].
+    """
+
+    final: float = checked("finite")
+    t_acc: float = checked("positive")
+
+    def __post_init__(self):
+        check_dataclass(self)
+
+    def __call__(self, t):
+        """The reference at time ``t``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time [s]; before 0 the reference is 0, after ``t_acc`` it is ``final``.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The reference [rad/s], of the shape of ``t``.
+        """
+        return self.final * self._shape(np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0))
+
+    def rate(self, t):
+        """Time derivative of the reference [rad/s²]; 0 before and after the rise."""
+        t = np.asarray(t, float)
+        tau = np.clip(t / self.t_acc, 0.0, 1.0)
+        return np.where((t > 0) & (t < self.t_acc), self.final / self.t_acc * self._slope(tau),
+                        0.0)
+
+
+@dataclass(frozen=True)
+class SmoothRamp(_Ramp):
     """A reference that accelerates smoothly from 0 to ``final`` in ``t_acc``, then holds.
 
     ``r(t) = final (tau - sin(2 pi tau)/(2 pi))`` with ``tau = t/t_acc``: the acceleration
@@ -64,40 +108,20 @@ class SmoothRamp:
         Duration of the acceleration [s].
     """
 
-    final: float = checked("finite")
-    t_acc: float = checked("positive")
-
     #: Weight of the sine term of the exact route's exosystem (:mod:`nutrunner_lib.sim.exact`).
     sine_weight = 1.0
 
-    def __post_init__(self):
-        check_dataclass(self)
+    @staticmethod
+    def _shape(tau):
+        return tau - np.sin(2 * np.pi * tau) / (2 * np.pi)
 
-    def __call__(self, t):
-        """The reference at time ``t``.
-
-        Parameters
-        ----------
-        t : float or array_like
-            Time [s]; before 0 the reference is 0, after ``t_acc`` it is ``final``.
-
-        Returns
-        -------
-        float or numpy.ndarray
-            The reference [rad/s], of the shape of ``t``.
-        """
-        tau = np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0)
-        return self.final * (tau - np.sin(2 * np.pi * tau) / (2 * np.pi))
-
-    def rate(self, t):
-        """Time derivative of the reference [rad/s²]."""
-        tau = np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0)
-        inside = (np.asarray(t, float) > 0) & (np.asarray(t, float) < self.t_acc)
-        return np.where(inside, self.final / self.t_acc * (1 - np.cos(2 * np.pi * tau)), 0.0)
+    @staticmethod
+    def _slope(tau):
+        return 1 - np.cos(2 * np.pi * tau)
 
 
 @dataclass(frozen=True)
-class LinearRamp:
+class LinearRamp(_Ramp):
     """The assignment's reference: a constant acceleration to ``final`` in ``t_acc``, then hold.
 
     ``r(t) = final t/t_acc`` up to ``t_acc``, then ``final`` (the ramp-then-constant block of
@@ -112,35 +136,17 @@ class LinearRamp:
         Duration of the acceleration [s].
     """
 
-    final: float = checked("finite")
-    t_acc: float = checked("positive")
-
     #: Weight of the sine term of the exact route's exosystem (:mod:`nutrunner_lib.sim.exact`):
     #: 0, the ramp is the exosystem's linear part alone.
     sine_weight = 0.0
 
-    def __post_init__(self):
-        check_dataclass(self)
+    @staticmethod
+    def _shape(tau):
+        return tau
 
-    def __call__(self, t):
-        """The reference at time ``t``.
-
-        Parameters
-        ----------
-        t : float or array_like
-            Time [s]; before 0 the reference is 0, after ``t_acc`` it is ``final``.
-
-        Returns
-        -------
-        float or numpy.ndarray
-            The reference [rad/s], of the shape of ``t``.
-        """
-        return self.final * np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0)
-
-    def rate(self, t):
-        """Time derivative of the reference [rad/s²]: ``final/t_acc`` during the ramp, else 0."""
-        t = np.asarray(t, float)
-        return np.where((t > 0) & (t < self.t_acc), self.final / self.t_acc, 0.0)
+    @staticmethod
+    def _slope(tau):
+        return np.ones_like(tau)
 
 
 @dataclass(frozen=True)
