@@ -303,17 +303,18 @@ def _bracket(A, Y, row, g, dg, d4, h):
     return None if first is None else (first, 0.0, h)
 
 
-def _locate(A, y, row, lo, hi):
+def _locate(A, y, row, lo, hi, ends=None):
     """The time ``tau`` in ``[lo, hi]`` where ``row @ expm(A tau) y`` crosses zero upwards.
 
     The row is below zero at ``lo`` and not at ``hi``; safeguarded Newton, bisection whenever
-    a step leaves the bracket. Converged when the value is within rounding of its terms
+    a step leaves the bracket, from the secant of the row's values at the ends (``ends``, when
+    the samples already hold them). Converged when the value is within rounding of its terms
     (``1e-14 |row| @ |Y|``) or the step below 1e-13 of the bracket. Returns ``(tau, Y(tau),
     converged on a crossing)``.
     """
     width = hi - lo
     scale = balancing(A)
-    g_lo, g_hi = (row @ (expm(A * t, scale) @ y) for t in (lo, hi))
+    g_lo, g_hi = ends if ends is not None else (row @ (expm(A * t, scale) @ y) for t in (lo, hi))
     tau = lo + width * g_lo / (g_lo - g_hi) if g_hi != g_lo else (lo + hi) / 2
     if not lo <= tau <= hi:
         # no sign change between the ends (a row that starts a window on its boundary, a
@@ -391,7 +392,9 @@ def _first_event(A, Y, rows: dict, h: float, t: float):
     for k, lo, hi, name in sorted(found, key=lambda f: (f[0], f[1])):
         if best is not None and k > best[1]:
             break
-        tau, Ystar, ok = _locate(A, Y[k], rows[name], lo, hi)
+        e = names.index(name)
+        ends = (G[k, e], G[k + 1, e]) if (lo, hi) == (0.0, h) else None   # a whole sample step
+        tau, Ystar, ok = _locate(A, Y[k], rows[name], lo, hi, ends)
         tk = t + k * h + tau
         if ok and (best is None or tk < best[0]):
             best = (tk, k, Ystar, name)
@@ -454,13 +457,13 @@ class Settling:
         return float((self.RV[k, self.zero] * (self.Vinv @ yy)[self.zero]).sum().real)
 
 
-def settled_below(A, y, rows: dict) -> float | None:
+def settled_below(A, y, rows: dict, cert: Settling | None = None) -> float | None:
     """The value ``T - T_target`` the loop settles at from ``y``, if it certainly stalls.
 
     That is, if no event of ``rows`` can ever happen under ``Y' = A Y``; else None. See
-    :class:`Settling`.
+    :class:`Settling`; ``cert``, one already built for ``A`` and ``rows``, is reused.
     """
-    cert = Settling(A, rows)
+    cert = Settling(A, rows) if cert is None else cert
     if "stop" not in rows or not cert.margin(y) < 0:
         return None
     return cert.settles_at(y)
@@ -527,6 +530,7 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
     t, y, mode = 0.0, aug.y0.copy(), "linear"
     times, states, switches, reversals = [np.zeros(1)], [y[None, :keep]], [], []
     ending, window = "t_max", WINDOW
+    certs = {}                           # the stall certificate of each mode, once built
     while t < t_max * (1 - 1e-15):
         phase, t_end, h, m = _window(aug, t, t_max, step, window)
         if phase == 1:
@@ -537,7 +541,9 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
         A, y = aug.A[mode, phase][:dims, :dims], y[:dims]
         rows = event_rows(aug, mode, phase, dims, L.T_target)
         if phase == 1 and "stop" in rows:
-            settle = settled_below(A, y, rows)
+            if mode not in certs:        # one eigen-decomposition per mode, not per window
+                certs[mode] = Settling(A, rows)
+            settle = settled_below(A, y, rows, certs[mode])
             if settle is not None:
                 ending = f"stalled: settles at {settle + L.T_target:.4g} N·m"
                 break
