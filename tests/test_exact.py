@@ -100,17 +100,20 @@ def test_bad_input(P):
 
 
 def test_hermite_peak_is_the_cubics_maximum_on_a_dense_grid():
-    """The closed-form peak against the cubic evaluated on 200 001 points of the interval,
-    for random rising-then-falling ends (and a nearly linear slope, a = 0)."""
+    """The closed-form peak against the cubic evaluated on 20 001 points of the interval, for
+    random rising-then-falling ends (and a nearly linear slope, a = 0); there the cubic's
+    derivative vanishes."""
     rng = np.random.default_rng(7)
     n = 400
     g0, g1 = rng.normal(0, 1, n), rng.normal(0, 1, n)
     s0, s1 = rng.uniform(1e-3, 5, n), -rng.uniform(1e-3, 5, n)
     s1[0] = -(6 * g0[0] + 3 * s0[0] - 6 * g1[0]) / 3            # a = 0: a linear derivative
     s_peak, peak = exact.hermite_peak(g0, g1, s0, s1)
-    grid = np.linspace(0, 1, 200_001)[:, None]
+    grid = np.linspace(0, 1, 20_001)[:, None]
     dense = exact._hermite(g0, g1, s0, s1, grid)[0]
     assert np.all((s_peak > 0) & (s_peak < 1))
-    np.testing.assert_allclose(peak, dense.max(axis=0), rtol=0, atol=1e-9)
-    np.testing.assert_allclose(s_peak, grid[dense.argmax(axis=0), 0], rtol=0, atol=2e-5)
+    np.testing.assert_allclose(peak, dense.max(axis=0), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(s_peak, grid[dense.argmax(axis=0), 0], rtol=0, atol=1e-4)
+    slope = exact._hermite(g0, g1, s0, s1, s_peak)[1]
+    np.testing.assert_allclose(slope, 0, atol=1e-12 * np.maximum(np.abs(s0), np.abs(s1)).max())
     assert np.all(peak >= dense.max(axis=0) - 1e-12)      # the true maximum, never below
