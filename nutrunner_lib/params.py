@@ -390,6 +390,12 @@ class Entry:
     si_low: float | None = None       # the same in SI
     si_high: float | None = None
     range_reasoning: str = ""
+    line: int | None = None           # the line of its table header in the file
+
+    @property
+    def where(self) -> str:
+        """``file:line`` of the entry (``file`` where the line is not known)."""
+        return self.file if self.line is None else f"{self.file}:{self.line}"
 
     @property
     def is_assumption(self) -> bool:
@@ -686,7 +692,8 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
         span = _range_of(key, item, value, si_unit, estimate, where)
         entries.append(Entry(key, float(value), str(item["unit"]), si_value, si_unit or "1",
                              str(item["symbol"]), str(item["description"]), source,
-                             " ".join(reasoning.split()), where_file, kind, *span))
+                             " ".join(reasoning.split()), where_file, kind, *span,
+                             line=lines.get(key)))
     seen = [e.key for e in entries]
     missing = [k for k in expected_keys if k not in seen]
     if missing:
@@ -791,17 +798,21 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
     stage ratio against its practical limit, the friction against its typical range): a study
     that varies the facts judges those rules itself.
     """
+    at = {e.key: e.where for e in entries}
     motor = MotorParams(R=v["motor.R"], L=v["motor.L"], k_M=v["motor.k_M"],
                         k_E=v["motor.k_E"], J=v["motor.J"], b=v["motor.C_v"])
     ratings = MotorRatings(**{f: v[f"motor.{f}"] for f in MotorRatings.__dataclass_fields__})
     tool = ToolSpec(T_min=v["tool.T_min"], T_max=v["tool.T_max"], n_free=v["tool.n_free"])
     if tool.T_min >= tool.T_max:
-        raise ParameterError(f"{facts_name}: tool.T_min = {tool.T_min} N·m must be below "
+        raise ParameterError(f"{at.get('tool.T_min', facts_name)}: tool.T_min = "
+                             f"{tool.T_min} N·m must be below "
                              f"tool.T_max = {tool.T_max} N·m")
     if design_rules and v["gear.n_stage"] > v["gear.n_stage_max"]:
-        raise ParameterError(f"{design_name}: gear.n_stage = {v['gear.n_stage']:g}: expected at "
-                             f"most gear.n_stage_max = {v['gear.n_stage_max']:g} of {facts_name} "
-                             f"(the largest practical stage ratio)")
+        raise ParameterError(f"{at.get('gear.n_stage', design_name)}: gear.n_stage = "
+                             f"{v['gear.n_stage']:g}: expected at most gear.n_stage_max = "
+                             f"{v['gear.n_stage_max']:g} of "
+                             f"{at.get('gear.n_stage_max', facts_name)} (the largest "
+                             f"practical stage ratio)")
     gear = GearDesign(n_stage=v["gear.n_stage"], n_stage_max=v["gear.n_stage_max"])
     stage = StageGeometry(rho=v["gear.rho"], r_g=v["gear.r_g"], C_gr=v["gear.C_gr"],
                           b=v["gear.b"], b_c=v["gear.b_c"])
@@ -817,9 +828,10 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
                       r_s=v["bolt.r_s"], mu=v["bolt.mu"])
     friction = FrictionRange(v["bolt.mu_low"], v["bolt.mu_high"])
     if design_rules and not friction.low <= bolt.mu <= friction.high:
-        raise ParameterError(f"{design_name}: bolt.mu = {bolt.mu}: expected a value within "
-                             f"the typical range [{friction.low}, {friction.high}] of "
-                             f"{facts_name}")
+        raise ParameterError(f"{at.get('bolt.mu', design_name)}: bolt.mu = {bolt.mu}: "
+                             f"expected a value within the typical range [{friction.low}, "
+                             f"{friction.high}] (bolt.mu_low and bolt.mu_high of "
+                             f"{at.get('bolt.mu_low', facts_name)})")
     operator = Operator(m=v["operator.m"], d=v["operator.d"], k=v["operator.k"],
                         r=v["operator.r"])
     body = ToolBody(v["tool.mass"], v["tool.r_cm"], v["battery.mass"], v["battery.r_cm"])

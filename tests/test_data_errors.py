@@ -1,6 +1,7 @@
 """Every data error in one line: each attack on data/ ends as a ParameterError naming the file
 (and the key and line where there is one) — from the loader, and as one line from the CLI."""
 import os
+import re
 import subprocess
 import sys
 
@@ -24,7 +25,8 @@ ATTACKS = [
      r"parameters.toml:\d+: scatter.stiffness_cov: value = 0.9 is outside the sane range "
      r"\[0, 0.3\]; check its unit"),
     ("design", "[gear.n_stage]\nvalue = 9", "[gear.n_stage]\nvalue = 1e6",
-     r"design.toml: gear.n_stage = 1e\+06: expected at most gear.n_stage_max"),
+     r"design.toml:\d+: gear.n_stage = 1e\+06: expected at most gear.n_stage_max = 10 of "
+     r"parameters.toml:\d+ "),
     ("design", "[task07.t_acc]\nvalue = 0.05", "[task07.t_acc]\nvalue = 1e-9",
      r"design.toml:\d+: task07.t_acc: .*sane range"),
     ("design", "[task13.samples]\nvalue = 10000", "[task13.samples]\nvalue = 0.5",
@@ -50,7 +52,10 @@ ATTACKS = [
      'reasoning = "x"\nsymbl = "k"', r"design.toml:\d+: task09.pi.k_i: unknown field\(s\) "
      r"\['symbl'\]; did you mean 'symbol'"),
     ("design", "[bolt.mu]\nvalue = 0.15", "[bolt.mu]\nvalue = 0.9",
-     r"design.toml: bolt.mu = 0.9: expected a value within the typical range"),
+     r"design.toml:\d+: bolt.mu = 0.9: expected a value within the typical range "
+     r"\[0.1, 0.2\] \(bolt.mu_low and bolt.mu_high of parameters.toml:\d+\)$"),
+    ("facts", "[tool.T_min]\nvalue = 15", "[tool.T_min]\nvalue = 80",
+     r"parameters.toml:\d+: tool.T_min = 80.0 N·m must be below tool.T_max = 50.0 N·m$"),
 ]
 
 
@@ -60,7 +65,13 @@ def test_each_attack_is_one_clear_error(data_copy, which, old, new, pattern):
     edit(which, old, new)
     with pytest.raises(ParameterError, match=pattern) as info:
         _load(facts, design)
-    assert "\n" not in str(info.value)
+    message = str(info.value)
+    assert "\n" not in message
+    # every file:line the message names is the table header of an entry it names
+    for name, line in re.findall(r"(parameters|design)\.toml:(\d+)", message):
+        text = (facts if name == "parameters" else design).read_text(encoding="utf-8")
+        header = text.splitlines()[int(line) - 1].strip()
+        assert header.startswith("[") and header[1:-1] in message, (message, header)
 
 
 def test_a_file_that_is_not_utf8_names_its_line(data_copy):

@@ -84,7 +84,8 @@ def test_nothing_is_written_when_the_values_equal_the_file(data_copy, P):
 
 @pytest.mark.parametrize("updates, pattern", [
     ({"task03.k_p": 1e4}, r"design.toml: task03.k_p: .*sane range"),
-    ({"bolt.mu": 0.9}, r"design.toml: bolt.mu = 0.9: expected a value within the typical range"),
+    ({"bolt.mu": 0.9}, r"design.toml:\d+: bolt.mu = 0.9: expected a value within "
+                       r"the typical range"),
     ({"motor.R": 2.0}, r"'motor.R' is not a design choice"),
     ({"task03.k_p": float("nan")}, r"task03.k_p = nan: expected a finite number"),
     ({"task13.samples": 0.5}, r"task13.samples"),
