@@ -103,11 +103,16 @@ class Task03Spec:
 
 @dataclass(frozen=True)
 class Task07Spec:
-    """Task 7: the rundown speed target at the nut, its acceleration time and the PI gains."""
+    """Task 7: the rundown speed target, its acceleration time, the PI gains and the rule's τ_cl.
+
+    ``tau_cl`` is the closed-loop time constant of the pole-zero cancellation rule that sets the
+    gains (:func:`~nutrunner_lib.controllers.pi.pi_by_cancellation`).
+    """
 
     omega_ref: float = checked("positive")       # nut speed target [rad/s]
     t_acc: float = checked("positive", sane=(1e-3, 10.0))  # smooth acceleration [s]
     gains: PIGains = None
+    tau_cl: float = checked("positive", default=2e-3, sane=(1e-4, 1.0))  # the rule's [s]
 
     def __post_init__(self):
         check_dataclass(self)
@@ -304,6 +309,7 @@ SCHEMA: dict[str, tuple[str, str, tuple[type, str]]] = {
     "task07.t_acc": ("s", _D, (Task07Spec, "t_acc")),
     "task07.k_p": ("V*s/rad", _D, (PIGains, "k_p")),
     "task07.k_i": ("V/rad", _D, (PIGains, "k_i")),
+    "task07.tau_cl": ("s", _D, (Task07Spec, "tau_cl")),
     "task09.p.k_p": ("V*s/rad", _D, (PIGains, "k_p")),
     "task09.pi.k_p": ("V*s/rad", _D, (PIGains, "k_p")),
     "task09.pi.k_i": ("V/rad", _D, (PIGains, "k_i")),
@@ -336,6 +342,7 @@ READ_BY: dict[str, tuple[int, ...]] = {
     "task07.t_acc": _PI_TASKS,
     "task07.k_p": (7, 9, 14),      # task 9 says whether its PI gains are task 7's
     "task07.k_i": (7, 9, 14),
+    "task07.tau_cl": (7, 15),      # task 7's rule; task 15 tunes every ratio by it
     "task09.p.k_p": (9,),
     "task09.pi.k_p": (9, 10, 14),
     "task09.pi.k_i": (9, 10, 14),
@@ -840,7 +847,7 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
         task02=Task02Spec(v["task02.u_step"]),
         task03=Task03Spec(v["task03.omega_ref"], PDGains(v["task03.k_p"], v["task03.k_d"])),
         task07=Task07Spec(v["task07.omega_nut_ref"], v["task07.t_acc"],
-                          PIGains(v["task07.k_p"], v["task07.k_i"])),
+                          PIGains(v["task07.k_p"], v["task07.k_i"]), v["task07.tau_cl"]),
         task09=Task09Spec(v["task09.T_target"], v["task09.omega_nut_ref"],
                           PIGains(v["task09.p.k_p"], 0.0),
                           PIGains(v["task09.pi.k_p"], v["task09.pi.k_i"])),

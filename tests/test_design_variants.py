@@ -33,6 +33,7 @@ VARIANTS = {
         "task07.k_p": 0.2, "task07.k_i": 50.0,
         "task09.p.k_p": 1.5, "task09.pi.k_p": 0.15, "task09.pi.k_i": 40.0,
         "task10.k_p": 0.12, "task10.k_i": 33.0,
+        "task07.tau_cl": 3e-3,          # another rule (task 7's, and task 15's for every ratio)
     },
 }
 

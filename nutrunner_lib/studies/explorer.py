@@ -32,10 +32,8 @@ from ..models import energy, gearbox, motor
 from ..params import Parameters
 from . import tightening
 
-__all__ = ["gear_variant", "RatioPoint", "explore", "TAU_CL", "RUNDOWN_FRACTION"]
+__all__ = ["gear_variant", "RatioPoint", "explore", "RUNDOWN_FRACTION"]
 
-#: Closed-loop time constant of the PI rule [s] (task 7's choice).
-TAU_CL = 2e-3
 #: Run-down voltage as a fraction of 24 V: the speed 80 % of the damped maximum (a margin for
 #: load and control).
 RUNDOWN_FRACTION = 0.8
@@ -92,7 +90,8 @@ def explore(P: Parameters, n_stages) -> list[RatioPoint]:
     for n_s in np.asarray(n_stages, float):
         Q = gear_variant(P, n_s)
         K = dtm.steady_speeds(Q.motor, Q.drivetrain, 1.0)[0]
-        gains = pi_by_cancellation(K, tightening.rundown_time_constant(Q), TAU_CL)
+        gains = pi_by_cancellation(K, tightening.rundown_time_constant(Q),
+                                   P.design.task07.tau_cl)
         run = tightening.held_clamp_run(Q, gains, t_max=2.0, energy=True)
         after = tightening.rebound(Q, run) if run.stop.reached else None
         led = run.ledger()
