@@ -105,6 +105,10 @@ def test_extras_left_out_and_code_on_request(tmp_path):
         res = build_report(tmp_path / "out2", notebooks=[a, b], code=True)
         combined = (tmp_path / "out2" / "appendix.html").read_text(encoding="utf-8")
         assert "<pre class='code'>" in combined and "Beyond the exercise" in combined
+        # no study in the part: no (empty) table of its key results, in the PDF or the index
+        assert "extras-key-results" not in combined
+        assert "extras-key-results" not in (tmp_path / "out2" / "index.html").read_text(
+            encoding="utf-8")
         res = build_report(tmp_path / "out3", notebooks=[a, b], paper="letter")
         from pypdf import PdfReader
         box = PdfReader(str(res.pdf)).pages[0].mediabox

@@ -178,7 +178,7 @@ def _key_results_html(data: dict, titles: dict, extras: bool, given=(),
                         f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
                         f"<td>{html.escape(unit)}</td></tr>")
     if part == "extras":
-        return _front_table(rows)
+        return _front_table(rows) if rows else ""
     rows.append("<tr class='group'><th colspan='4'>Parameters computed from data/ (the "
                 "others are in the parameter table)</th></tr>")
     for key, v in data["parameters"].items():
@@ -671,11 +671,24 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
                      if any(r["answers"] for r in found) else []) + \
         [("front", "key-results-title", "Key results"),
          ("front", "parameters-title", "Parameters")] + entries
-    extras_keys = (f"<section class='extras-keys' id='extras-key-results'><h2>Key results "
-                   f"beyond the exercise</h2><p>Of task 16's elasticities only each result's "
-                   f"largest; all of them are in <code>results.json</code>.</p>"
-                   f"{_key_results_html(data, titles, extras, part='extras')}</section>")
+    extras_table = _key_results_html(data, titles, extras, part="extras")
+    elasticities = any(k.startswith(keyres.ELASTICITY) for k in data["results"])
+    # a part without key results of its own (tasks 14, 15 alone) has no such section
+    extras_keys = ("<section class='extras-keys' id='extras-key-results'><h2>Key results "
+                   "beyond the exercise</h2>"
+                   + ("<p>Of task 16's elasticities only each result's largest; all of them "
+                      "are in <code>results.json</code>.</p>" if elasticities else "")
+                   + f"{extras_table}</section>") if extras_table else ""
     bodies = [b.replace(EXTRAS_KEYS, extras_keys) for b in bodies]
+    head = f"<section class='task' id='{PART_ID}'>"
+    if extras and not extras_keys and not beyond and extras_bodies:
+        # nothing to put under the part's own head: its label opens the first notebook of the
+        # part instead of standing alone on a page
+        bodies.remove(next(b for b in bodies if b.startswith(head)))
+        first = bodies.index(extras_bodies[0])
+        tag_end = bodies[first].index(">") + 1
+        bodies[first] = (bodies[first][:tag_end] + f"<div class='part' id='{PART_ID}'>Beyond the "
+                         "exercise</div>" + bodies[first][tag_end:])
 
     def front(contents):
         return _front_html(prov, contents, data, P, titles, result.failures, extras, found)
