@@ -152,3 +152,20 @@ def test_stacked_families_run_each_plant_as_its_own_batch(P):
     with pytest.raises(ParameterError, match="expected one per family"):
         batch.run_batch(batch.stack_families([batch.held_family(P)] * 2), [0.1] * 3, 27.0, kn,
                         st)
+
+
+@pytest.mark.parametrize("T_snug", [3.0, 5.0])
+def test_a_snug_torque_passed_within_the_ramp_is_located_there(P, fam, k15, T_snug):
+    """A snug torque the loop passes during the reference's acceleration (below the free nut's
+    damping torque, or with a long ramp) is located within the ramp, on the exact solution: the
+    nut angle there is the exact route's at a torque stop at T_snug, and the angle strategy
+    counts from it."""
+    g = P.clamp_final_gains
+    b = batch.run_batch(fam, g.k_p, g.k_i, k15,
+                        batch.Strategy("angle", T_snug=T_snug, angle=1.0), coast=False)
+    r = exact.simulate_exact(_loop(P, g.k_p, g.k_i, k15, T_snug), 20.0)
+    assert r.stop.reached and r.stop.t < fam.t_acc          # the case: within the ramp
+    phi = r.stop.state["phi_2"]                               # the nut angle
+    assert b.angle_snug[0] == pytest.approx(phi, rel=1e-9, abs=1e-12)
+    assert b.outcome[0] == "stopped"
+    assert b.angle_stop[0] == pytest.approx(b.angle_snug[0] + 1.0, rel=1e-10)

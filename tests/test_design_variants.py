@@ -1,12 +1,12 @@
 """A student's own valid design never stops a notebook: every notebook runs for design variants.
 
 Each variant is a temporary copy of ``data/design.toml`` with some keys changed the way a
-student would change them (the tuners' "Keep", or an edit): a non-integer stage ratio; another
-friction coefficient within the assignment's range together with kept gains from each tuner's
-slider range that respect the limits. Only the notebooks that read a changed key
-(``params.READ_BY``) are executed, in fresh kernels pointed at the copy (``NUTRUNNER_DESIGN``),
-with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant
-breaks (a rule it departs from) show as failed lines.
+student would change them (the tuners' "Keep", or an edit): a non-integer stage ratio with a
+longer acceleration and a low snug torque; another friction coefficient within the assignment's
+range together with kept gains from each tuner's slider range that respect the limits. Only the
+notebooks that read a changed key (``params.READ_BY``) are executed, in fresh kernels pointed at
+the copy (``NUTRUNNER_DESIGN``), with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may
+raise, and the checks a variant breaks (a rule it departs from) show as failed lines.
 """
 import os
 import shutil
@@ -26,7 +26,12 @@ from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, execute_all
 
 #: The variants: name -> design keys changed (SI values).
 VARIANTS = {
-    "non-integer stage ratio": {"gear.n_stage": 8.7},
+    "non-integer stage ratio": {
+        "gear.n_stage": 8.7,
+        # a longer acceleration, and a snug torque below the free nut's damping torque: both
+        # pass the snug torque within the reference's ramp (task 13's vectorised runs)
+        "task07.t_acc": 0.08, "task13.T_snug": 4.0,
+    },
     "other friction and kept gains": {
         "bolt.mu": 0.12,
         "task03.k_p": 1.6, "task03.k_d": 1.4e-4,
@@ -38,7 +43,8 @@ VARIANTS = {
 }
 
 #: Where a variant departs from a notebook's rule, that notebook must show a failed check line.
-SHOWS_A_FAILED_CHECK = {"non-integer stage ratio": (5,), "other friction and kept gains": (7,)}
+SHOWS_A_FAILED_CHECK = {"non-integer stage ratio": (5, 13),
+                        "other friction and kept gains": (7,)}
 
 
 def _notebook(task: int) -> Path:

@@ -423,37 +423,57 @@ class _BatchRun:
     def ramp(self) -> _Samples:
         """Run all samples in lockstep through the reference's ramp, in the linear mode.
 
-        No event may happen there (checked). Returns the working state for the stages after
-        it.
+        The snug torque of the angle and gradient strategies may be passed within it (a long
+        ramp, or a snug torque below the free-running nut's damping torque): its crossing is
+        located on the exact solution and the angle there recorded, as after the ramp. No other
+        event may happen there (checked). Returns the working state for the stages after it.
         """
-        fam, N = self.fam, self.N
+        fam, N, st = self.fam, self.N, self.strategy
         idx = np.arange(N)
         S = _Samples(idx.copy(), None, np.full(N, fam.t_acc), np.full(N, _DRIVE),
                      np.zeros(N, bool), np.full(N, np.nan), None, np.full(N, self.step), None,
                      None, None, None, None, None, None, self.k_p, self.k_i, self.k_nut,
                      self.phi_y, np.zeros(N), np.zeros(N), np.zeros(N), np.zeros(N))
         m0 = max(RAMP_MIN_STEPS, int(np.ceil(fam.t_acc / RAMP_STEP)))
-        Phi0 = expm(self._drive_A(S, 0, idx, S.plastic) * (fam.t_acc / m0))
+        h0 = fam.t_acc / m0
+        A0 = self._drive_A(S, 0, idx, S.plastic)
+        Phi0 = expm(A0 * h0)
         Y = np.broadcast_to(fam.y0, (N, fam.y0.size)).copy()
         u_row0 = self._uc_row(S, 0, idx)
+        watch_snug = st.kind != "torque"
+        snug_row = fam.T.copy()
+        snug_row[fam.n + 1] -= st.T_snug if watch_snug else 0.0
         for _ in range(m0):
-            Y = np.einsum("nij,nj->ni", Phi0, Y)
+            Y_prev, Y = Y, np.einsum("nij,nj->ni", Phi0, Y)
             uc = np.einsum("ni,ni->n", u_row0, Y)
             S.u_max = np.maximum(S.u_max, np.abs(uc))
             S.i_max = np.maximum(S.i_max, np.abs(Y[:, :fam.n] @ fam.i_row[0][:fam.n]
                                                  + fam.i_row[1] * uc))
             S.w_max = np.maximum(S.w_max, Y[:, fam.w_nut])
             S.e_max = np.maximum(S.e_max, np.abs(Y @ fam.track[0]))
-        first = {"torque": self.strategy.T_target, "angle": self.strategy.T_snug,
-                 "gradient": self.strategy.T_snug}[self.strategy.kind]
+            if watch_snug:
+                up = np.flatnonzero(np.isnan(S.snug) & (Y_prev @ snug_row < 0)
+                                    & (Y @ snug_row >= 0))
+                if up.size:
+                    self._snug_in_ramp(S, up, A0, Y_prev, Y, snug_row, h0)
+        if st.kind == "torque":
+            first = Y @ fam.T >= st.T_target
+        elif st.kind == "angle":
+            first = np.isfinite(S.snug) & (Y[:, fam.phi_nut] >= S.snug + st.angle)
+        else:
+            TA = np.einsum("j,njk,nk->n", fam.T, A0, Y)   # dT/dt
+            first = np.isfinite(S.snug) & (st.gradient_fraction * S.k_nut
+                                           * Y[:, fam.w_nut] - TA >= 0)
         saturated = limits.voltage_reached(S.u_max, fam.U_max)
-        early = ~saturated & ((Y @ fam.T >= first) | (Y[:, fam.phi_nut] >= self.phi_y))
+        early = ~saturated & (first | (Y[:, fam.phi_nut] >= self.phi_y))
         if np.any(early):
-            raise ParameterError(f"run_batch: in {np.count_nonzero(early)} of {N} samples the "
-                                 f"first torque threshold ({first:g} N·m) or the yield angle is "
-                                 f"passed within the reference ramp (the first {fam.t_acc:g} "
-                                 f"s); raise the threshold, or use exact.simulate_exact for "
-                                 f"such a run")
+            what = {"torque": f"the torque target ({st.T_target:g} N·m)",
+                    "angle": "the angle after the snug torque",
+                    "gradient": "the torque gradient's stop"}[st.kind]
+            raise ParameterError(f"run_batch: in {np.count_nonzero(early)} of {N} samples "
+                                 f"{what} or the yield angle is reached within the reference "
+                                 f"ramp (the first {fam.t_acc:g} s); raise it, shorten the "
+                                 f"ramp, or use exact.simulate_exact for such a run")
         d = self.d
         S.Y = Y[:, :d].copy()
         S.A = self._drive_A(S, 1, idx, S.plastic)[:, :d, :d]
@@ -465,6 +485,20 @@ class _BatchRun:
         self._finish(S, np.flatnonzero(saturated))
         self._update_slopes(S, idx)
         return S
+
+    def _snug_in_ramp(self, S: _Samples, up, A0, Y_prev, Y, row, h0) -> None:
+        """Record the nut angle where the rows ``up`` pass the snug torque within a ramp step.
+
+        The crossing, between ``Y_prev`` and ``Y`` (one step ``h0`` apart), is located on the
+        exact solution of the ramp's matrices ``A0``.
+        """
+        fam = self.fam
+        g0, g1 = Y_prev[up] @ row, Y[up] @ row
+        tau = h0 * g0 / (g0 - g1)                     # the secant's root, then Newton
+        zero = np.zeros(up.size)
+        _, Ys, _ = _newton_on_exact(A0[up], Y_prev[up], np.broadcast_to(row, Y_prev[up].shape),
+                                    tau, zero, zero + h0)
+        S.snug[up] = Ys[:, fam.phi_nut]
 
     # --- event rows ----------------------------------------------------------------------------
     def _yield_row(self, S: _Samples, idx):
