@@ -1029,7 +1029,9 @@ def _updated_text(text: str, updates: dict, name: str) -> tuple[str, list[str]]:
             del table["previous"]
         history.append(old)
         table["history"] = history
-        report.append(f"{key} = {value!r} {table['unit']} (earlier: {history})")
+        earlier = ", ".join(with_unit(v, str(table["unit"])) for v in history[::-1])
+        report.append(f"{key} = {with_unit(value, str(table['unit']))} (earlier, newest "
+                      f"first: {earlier})")
     new = tomlkit.dumps(doc)
     eol = _line_ending(text)
     if eol == "\r\n":                    # tomlkit writes its new lines with \n

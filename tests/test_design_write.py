@@ -69,9 +69,14 @@ def test_crlf_bom_and_file_mode_are_kept(data_copy):
 def test_every_earlier_value_stays_reachable(data_copy):
     facts, design, _ = data_copy
     for k_p in (1.5, 1.2, 1.8):
-        write_design_values({"task03.k_p": k_p}, design)
+        said = write_design_values({"task03.k_p": k_p}, design)
     entry = _entry(design, "task03.k_p")
     assert entry["value"] == 1.8 and entry["history"] == [2.0, 1.5, 1.2]
+    # what the write says (the tuner's message panel shows it): the value and the way back
+    assert said == ["task03.k_p = 1.8 V·s/rad (earlier, newest first: 1.2 V·s/rad, "
+                    "1.5 V·s/rad, 2.0 V·s/rad)"]
+    said = write_design_values({"task10.yield_fraction": 0.85}, design)
+    assert said == ["task10.yield_fraction = 0.85 (earlier, newest first: 0.9)"]
 
 
 def test_nothing_is_written_when_the_values_equal_the_file(data_copy, P):
