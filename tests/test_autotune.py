@@ -67,3 +67,24 @@ def test_damping_ratio_of_a_known_pair_and_an_integrator():
     assert at.damping_ratio(np.append(pair, [0.0, -1e3])) == pytest.approx(z)
     assert at.damping_ratio(np.array([[-1.0, -2.0], [-1 + 1j, -1 - 1j]])) == \
         pytest.approx([1.0, np.sqrt(0.5)])
+
+
+def test_a_current_limit_no_gains_can_meet_gives_no_suggestion(P):
+    """Clamping to the task 9 target needs the current T/(n k_M) at the stop; with a current
+    limit below it no gain pair is feasible: the tuning says so (no choice, an all-infeasible
+    grid) instead of failing, and the tuner's Suggest is off with the reason."""
+    from nutrunner_lib.display import widgets
+    from nutrunner_lib.params import variant
+    I_need = P.design.task09.T_target / (P.drivetrain.n * P.motor.k_M)
+    Q = variant(P, {"motor.I_max": 0.7 * I_need})
+    t = at.tune_clamp(Q, n=(12, 12))
+    assert not t.found and t.best is None and np.isnan(t.objective)
+    assert not t.feasible.any() and t.evaluated == 144
+    tuner = widgets.clamp_tuner(Q, suggestion=t.best or {})
+    assert tuner.suggest_button.disabled
+    assert tuner.suggest_button.tooltip == widgets.NO_FEASIBLE
+    # computed on press: the same answer in the message panel, the gains left as they were
+    pressed = widgets.clamp_tuner(Q)
+    before = pressed.gains
+    assert pressed.suggest() == {} and pressed.gains == before
+    assert widgets.NO_FEASIBLE in pressed.message.value and pressed.suggest_button.disabled

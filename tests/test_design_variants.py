@@ -3,10 +3,11 @@
 Each variant is a temporary copy of ``data/design.toml`` with some keys changed the way a
 student would change them (the tuners' "Keep", or an edit): a non-integer stage ratio with a
 longer acceleration and a low snug torque; another friction coefficient within the assignment's
-range together with kept gains from each tuner's slider range that respect the limits. Only the
-notebooks that read a changed key (``params.READ_BY``) are executed, in fresh kernels pointed at
-the copy (``NUTRUNNER_DESIGN``), with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may
-raise, and the checks a variant breaks (a rule it departs from) show as failed lines.
+range together with kept gains from each tuner's slider range that respect the limits; a
+current limit no gains can meet. Only the notebooks that read a changed key
+(``params.READ_BY``) are executed, in fresh kernels pointed at the copy (``NUTRUNNER_DESIGN``),
+with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant
+breaks (a rule it departs from, a limit it cannot meet) show as failed lines.
 """
 import os
 import shutil
@@ -40,11 +41,17 @@ VARIANTS = {
         "task10.k_p": 0.12, "task10.k_i": 33.0,
         "task07.tau_cl": 3e-3,          # another rule (task 7's, and task 15's for every ratio)
     },
+    # a current limit the clamping cannot meet with any gains (25 N·m needs about 7.1 A): the
+    # limits' checks fail, the auto-tuning has nothing to suggest, and still no cell may raise
+    "a current limit below the clamping's need": {"motor.I_max": 5.0},
 }
+#: Variants that respect every limit of the design (the others break some, on purpose).
+WITHIN_LIMITS = ("non-integer stage ratio", "other friction and kept gains")
 
 #: Where a variant departs from a notebook's rule, that notebook must show a failed check line.
 SHOWS_A_FAILED_CHECK = {"non-integer stage ratio": (5, 13),
-                        "other friction and kept gains": (7,)}
+                        "other friction and kept gains": (7,),
+                        "a current limit below the clamping's need": (3, 9, 14)}
 
 
 def _notebook(task: int) -> Path:
@@ -74,6 +81,8 @@ def test_the_variant_is_a_valid_design(variant):
     """Each changed value is within its range and the design respects every limit."""
     name, path = variant
     P = load(design=path)
+    if name not in WITHIN_LIMITS:
+        pytest.skip("this variant breaks a limit on purpose")
     for key, value in VARIANTS[name].items():
         task, _, gain = key.rpartition(".")
         if gain in ("k_p", "k_i", "k_d"):

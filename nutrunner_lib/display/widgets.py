@@ -64,6 +64,8 @@ __all__ = ["GainSlider", "GainTuner", "pd_tuner", "rundown_tuner", "clamp_tuner"
 STEP_RATIO = 1.035
 #: Significant digits of the readout, the metrics panel and the values Keep writes.
 DIGITS = 4
+#: Why Suggest is off when the constrained auto-tuning (task 14) found nothing.
+NO_FEASIBLE = "the auto-tuning found no gains within every limit"
 #: The tuner's figure is rendered for this many device pixels per CSS pixel.
 PIXEL_RATIO = 2
 #: What a reader of the committed notebook sees where the live tuner would be.
@@ -219,8 +221,9 @@ class GainTuner:
         The design file Keep writes (default: the one in use, ``data/design.toml``).
     suggest : callable or dict, optional
         The suggested gains (``{gain name: value}``), or a function that computes them (the
-        auto-tuning, run when Suggest is pressed). None: Suggest is disabled, with ``no_suggest``
-        as the reason shown on hover.
+        auto-tuning, run when Suggest is pressed; it may return None: no gains meet every
+        limit). None: Suggest is disabled, with ``no_suggest`` as the reason shown on hover; an
+        empty dict: disabled too, as the auto-tuning found no gains within every limit.
     keep_label : str
         The Keep button's label.
     """
@@ -265,6 +268,8 @@ class GainTuner:
             artist.set_animated(True)
         self._background = None
         self.redraws = 0                     # full redraws (axes rescaled), for the benchmark
+        if suggest == {}:
+            suggest, no_suggest = None, NO_FEASIBLE
         self._suggest = suggest
         self.keep_button = W.Button(description=keep_label, icon="save",
                                     layout=W.Layout(width="auto"))
@@ -297,7 +302,13 @@ class GainTuner:
             raise RuntimeError(f"this tuner has no suggestion: {self.suggest_button.tooltip}")
         if callable(self._suggest):
             self.message.value = "<p>auto-tuning …</p>"
-            self._suggest = dict(self._suggest())
+            found = self._suggest()
+            if found is None:
+                self._suggest = None
+                self.suggest_button.disabled, self.suggest_button.tooltip = True, NO_FEASIBLE
+                self.message.value = f"<p>{html.escape(NO_FEASIBLE)}: nothing to suggest</p>"
+                return {}
+            self._suggest = dict(found)
         unknown = set(self._suggest) - set(self.sliders)
         if unknown:
             raise KeyError(f"suggestion for unknown gains {sorted(unknown)}; gains: "
@@ -432,6 +443,17 @@ def _pd_run(params: Parameters):
     return run
 
 
+def _suggestion(given, tune, params):
+    """The tuner's suggestion: ``given`` if there is one, else the auto-tuning on press.
+
+    ``given``: gains, or ``{}`` (none feasible); ``tune``'s ``best`` is None when no gains meet
+    every limit.
+    """
+    if given is not None:
+        return dict(given)
+    return lambda: tune(params).best
+
+
 def pd_tuner(params: Parameters, k_p=None, k_d=None, design_path=None,
              suggestion: dict | None = None) -> GainTuner:
     """The task 3 tuner: k_p and k_d of the PD speed loop on the full motor model.
@@ -448,7 +470,7 @@ def pd_tuner(params: Parameters, k_p=None, k_d=None, design_path=None,
               "i": [(params.I_max, "current limit")]}
     return GainTuner(gains, _pd_run(params), traces, "ms", f"PD speed loop, {ref:g} rad/s step",
                      guides, {"k_p": "task03.k_p", "k_d": "task03.k_d"}, design_path,
-                     suggest=suggestion or (lambda: autotune.tune_pd(params).best))
+                     suggest=_suggestion(suggestion, autotune.tune_pd, params))
 
 
 def rundown_tuner(params: Parameters, design_path=None,
@@ -472,7 +494,7 @@ def rundown_tuner(params: Parameters, design_path=None,
               "i": [(params.I_max, "current limit")]}
     return GainTuner(gains, run, traces, "ms", "Rundown PI loop", guides,
                      {"k_p": "task07.k_p", "k_i": "task07.k_i"}, design_path,
-                     suggest=suggestion or (lambda: autotune.tune_rundown(params).best))
+                     suggest=_suggestion(suggestion, autotune.tune_rundown, params))
 
 
 def held_tuner(params: Parameters, design_path=None) -> GainTuner:
@@ -521,7 +543,7 @@ def clamp_tuner(params: Parameters, design_path=None,
               "u": [(params.U_max, "voltage limit")]}
     return GainTuner(gains, run, traces, "s", "Clamping, tool fixed: torque switch-off", guides,
                      {"k_p": "task09.pi.k_p", "k_i": "task09.pi.k_i"}, design_path,
-                     suggest=suggestion or (lambda: autotune.tune_clamp(params).best))
+                     suggest=_suggestion(suggestion, autotune.tune_clamp, params))
 
 
 @dataclass(frozen=True)

@@ -70,14 +70,19 @@ class Tuned:
 
     task: str
     names: tuple             # gain names, e.g. ('k_p', 'k_d')
-    best: dict               # the fastest feasible gains
-    objective: float         # its objective value (unit in ``objective_name``)
+    best: dict | None        # the fastest feasible gains; None: no pair meets every limit
+    objective: float         # its objective value (unit in ``objective_name``; nan: none)
     objective_name: str
     grid: dict               # name -> the last grid's values (2-D arrays)
     values: np.ndarray       # objective on the last grid (nan where infeasible)
     feasible: np.ndarray     # bool, last grid
     evaluated: int           # gain pairs simulated in all stages
     coarse: tuple            # (grid dict, values, feasible) of the first stage
+
+    @property
+    def found(self) -> bool:
+        """Whether some gain pair in the tuning ranges meets every limit."""
+        return self.best is not None
 
 
 def _axis(lo, hi, n, log):
@@ -102,18 +107,20 @@ def refine(evaluate, names, bounds, logs, n=(100, 100), zoom=(40, 40), tie=0.0):
 
     A coarse grid over ``bounds``, then a finer one two coarse steps either side of the choice.
     The choice is the fastest, or with ``tie > 0`` the one with the largest ``prefer`` within
-    ``tie`` of the fastest.
+    ``tie`` of the fastest. Where no point of the coarse grid is feasible (a design whose limits
+    no gains in the ranges can meet, e.g. a current limit below what the target needs), the
+    choice is ``(None, nan)`` and the coarse grid stands for both stages.
     """
     a = _axis(*bounds[0], n[0], logs[0])
     b = _axis(*bounds[1], n[1], logs[1])
     A, B = np.meshgrid(a, b, indexing="ij")
     obj, ok, pref = evaluate(A.ravel(), B.ravel())
     obj, ok, pref = obj.reshape(A.shape), ok.reshape(A.shape), pref.reshape(A.shape)
-    if not ok.any():
-        raise ParameterError(f"refine: no feasible {names} in {bounds}")
     vals = np.where(ok, obj, np.nan)
-    i, j = _pick(A, B, vals, tie, pref)
     coarse = ({names[0]: A, names[1]: B}, vals, ok)
+    if not ok.any():
+        return (None, np.nan), coarse, A.size, coarse
+    i, j = _pick(A, B, vals, tie, pref)
     new_bounds = []
     for c, (lo, hi), log, axis in zip((A[i, j], B[i, j]), bounds, logs, (a, b), strict=True):
         step = np.max(np.diff(np.log(axis) if log else axis))
