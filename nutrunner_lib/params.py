@@ -48,7 +48,7 @@ from .controllers.pi import PIGains, SmoothRamp
 from .models.bolt import BoltParams
 from .models.drivetrain import DrivetrainParams, OutputGeometry, inertia_budget, total_inertias
 from .models.energy import Battery
-from .models.gearbox import GearDesign, StageGeometry, ToolSpec
+from .models.gearbox import GearDesign, StageGeometry, ToolSpec, torque_capacity
 from .models.human import HoldParams, Operator, ToolBody, hold_params
 from .models.motor import MotorParams, MotorRatings
 
@@ -821,6 +821,15 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
                              f"{at.get('gear.n_stage_max', facts_name)} (the largest "
                              f"practical stage ratio)")
     gear = GearDesign(n_stage=v["gear.n_stage"], n_stage_max=v["gear.n_stage_max"])
+    capacity = float(torque_capacity(gear.n_total, ratings.M_H))   # task 5's check, once
+    if design_rules and capacity < tool.T_max:
+        n_least = math.sqrt(tool.T_max / ratings.M_H)
+        raise ParameterError(f"{at.get('gear.n_stage', design_name)}: gear.n_stage = "
+                             f"{v['gear.n_stage']:g}: the stall torque at the nut, n_s² M_H = "
+                             f"{capacity:.4g} N·m, is below the tool's largest torque tool.T_max "
+                             f"= {tool.T_max:g} N·m of {at.get('tool.T_max', facts_name)}; "
+                             f"expected a stage ratio of at least {n_least:.4g} (the tightening "
+                             f"tasks 9-16 need the torques of the tool's range)")
     stage = StageGeometry(rho=v["gear.rho"], r_g=v["gear.r_g"], C_gr=v["gear.C_gr"],
                           b=v["gear.b"], b_c=v["gear.b_c"])
     output = OutputGeometry(rho=v["gear.rho"], shaft_d=v["shaft.d"], shaft_L=v["shaft.L"],

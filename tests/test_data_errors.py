@@ -54,6 +54,10 @@ ATTACKS = [
     ("design", "[bolt.mu]\nvalue = 0.15", "[bolt.mu]\nvalue = 0.9",
      r"design.toml:\d+: bolt.mu = 0.9: expected a value within the typical range "
      r"\[0.1, 0.2\] \(bolt.mu_low and bolt.mu_high of parameters.toml:\d+\)$"),
+    ("design", "[gear.n_stage]\nvalue = 9", "[gear.n_stage]\nvalue = 5",
+     r"design.toml:\d+: gear.n_stage = 5: the stall torque at the nut, n_s² M_H = 17.95 N·m, is "
+     r"below the tool's largest torque tool.T_max = 50 N·m of parameters.toml:\d+; expected a "
+     r"stage ratio of at least 8.345"),
     ("facts", "[tool.T_min]\nvalue = 15", "[tool.T_min]\nvalue = 80",
      r"parameters.toml:\d+: tool.T_min = 80.0 N·m must be below tool.T_max = 50.0 N·m$"),
 ]

@@ -108,8 +108,8 @@ def test_missing_file_and_bad_toml(data_copy, tmp_path):
 def test_edited_file_is_read_again(data_copy):
     facts, design, edit = data_copy
     assert _load(facts, design).gear.n_stage == 9
-    edit("design", "value = 9\n", "value = 8\n")
-    assert _load(facts, design).gear.n_stage == 8
+    edit("design", "value = 9\n", "value = 10\n")
+    assert _load(facts, design).gear.n_stage == 10
 
 
 @pytest.mark.parametrize("field, value, pattern", [
