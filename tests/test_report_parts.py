@@ -79,6 +79,25 @@ def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
     assert "task02.T_stall" in keys and not any(k.startswith(("task13.", "task16.")) for k in keys)
 
 
+def test_key_results_that_cannot_be_computed_are_named_not_a_traceback(tmp_path, monkeypatch):
+    """A design the notebooks ran with but whose key results raise: the report is written with
+    the key results of tasks 1-5 and names what failed (the CLI exits 1)."""
+    real = keyres.compute
+
+    def compute(P=None, studies=True, drivetrain=True, notes=None):
+        if drivetrain:
+            raise RuntimeError("no clamping for this design")
+        return real(P, studies=studies, drivetrain=drivetrain, notes=notes)
+    monkeypatch.setattr(keyres, "compute", compute)
+    nbp = make_notebook(tmp_path / "task01_fine.ipynb", "print('fine')")
+    res = build_report(tmp_path / "out", pdf=False, notebooks=[nbp])
+    assert res.failures == [("key results", "RuntimeError: no clamping for this design")]
+    keys = json.loads((tmp_path / "out" / "results.json").read_text())["results"]
+    assert "task05.T_capacity" in keys and "task09.pi.t_stop" not in keys
+    index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
+    assert "no clamping for this design" in index
+
+
 def test_same_inputs_give_identical_pages(tmp_path):
     nbp = make_notebook(tmp_path / "task01_tiny.ipynb", "import numpy as np\n"
                         "print(np.arange(3) / 7)", title="Tiny, with $\\omega_1$")

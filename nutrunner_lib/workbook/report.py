@@ -366,7 +366,7 @@ def _front_html(prov, contents, data, P, titles, failures, extras, answers=(),
              f"<dt>Commit</dt><dd>{html.escape(prov['commit'])}</dd>"
              f"<dt>Python</dt><dd>{html.escape(prov['python'])}</dd>"
              f"<dt>Packages</dt><dd>{html.escape(prov['packages'])}</dd></dl>"
-             + (f"<h2>Notebooks that failed</h2><ul id='failures'>{fails}</ul>" if fails else "")
+             + (f"<h2>What failed</h2><ul id='failures'>{fails}</ul>" if fails else "")
              + f"<h2 id='contents'>Contents</h2>{contents}</section>")
     answered = (f"<section class='front' id='answers-section'><h1 id='answers-title'>Answers"
                 f"</h1><p>The questions of each task, paraphrased, with the answers its "
@@ -662,7 +662,13 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
     P = load()
     # the studies' key results (seconds each) only for the study notebooks in this report
     shown = {f"task{_task(o.path.stem):02d}" for o in outcomes if _task(o.path.stem)}
-    data = keyres.compute(P, studies=sorted(shown & set(keyres.STUDIES)) if extras else False)
+    try:
+        data = keyres.compute(P, studies=sorted(shown & set(keyres.STUDIES)) if extras else False)
+    except Exception as exc:                 # noqa: BLE001 - named in the report, not hidden
+        # a design the notebooks ran with but the key results cannot be computed for: the
+        # report is still written, with the key results of tasks 1-5, and says what failed
+        result.failures.append(("key results", f"{type(exc).__name__}: {exc}"))
+        data = keyres.compute(P, drivetrain=False)
     (new / "results.json").write_text(keyres.as_json(data), encoding="utf-8")
     result.seconds["results"] = time.perf_counter() - t2
     prov = _provenance()
