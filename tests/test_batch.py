@@ -146,7 +146,7 @@ def test_stacked_families_run_each_plant_as_its_own_batch(P):
                                        atol=1e-12 * np.max(np.abs(one.x_stop[0])))
             assert stacked.angle_end[s] == pytest.approx(one.angle_end[0], rel=1e-12)
         assert alone[0].t_stop[0] != alone[1].t_stop[0]      # the plants do differ
-    other = variant(P, {"gear.n_stage": 8.0})
+    other = variant(P, {"gear.n_stage": 8.5})
     with pytest.raises(ParameterError, match="differs from family 0 in more than its loop"):
         batch.stack_families([batch.tool_fixed_family(P), batch.tool_fixed_family(other)])
     with pytest.raises(ParameterError, match="expected one per family"):
