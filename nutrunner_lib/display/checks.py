@@ -102,6 +102,22 @@ class Checks:
         return self._add(Check(name, ok, f"{_num(value, unit)} {'<' if ok else '≥'} "
                                          f"{_num(limit, unit)}", "limit", consequence))
 
+    def agrees(self, name: str, difference: float, tol: float, unit: str = "",
+               consequence: str = "") -> Check:
+        """Check that two forms of one quantity agree: ``|difference| <= tol``.
+
+        A difference far below the tolerance is round-off, whose digits differ from machine to
+        machine: below ``tol / 100`` the line says so ("below 1e-11") instead of printing
+        them, so that a re-executed notebook reproduces its text; above, two significant
+        digits.
+        """
+        d = abs(float(difference))
+        ok = bool(d <= tol)
+        floor = tol * 1e-2
+        shown = f"below {_num(floor, unit)}" if d < floor else f"{d:.2g} {unit}".strip()
+        return self._add(Check(name, ok, f"{shown} {'≤' if ok else '>'} {_num(tol, unit)}",
+                               "limit", consequence))
+
     def is_true(self, name: str, passed: bool, detail: str, consequence: str = "") -> Check:
         """A check whose comparison is given as text (``detail``)."""
         return self._add(Check(name, bool(passed), detail, "limit", consequence))
