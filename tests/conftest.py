@@ -1,4 +1,6 @@
+import os
 import shutil
+import tempfile
 
 import matplotlib
 import pytest
@@ -7,6 +9,29 @@ matplotlib.use("Agg")
 
 from nutrunner_lib import load  # noqa: E402
 from nutrunner_lib.params import DESIGN_FILE, FACTS_FILE  # noqa: E402
+from nutrunner_lib.studies.share import SHARE_ENV  # noqa: E402
+
+
+def pytest_configure(config):
+    """The session's processes share the key results' parts (``studies.share``).
+
+    Its workers, the notebooks' kernels and the CLI runs compute each part once per design,
+    as a report's do; set before xdist starts its workers, which inherit it.
+    """
+    if not os.environ.get(SHARE_ENV):
+        folder = tempfile.mkdtemp(prefix="nutrunner-test-share-")
+        os.environ[SHARE_ENV] = folder
+        config.stash[_SHARE_KEY] = folder
+
+
+def pytest_unconfigure(config):
+    folder = config.stash.get(_SHARE_KEY, None)
+    if folder:
+        os.environ.pop(SHARE_ENV, None)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+_SHARE_KEY = pytest.StashKey[str]()
 
 
 @pytest.fixture(scope="session")

@@ -17,10 +17,12 @@ from ..params import Parameters, load
 from ..sim.metrics import time_to_fraction
 from ..sim.solver import simulate_lti, time_grid
 from . import pd_loop, sensitivity, strategies, tightening
+from .share import SHARE_ENV, fingerprint, shared
+from .share import once as _part
 
 __all__ = ["task02_step", "compute", "as_json", "as_table", "unreached", "top_drivers", "unit_of",
            "UNITS", "TASK", "TINY", "TOLERANCE", "STUDIES", "ELASTICITY", "HELD_PCT", "KeyInfo",
-           "KEY_INFO", "DISPLAY_UNITS", "key_info", "task_of"]
+           "KEY_INFO", "DISPLAY_UNITS", "key_info", "task_of", "SHARE_ENV", "fingerprint", "shared"]
 
 #: The studies beyond the exercise whose keys cost seconds: computed only when asked for.
 STUDIES = ("task13", "task16")
@@ -100,13 +102,35 @@ def compute(P: Parameters | None = None, studies=True, drivetrain: bool = True,
     ``studies`` chooses the studies beyond the exercise whose keys cost seconds (task 13's
     Monte Carlo, task 16's sensitivity study): True for all of :data:`STUDIES`, False for none,
     or a collection of their names (``("task16",)``). ``drivetrain=False`` also leaves out
-    those of tasks 6-13 (simulations), for the tables of tasks 2-5.
+    those of tasks 6-13 (simulations), for the tables of tasks 2-5. ``notes`` receives why a
+    headline run did not reach its target.
+
+    Each part (tasks 2-5, tasks 6-12, each study) is computed once per design in a process,
+    and once per run where :data:`~.share.SHARE_ENV` names a folder (:func:`.share.once`).
     """
     chosen = set(STUDIES) if studies is True else set() if studies is False else set(studies)
     unknown = chosen - set(STUDIES)
     if unknown:
         raise ValueError(f"compute: studies {sorted(unknown)}: expected some of {STUDIES}")
     P = P or load()
+    base = _part("tasks02-05", P, lambda: _base_results(P))
+    params, res = base["parameters"], base["results"]
+    if not drivetrain:
+        return {"parameters": params, "results": res}
+    more = _part("tasks06-12", P, lambda: _drivetrain_part(P))
+    params.update(more["parameters"])
+    res.update(more["results"])
+    if notes is not None:
+        notes.update(more["notes"])
+    if "task13" in chosen:
+        res.update(_part("task13", P, lambda: _study_part(_strategy_results, P)))
+    if "task16" in chosen:
+        res.update(_part("task16", P, lambda: _study_part(_sensitivity_results, P)))
+    return {"parameters": params, "results": res}
+
+
+def _base_results(P: Parameters) -> dict:
+    """Parameters and key results of tasks 2-5 (the motor alone, the gear ratio)."""
     m = P.motor
     params = {
         "motor.U_N": P.ratings.U_N, "motor.R": m.R, "motor.L": m.L, "motor.k_M": m.k_M,
@@ -138,14 +162,20 @@ def compute(P: Parameters | None = None, studies=True, drivetrain: bool = True,
     res["task05.n_total_for_speed"] = sel.n_total_for_speed
     res["task05.T_capacity"] = float(gearbox.torque_capacity(P.gear.n_total, P.ratings.M_H))
     res["task05.n_free_nut"] = float(gearbox.free_speed(P.gear.n_total, omega_ss))
-    if not drivetrain:
-        return {"parameters": params, "results": res}
-    _drivetrain_results(P, params, res, {} if notes is None else notes)
-    if "task13" in chosen:
-        _strategy_results(P, res)
-    if "task16" in chosen:
-        _sensitivity_results(P, res)
     return {"parameters": params, "results": res}
+
+
+def _drivetrain_part(P: Parameters) -> dict:
+    """Parameters, key results and notes of tasks 6-12."""
+    params, res, notes = {}, {}, {}
+    _drivetrain_results(P, params, res, notes)
+    return {"parameters": params, "results": res, "notes": notes}
+
+
+def _study_part(fill, P: Parameters) -> dict:
+    res = {}
+    fill(P, res)
+    return res
 
 
 def _sensitivity_results(P: Parameters, res: dict) -> None:
@@ -189,9 +219,8 @@ def top_drivers(results: dict) -> dict:
 
 def _strategy_results(P: Parameters, res: dict) -> None:
     """Keys of task 13 (beyond the exercise): the Monte Carlo of the tightening strategies."""
-    joints = strategies.sample_joints(P)
-    for name, plan in strategies.strategies(P).items():
-        stats = strategies.summary(P, strategies.tighten(P, joints, plan))
+    for name, out in strategies.monte_carlo(P).items():
+        stats = strategies.summary(P, out)
         res[f"task13.F_mean_{name}"] = stats["F_mean"]
         res[f"task13.F_cov_{name}_pct"] = stats["F_cov"] * 100
         res[f"task13.below_F_min_{name}_pct"] = stats["below_F_min"] * 100

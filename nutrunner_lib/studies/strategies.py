@@ -18,6 +18,7 @@ angle where the nut stops.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -29,7 +30,7 @@ from ..params import Parameters
 from ..sim import batch
 
 __all__ = ["Joints", "sample_joints", "nominal_joint", "strategies", "Outcome", "tighten",
-           "summary", "STRATEGIES"]
+           "monte_carlo", "summary", "STRATEGIES"]
 
 STRATEGIES = ("torque", "angle", "gradient")
 
@@ -145,6 +146,17 @@ def tighten(P: Parameters, joints: Joints, strategy: batch.Strategy, family=None
     t_rundown = joints.turns / P.design.task09.omega_ref
     return Outcome(strategy, joints, run, F, F / P.bolt.A_s, F * per_newton, F_y,
                    np.maximum(phi - phi_y, 0.0), t_rundown + run.t_end)
+
+
+@functools.lru_cache(maxsize=2)
+def monte_carlo(P: Parameters) -> dict:
+    """Every strategy tightening the data's sample of joints: ``{name: Outcome}``.
+
+    :func:`sample_joints` with the data's size and seed, so deterministic; computed once per
+    process (it takes seconds): the notebook of task 13 and the key-results table share it.
+    """
+    joints = sample_joints(P)
+    return {name: tighten(P, joints, plan) for name, plan in strategies(P).items()}
 
 
 def summary(P: Parameters, out: Outcome) -> dict:

@@ -22,6 +22,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..studies.share import shared
+
 __all__ = ["NOTEBOOK_DIR", "Interrupted", "Outcome", "optional", "notebook_client",
            "execute_notebook", "execute_all", "write_atomic", "notebook_text", "default_jobs",
            "task_notebooks", "handle_signals", "refresh"]
@@ -379,7 +381,9 @@ def refresh(paths, jobs: int | None = None, stream=sys.stderr) -> int:
 
     print(f"executing {len(todo)} notebook(s), {jobs or default_jobs()} at a time ...",
           file=stream, flush=True)
-    with handle_signals():
+    # the notebooks compute each part of the key results once (studies.share)
+    with handle_signals(), tempfile.TemporaryDirectory(prefix="nutrunner-share-") as tmp, \
+            shared(Path(tmp) / "parts"):
         execute_all(todo, jobs, on_done=done)
     if failed:
         print(f"{len(failed)} notebook(s) failed: "

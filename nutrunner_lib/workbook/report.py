@@ -71,6 +71,8 @@ EXTRAS_KEYS = "<!--nutrunner: extras key results-->"
 #: The id of the part beyond the exercise (its line in the PDF's contents links to it).
 PART_ID = "beyond-the-exercise"
 TIMINGS = ".timings.json"
+#: The folder (inside the build, removed before it is swapped in) of the shared key results.
+SHARE_DIR = ".key-results-share"
 
 
 @dataclass
@@ -580,8 +582,10 @@ def build_report(out: str | Path = "report", *, in_place: bool = False, force: b
     new = _new_folder(out)
     result = ReportResult(out)
     try:
-        _build(new, out, paths, result, in_place=in_place, pdf=pdf, jobs=jobs, code=code,
-               extras=extras, paper=paper, browser=browser, stream=stream)
+        # the notebooks' kernels and the front page compute each part of the key results once
+        with keyres.shared(new / SHARE_DIR):
+            _build(new, out, paths, result, in_place=in_place, pdf=pdf, jobs=jobs, code=code,
+                   extras=extras, paper=paper, browser=browser, stream=stream)
         (new / MARKER).write_text("written by python -m nutrunner_lib report\n")
         _swap(new, out)
     finally:
