@@ -327,31 +327,35 @@ SCHEMA: dict[str, tuple[str, str, tuple[type, str]]] = {
     "task16.tool_angle_bound": ("rad", _D, (Task16Spec, "tool_angle_bound")),
 }
 
-_DRIVE_TASKS = (5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
-_PI_TASKS = (7, 9, 10, 11, 12, 13, 14, 15)
+_DRIVE_TASKS = (5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16)
+_PI_TASKS = (7, 9, 10, 11, 12, 13, 14, 15, 16)
 
 #: The task notebooks whose outputs read each design choice (directly, or through the defaults
-#: of the library functions they call): what must be re-run after a change of the key.
+#: of the library functions they call): what must be re-run after a change of the key. Task 16's
+#: study starts from the design: its stage ratio, friction, current limit, reference, the PI
+#: gains of tasks 9 and 10 and the recommended target (every design key is here:
+#: ``tests/test_params.py``).
 READ_BY: dict[str, tuple[int, ...]] = {
     "task02.u_step": (2, 4),
-    "motor.I_max": (3, 7, 9, 11, 14, 15),
+    "motor.I_max": (3, 7, 9, 11, 14, 15, 16),
     "gear.n_stage": (2, *_DRIVE_TASKS),
     "task03.k_p": (3, 4, 14),
     "task03.k_d": (3, 4, 14),
-    "bolt.mu": (10, 11, 12, 13, 14, 15),
+    "bolt.mu": (10, 11, 12, 13, 14, 15, 16),
     "task07.t_acc": _PI_TASKS,
     "task07.k_p": (7, 9, 14),      # task 9 says whether its PI gains are task 7's
     "task07.k_i": (7, 9, 14),
     "task07.tau_cl": (7, 15),      # task 7's rule; task 15 tunes every ratio by it
     "task09.p.k_p": (9,),
-    "task09.pi.k_p": (9, 10, 14),
-    "task09.pi.k_i": (9, 10, 14),
+    "task09.pi.k_p": (9, 10, 14, 16),
+    "task09.pi.k_i": (9, 10, 14, 16),
     "task10.yield_fraction": (10, 11, 12),
-    "task10.T_target_reduced": (10, 11, 12, 13, 14, 15),
-    "task10.k_p": (10, 11, 12, 13),
-    "task10.k_i": (10, 11, 12, 13),
+    "task10.T_target_reduced": (10, 11, 12, 13, 14, 15, 16),
+    "task10.k_p": (10, 11, 12, 13, 16),
+    "task10.k_i": (10, 11, 12, 13, 16),
     **{k: (13,) for k in ("task13.T_snug", "task13.gradient_fraction", "task13.F_min",
                           "task13.samples", "task13.seed")},
+    **{k: (16,) for k in ("task16.samples", "task16.seed", "task16.tool_angle_bound")},
 }
 
 

@@ -2,11 +2,11 @@
 
 Each variant is a temporary copy of ``data/design.toml`` with some keys changed the way a
 student would change them (the tuners' "Keep", or an edit): a non-integer stage ratio with a
-longer acceleration and a low snug torque; another friction coefficient within the assignment's
-range together with kept gains from each tuner's slider range that respect the limits; a
-current limit no gains can meet. Only the notebooks that read a changed key
-(``params.READ_BY``) are executed, in fresh kernels pointed at the copy (``NUTRUNNER_DESIGN``),
-with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant
+longer acceleration, a low snug torque and a smaller Monte Carlo sample; another friction
+coefficient within the assignment's range together with kept gains from each tuner's slider
+range that respect the limits; a current limit no gains can meet. Only the notebooks that read
+a changed key (``params.READ_BY``) are executed, in fresh kernels pointed at the copy
+(``NUTRUNNER_DESIGN``), with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant
 breaks (a rule it departs from, a limit it cannot meet) show as failed lines.
 """
 import os
@@ -32,6 +32,8 @@ VARIANTS = {
         # a longer acceleration, and a snug torque below the free nut's damping torque: both
         # pass the snug torque within the reference's ramp (task 13's vectorised runs)
         "task07.t_acc": 0.08, "task13.T_snug": 4.0,
+        # a quicker Monte Carlo of task 13 (a student's choice as well)
+        "task13.samples": 2000,
     },
     "other friction and kept gains": {
         "bolt.mu": 0.12,

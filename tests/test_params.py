@@ -128,3 +128,35 @@ def test_model_dataclasses_reject_bad_values(P, field, value, pattern):
 def test_model_dataclass_fields_are_floats():
     m = MotorParams(R=1, L=1, k_M=1, k_E=1, J=1)
     assert isinstance(m.R, float) and m.b == 0.0
+
+
+def test_every_design_key_names_the_notebooks_that_read_it(P):
+    """The Keep message and the design-variant tests re-run the notebooks of ``READ_BY``: a
+    design key missing from it would be re-run nowhere."""
+    from nutrunner_lib.params import READ_BY
+
+    design = {e.key for e in P.entries if e.kind == "design"}
+    assert design == set(READ_BY), (sorted(design - set(READ_BY)), sorted(set(READ_BY) - design))
+
+
+def test_task16_is_re_run_for_every_design_key_its_study_reads(P):
+    """Task 16's study starts from the design: a design key that moves the nominal design's
+    headline results, or what its conclusions compare them with (the current limit, the
+    stage-ratio rule, task 16's own bound), must name task 16 in ``READ_BY``."""
+    from nutrunner_lib.params import READ_BY, variant
+    from nutrunner_lib.studies import sensitivity
+
+    def seen(Q):
+        return (sensitivity.headline(Q, method="exact"), Q.I_max, Q.U_max, Q.gear.practical,
+                Q.design.task16)
+
+    nominal = seen(P)
+    missing = []
+    for key in READ_BY:
+        if key.startswith(("task13.", "task16.")):      # the other study's, and its own
+            continue
+        Q = variant(P, {key: P.entry(key).si_value * 1.05}, design_rules=False)
+        if seen(Q) != nominal and 16 not in READ_BY[key]:
+            missing.append(key)
+    assert not missing, f"task 16 reads {missing} but READ_BY does not say so"
+    assert all(READ_BY[k] == (16,) for k in READ_BY if k.startswith("task16."))
