@@ -6,8 +6,9 @@ longer acceleration, a low snug torque and a smaller Monte Carlo sample; another
 coefficient within the assignment's range together with kept gains from each tuner's slider
 range that respect the limits; a current limit no gains can meet. Only the notebooks that read
 a changed key (``params.READ_BY``) are executed, in fresh kernels pointed at the copy
-(``NUTRUNNER_DESIGN``), with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant
-breaks (a rule it departs from, a limit it cannot meet) show as failed lines.
+(``NUTRUNNER_DESIGN``), with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may raise,
+and the checks a variant breaks (a rule it departs from, a limit it cannot meet) show as failed
+lines.
 """
 import os
 import shutil
