@@ -165,8 +165,12 @@ class Printer:
     def __exit__(self, *exc):
         self._stack.close()
 
-    def print(self, html_path: Path, pdf_path: Path) -> None:
-        """Print one HTML file to a PDF file."""
+    def print(self, html_path: Path, pdf_path: Path, draft: bool = False) -> None:
+        """Print one HTML file to a PDF file.
+
+        A ``draft`` (for the page numbers of its destinations only) has the same layout
+        without the tags and the outline, about a third quicker.
+        """
         self._page.goto(Path(html_path).resolve().as_uri(), wait_until="load")
         footer = (f"<div style='font-family: DejaVu Sans, Arial, sans-serif; font-size: 9pt; "
                   f"color: #444; width: 100%; margin: 0 15mm; display: flex; "
@@ -177,5 +181,5 @@ class Printer:
                        margin={"top": "15mm", "bottom": "17mm", "left": "15mm",
                                "right": "15mm"},
                        display_header_footer=True, header_template="<span></span>",
-                       footer_template=footer, print_background=True, outline=True,
-                       tagged=True)
+                       footer_template=footer, print_background=True, outline=not draft,
+                       tagged=not draft)

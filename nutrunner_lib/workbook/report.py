@@ -487,14 +487,18 @@ def pdf_page_count(path: Path) -> int:
 
 
 def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer) -> int:
-    """Print the appendix, then again with the contents' page numbers filled in."""
+    """Print the appendix, then again with the contents' page numbers filled in.
+
+    Until the numbers printed are those found (a line of the contents that grows can move a
+    page); the last print is a whole one (tagged, with its outline).
+    """
     numbers: dict | None = None
     combined, pdf = out / "appendix.html", out / "appendix.pdf"
     for _ in range(3):
         doc = pages.page(f"{TITLE}: report appendix",
                          front_for(_contents_html(entries, numbers)) + body, FRONT_CSS)
         combined.write_text(doc, encoding="utf-8")
-        printer.print(combined, pdf)
+        printer.print(combined, pdf, draft=numbers is None)   # the first for the numbers
         found = _destinations(pdf)
         wanted = {target: found.get(target) for kind, target, _ in entries if target}
         if wanted == numbers:
