@@ -83,10 +83,11 @@ def test_results_exits_nonzero_and_has_no_stop_keys_for_an_unreached_run(tmp_pat
     facts, design, edit = data_copy
     edit("design", '[task09.p.k_p]\nvalue = 1.0', '[task09.p.k_p]\nvalue = 0.01')
     env = {**os.environ, "NUTRUNNER_FACTS": str(facts), "NUTRUNNER_DESIGN": str(design)}
-    proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "results", "--json"],
-                          capture_output=True, text=True, timeout=300, env=env)
+    proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "results", "--json",
+                           "--no-studies"], capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode != 0
     res = json.loads(proc.stdout)["results"]
+    assert not any(k.startswith(("task13.", "task16.")) for k in res)     # --no-studies
     assert res["task09.p.reached"] == 0 and res["task09.pi.reached"] == 1
     assert "task09.p.t_stop" not in res and "task09.p.angle_stop" not in res
     assert "task09.pi.t_stop" in res

@@ -1,7 +1,7 @@
 """The command-line entry point.
 
 python -m nutrunner_lib report [--out DIR] ...  execute the workbook, write HTML + PDF
-python -m nutrunner_lib results [--json]       the key-results table
+python -m nutrunner_lib results [--json] [--no-studies]  the key-results table
 python -m nutrunner_lib bench [--json] [--quick]  benchmarks (simulation routes, sliders,
 sweeps, import, the workbook under nbval)
 python -m nutrunner_lib refresh [NOTEBOOK ...]  re-execute notebooks in place (fresh kernel)
@@ -58,6 +58,9 @@ def main(argv=None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     p_res = sub.add_parser("results", help="print the key-results table")
     p_res.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p_res.add_argument("--no-studies", action="store_true",
+                       help="leave out the studies beyond the exercise (task 13's Monte Carlo, "
+                            "task 16's sensitivity study), which take seconds")
     p_ref = sub.add_parser("refresh", help="re-execute notebooks in place (fresh kernel)")
     p_ref.add_argument("notebooks", nargs="*", help="notebooks (default: all task notebooks)")
     _add_jobs(p_ref)
@@ -110,7 +113,7 @@ def _run(args, parser) -> int:
         return report.main(args)
     if args.command == "results":
         notes = {}
-        data = compute(notes=notes)
+        data = compute(studies=not args.no_studies, notes=notes)
         print(as_json(data) if args.json else as_table(data))
         for run, why in notes.items():
             print(f"not reached: {run}: {why} (no switch-off keys for it)", file=sys.stderr)
