@@ -29,6 +29,7 @@ class Page:
     body_text: str = ""                # text above the footer
     footer_text: str = ""
     images: int = 0
+    figures: list = field(default_factory=list)       # (width placed [pt], width [pixels])
     lowest: float = 0.0                # lowest content, from the top of the body [pt]
     sizes: Counter = field(default_factory=Counter)   # font size [pt] -> characters
 
@@ -59,9 +60,12 @@ def read(path) -> list[Page]:
             page.sizes[round(pt, 1)] += len(t.strip())
             page.lowest = max(page.lowest, y - TOP)
 
-        def operator(op, args, cm, tm, page=page):
+        def operator(op, args, cm, tm, page=page, pdf_page=pdf_page):
             if op == b"Do":                         # an image: the unit square through cm
                 page.images += 1
+                xobject = pdf_page["/Resources"]["/XObject"][args[0]].get_object()
+                if xobject.get("/Subtype") == "/Image":
+                    page.figures.append((abs(cm[0]), int(xobject["/Width"])))
                 bottom = page.height - min(cm[5], cm[5] + cm[3])
                 page.lowest = max(page.lowest, min(bottom, page.height - BOTTOM) - TOP)
 

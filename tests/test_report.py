@@ -3,6 +3,7 @@
 One build (``python -m nutrunner_lib report``, about a minute and a half on two cores) is
 shared by every check of it; the other tests use small notebooks of their own.
 """
+import base64
 import hashlib
 import json
 import re
@@ -14,9 +15,11 @@ from pathlib import Path
 
 import pytest
 
+from nutrunner_lib.display.plotting import STYLE
 from nutrunner_lib.studies import results as keyres
 from nutrunner_lib.workbook import pages as pg
 from nutrunner_lib.workbook.browser import BrowserNotFound, find_browser
+from nutrunner_lib.workbook.pages import PRINT_SCALE
 from nutrunner_lib.workbook.report import EXTRAS_FROM, PART_ID, _destinations
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -249,6 +252,37 @@ def test_pdf_has_no_blank_or_near_empty_pages(pdf):
         assert p.body_text.strip() or p.images, f"page {p.number} is blank"
         if p.number not in last_of_section:
             assert p.fill >= 0.25, f"page {p.number} is only {p.fill:.0%} full"
+
+
+#: The smallest fraction of its natural size a figure may print at: its 8 pt tick labels at
+#: 4.4 pt, the 10 pt labels of task 3's block diagram (the widest figure) at 5.5 pt.
+MIN_FIGURE_SCALE = 0.55
+
+
+@needs_browser
+def test_pdf_figures_print_at_one_legible_scale(pdf):
+    """Every figure prints at pages.PRINT_SCALE of its natural size (its pixels at the
+    workbook's dpi), smaller only where the text width or half a page bounds it, and never
+    below MIN_FIGURE_SCALE; a figure too tall for that is drawn in columns."""
+    dpi = STYLE["figure.dpi"]
+    scales = sorted(w_pt / (px / dpi * 72) for p in pdf["pages"] for w_pt, px in p.figures)
+    assert len(scales) >= 30, scales
+    assert scales[0] >= MIN_FIGURE_SCALE, scales[:5]
+    assert scales[-1] <= PRINT_SCALE * 1.01, scales[-5:]
+    assert scales[len(scales) // 2] >= PRINT_SCALE * 0.99       # most at the one scale
+
+
+def test_figures_are_drawn_at_the_workbook_dpi(report):
+    """The scale above assumes the workbook's dpi: every figure of the pages declares it."""
+    pngs = [b64 for page in sorted(report["out"].glob("task*.html"))
+            for b64 in re.findall(r"src='data:image/png;base64,([^']+)'",
+                                  page.read_text(encoding="utf-8"))]
+    assert pngs
+    for b64 in pngs:
+        png = base64.b64decode(b64[:4096])
+        width_mm, _ = pg.png_size(png)
+        pixels = int.from_bytes(png[16:20], "big")
+        assert pixels / width_mm * 25.4 == pytest.approx(STYLE["figure.dpi"], rel=1e-3)
 
 
 @needs_browser

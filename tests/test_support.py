@@ -50,6 +50,46 @@ def test_plot_signals_labels_units(P):
     plt.close("all")
 
 
+def test_plot_signals_in_columns_labels_each_columns_bottom_axis(P):
+    res = simulate_lti(motor.state_space(P.motor), time_grid(0.01, 101), 24.0)
+    traces = [Trace("omega", "speed", "rad/s"), Trace("i", "current", "A"),
+              Trace("alpha", "acceleration", "rad/s²")]
+    fig, axes, lines = plot_signals(res, traces, "ms", columns=2)
+    assert len(axes) == 3 and len(fig.axes) == 4 and not fig.axes[3].get_visible()
+    # 2 x 2: the bottom of the left column is the third trace, of the right one the second
+    assert [ax.get_xlabel() for ax in axes] == ["", "time [ms]", "time [ms]"]
+    assert axes[1].xaxis.get_tick_params()["labelbottom"]
+    assert fig.get_size_inches()[0] > fig.get_size_inches()[1]        # wide, not tall
+    np.testing.assert_allclose(lines[2].get_ydata(), res["alpha"])
+    fig2, axes2 = overlay({"a": res, "b": res}, traces, columns=2)
+    assert len(axes2) == 3 and all(len(ax.lines) == 2 for ax in axes2)
+    with pytest.raises(ParameterError, match="columns"):
+        plot_signals(res, traces, columns=0)
+    plt.close("all")
+
+
+def test_png_size_and_print_width_follow_the_pngs_own_dpi():
+    import io
+
+    from nutrunner_lib.workbook import pages
+    fig = plt.figure(figsize=(8.0, 5.0))
+    for dpi in (90, 200):
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
+        w, h = pages.png_size(buf.getvalue())
+        assert w == pytest.approx(8.0 * 25.4, rel=2e-3) and h == pytest.approx(5.0 * 25.4,
+                                                                           rel=2e-3)
+        # 8 x 5 in at 0.65 is 132 mm wide, within the text width and 120 mm of height
+        assert pages.figure_print_width(buf.getvalue()) == pytest.approx(
+            8.0 * 25.4 * pages.PRINT_SCALE, rel=2e-3)
+    tall = io.BytesIO()
+    plt.figure(figsize=(6.0, 12.0)).savefig(tall, format="png", dpi=90)
+    assert pages.figure_print_width(tall.getvalue()) == pytest.approx(
+        6.0 * pages.PRINT_MAX_HEIGHT_MM / 12.0, rel=2e-3)          # bounded by the height
+    assert pages.png_size(b"GIF89a....") is None and pages.figure_print_width(b"") is None
+    plt.close("all")
+
+
 def test_battery_energy(P):
     assert P.battery.energy == pytest.approx(30 * 2.6 * 3600)
     with pytest.raises(ParameterError, match="Battery: V = -30.0"):

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 import matplotlib.pyplot as plt
 import numpy as np
 
+from ..checks import require
+
 __all__ = ["Trace", "apply_style", "plot_signals", "overlay", "tornado", "TIME_UNITS"]
 
 TIME_UNITS = {"s": 1.0, "ms": 1e3, "µs": 1e6}
@@ -42,7 +44,7 @@ class Trace:
 
 
 def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=None,
-                 style=None, t_max=None):
+                 style=None, t_max=None, columns=1):
     """Plot signals of a :class:`~nutrunner_lib.sim.results.SimResult`, one axis per trace.
 
     Parameters
@@ -62,6 +64,9 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
     t_max : float, optional
         Right end of the time axis [s]; only the data up to it is drawn, so the y-axes scale
         to what is shown.
+    columns : int
+        Axes side by side (filled row by row), for many traces: the figure stays wide rather
+        than tall, and legible when printed.
 
     Returns
     -------
@@ -72,9 +77,14 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
                          f"{list(TIME_UNITS)}")
     traces = list(traces)
     if axes is None:
-        fig, axes = plt.subplots(len(traces), 1, sharex=True, squeeze=False,
-                                 figsize=(8.0, 1.9 * len(traces) + 0.6))
-        axes = list(axes[:, 0])
+        columns = require("columns", columns, "count", "plot_signals")
+        rows = -(-len(traces) // columns)
+        fig, grid = plt.subplots(rows, columns, sharex=True, squeeze=False,
+                                 figsize=(8.0 if columns == 1 else 5.5 * columns,
+                                          (1.9 if columns == 1 else 1.6) * rows + 0.6))
+        axes = list(grid.ravel()[:len(traces)])
+        for ax in grid.ravel()[len(traces):]:
+            ax.set_visible(False)
     else:
         axes = list(axes)
         fig = axes[0].figure
@@ -86,7 +96,9 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
                           **(style or {}))
         lines.append(line)
         ax.set_ylabel(f"{tr.label} [{tr.unit}]")
-    axes[-1].set_xlabel(f"time [{time_unit}]")
+    for ax in _bottom_axes(axes):
+        ax.set_xlabel(f"time [{time_unit}]")
+        ax.xaxis.set_tick_params(labelbottom=True)
     if t_max is not None:
         axes[-1].set_xlim(0, t_max * TIME_UNITS[time_unit])
     if title:
@@ -97,14 +109,31 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
     return fig, axes, lines
 
 
-def overlay(results: dict, traces, time_unit="ms", title=None, t_max=None, styles=None):
-    """Overlay several results (``{legend label: SimResult}``) on shared axes."""
+def _bottom_axes(axes):
+    """The lowest visible axes of each column of a grid (or of a list of axes)."""
+    lowest = {}
+    for ax in axes:
+        spec = ax.get_subplotspec()
+        col = spec.colspan.start if spec is not None else 0
+        row = spec.rowspan.stop if spec is not None else 0
+        if col not in lowest or row >= lowest[col][0]:
+            lowest[col] = (row, ax)
+    return [ax for _, ax in lowest.values()]
+
+
+def overlay(results: dict, traces, time_unit="ms", title=None, t_max=None, styles=None,
+            columns=1):
+    """Overlay several results (``{legend label: SimResult}``) on shared axes.
+
+    ``columns`` as for :func:`plot_signals`.
+    """
     axes = None
     fig = None
     styles = styles or {}
     for k, (name, res) in enumerate(results.items()):
         fig, axes, _ = plot_signals(res, traces, time_unit, title if k == 0 else None, axes,
-                                    label=name, style=styles.get(name), t_max=t_max)
+                                    label=name, style=styles.get(name), t_max=t_max,
+                                    columns=columns)
     for ax in axes:
         ax.legend(loc="best")
     return fig, axes

@@ -14,6 +14,7 @@ from __future__ import annotations
 import base64
 import html
 import re
+import struct
 
 from .notebooks import optional
 
@@ -64,14 +65,15 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
 .part { font-size: 12pt; text-transform: uppercase; letter-spacing: 0.08em; color: #555;
         border-bottom: 2px solid #555; margin-bottom: 0.8em; }
 @media print {
-  /* dense but readable: 10 pt, a tighter leading; figures at most 80 mm high */
+  /* dense but readable: 10 pt, a tighter leading; a figure at the width figure_print_width
+     gives it (one scale for all, so that their lettering prints alike) */
   html { font-size: 10pt; line-height: 1.27; }
   p { margin: 0.35em 0; } h2 { margin: 0.9em 0 0.3em; } h3 { margin: 0.8em 0 0.25em; }
   pre { line-height: 1.2; }
   body { max-width: none; margin: 0; padding: 0; }
   section.task, section.front { break-before: page; }
   h1, h2, h3, h4, caption { break-after: avoid; }
-  img { max-height: 80mm; width: auto; break-inside: avoid; }
+  img { width: var(--print-width, auto); max-height: 120mm; break-inside: avoid; }
   tr, math[display="block"] { break-inside: avoid; }
   pre { break-inside: auto; }
   details.code { display: none; }
@@ -268,6 +270,52 @@ def _top_level_rows(tex: str) -> list[str]:
     return rows
 
 
+#: A figure prints at this fraction of its natural size (its pixels at the dpi it was drawn
+#: with): the workbook's 8 pt tick labels at 5.2 pt, its 9 pt axis labels at 5.9 pt...
+PRINT_SCALE = 0.65
+#: ... or smaller where the text width or this height would be exceeded (a tall figure stays
+#: within half a page and on one page with its heading).
+PRINT_TEXT_WIDTH_MM, PRINT_MAX_HEIGHT_MM = 180.0, 120.0
+#: The dpi of a PNG that does not say (matplotlib's default; the workbook draws at 90).
+DEFAULT_DPI = 100.0
+
+
+def png_size(png: bytes) -> tuple[float, float] | None:
+    """A PNG's natural size ``(width, height)`` [mm]: its pixels at its own dpi (pHYs chunk).
+
+    None if ``png`` is not a PNG.
+    """
+    if png[:8] != b"\x89PNG\r\n\x1a\n" or png[12:16] != b"IHDR":
+        return None
+    w, h = struct.unpack(">II", png[16:24])
+    dpi_x = dpi_y = DEFAULT_DPI
+    k = 8
+    while k + 8 <= len(png):
+        (n,), kind = struct.unpack(">I", png[k:k + 4]), png[k + 4:k + 8]
+        if kind == b"pHYs" and n == 9:
+            x, y, metre = struct.unpack(">IIB", png[k + 8:k + 17])
+            if metre == 1 and x > 0 and y > 0:
+                dpi_x, dpi_y = x * 0.0254, y * 0.0254
+            break
+        if kind in (b"IDAT", b"IEND"):
+            break
+        k += 12 + n
+    return w / dpi_x * 25.4, h / dpi_y * 25.4
+
+
+def figure_print_width(png: bytes) -> float | None:
+    """The width [mm] a figure prints at (None if ``png`` is not a PNG).
+
+    :data:`PRINT_SCALE` of its natural size, less where the text width or
+    :data:`PRINT_MAX_HEIGHT_MM` bounds it.
+    """
+    size = png_size(png)
+    if size is None:
+        return None
+    w, h = size
+    return w * min(PRINT_SCALE, PRINT_TEXT_WIDTH_MM / w, PRINT_MAX_HEIGHT_MM / h)
+
+
 def _data_html(data: dict) -> str:
     """One rich output in the first form that a static page can show."""
     if WIDGET_MIME in data:
@@ -275,7 +323,10 @@ def _data_html(data: dict) -> str:
     for mime in ("image/png", "image/jpeg"):
         if mime in data:
             b64 = "".join(data[mime]).replace("\n", "")
-            return f"<img src='data:{mime};base64,{b64}' alt='figure'>"
+            width = figure_print_width(base64.b64decode(b64[:4096])) \
+                if mime == "image/png" else None
+            style = f" style='--print-width: {width:.1f}mm'" if width else ""
+            return f"<img src='data:{mime};base64,{b64}' alt='figure'{style}>"
     if "image/svg+xml" in data:
         svg = "".join(data["image/svg+xml"]).encode("utf-8")
         return (f"<img src='data:image/svg+xml;base64,{base64.b64encode(svg).decode()}' "

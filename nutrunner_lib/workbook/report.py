@@ -269,9 +269,10 @@ def _parameter_html(P) -> str:
     seeds = ", ".join(f"{k} = {int(P.entry(k).value)}" for k in _IDENTIFIERS
                       if any(e.key == k for e in P.entries))
     listed = "".join(f"<li value='{n}'>{html.escape(src)}</li>" for src, n in sources.items())
-    return ("<table id='parameters' class='front params'><colgroup><col style='width:40%'>"
-            "<col style='width:12%'><col style='width:12%'><col style='width:13%'>"
-            "<col style='width:23%'></colgroup><thead><tr><th>parameter</th><th>symbol</th>"
+    # the description wide, the source (a number and a row, "estimate E7") narrow
+    return ("<table id='parameters' class='front params'><colgroup><col style='width:52%'>"
+            "<col style='width:11%'><col style='width:11%'><col style='width:11%'>"
+            "<col style='width:15%'></colgroup><thead><tr><th>parameter</th><th>symbol</th>"
             "<th class='num'>value</th><th>unit</th><th>source</th></tr></thead>"
             + "".join(bodies) + "</table>"
             + (f"<div class='notes'><p class='note'>Estimates (shaded), where no source gives "
