@@ -106,6 +106,9 @@ def test_sympy_results_are_mathematics_not_tuples(report):
         text = (report["out"] / f"{stem}.html").read_text(encoding="utf-8")
         assert "Eq(" not in text and "Derivative(" not in text and "Matrix([" not in text, stem
         assert "<mtable>" in text, stem                   # matrices as MathML tables
+    for page in _html_pages(report["out"]):                # no formula left as TeX source
+        text = page.read_text(encoding="utf-8")
+        assert "$$" not in text and "\\dfrac" not in text, page.name
 
 
 def test_no_markers_anchors_or_test_only_lines(report):

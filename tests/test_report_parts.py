@@ -297,6 +297,21 @@ ATTACK = ("md:Text <script>document.title = 'PWNED-script';</script>\n\n"
           "<a href='javascript:alert(1)'>link</a>")
 
 
+def test_formulas_inside_an_html_output_are_mathml():
+    """python-control's transfer function shows its formula as $$...$$ inside its HTML (for
+    MathJax): the pages give it as MathML, with the text around it kept and sanitised."""
+    import control as ct
+
+    from nutrunner_lib.workbook.pages import _data_html
+
+    G = ct.tf([0.0435], [6.6e-10, 8.7e-6, 1.9e-3], name="motor_tf_omega")
+    out = _data_html({"text/html": G._repr_html_(), "text/plain": repr(G)})
+    assert "$$" not in out and "dfrac" not in out and "<math" in out and "<mfrac>" in out
+    assert "TransferFunction motor_tf_omega" in out
+    evil = _data_html({"text/html": "<b onclick='x()'>a</b> $$x^2$$ <script>y()</script>"})
+    assert "onclick" not in evil and "<script" not in evil and "<msup>" in evil
+
+
 def test_sanitiser_drops_scripts_handlers_and_javascript_links():
     out = pages.markdown_html(ATTACK[3:] + "\n\nwith $x^2$ kept")
     assert "<script" not in out and "onerror" not in out and "javascript:" not in out

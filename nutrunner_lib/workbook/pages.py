@@ -316,6 +316,18 @@ def figure_print_width(png: bytes) -> float | None:
     return w * min(PRINT_SCALE, PRINT_TEXT_WIDTH_MM / w, PRINT_MAX_HEIGHT_MM / h)
 
 
+#: Display mathematics inside an HTML output (python-control's transfer functions give
+#: ``&lt;TransferFunction ...&gt; $$\dfrac{...}{...}$$``, typeset by MathJax in JupyterLab).
+_HTML_MATH = re.compile(r"\$\$(.+?)\$\$", re.S)
+
+
+def _html_output(fragment: str) -> str:
+    """A ``text/html`` output, sanitised, with its ``$$...$$`` formulas as MathML."""
+    parts = _HTML_MATH.split(fragment)
+    return "".join(mathml(html.unescape(part), True) if k % 2 else sanitise(part)
+                   for k, part in enumerate(parts))
+
+
 def _data_html(data: dict) -> str:
     """One rich output in the first form that a static page can show."""
     if WIDGET_MIME in data:
@@ -334,7 +346,7 @@ def _data_html(data: dict) -> str:
     if "text/latex" in data:
         return _latex_output("".join(data["text/latex"]))
     if "text/html" in data:
-        return sanitise("".join(data["text/html"]))
+        return _html_output("".join(data["text/html"]))
     if "text/markdown" in data:
         return markdown_html("".join(data["text/markdown"]))
     if "text/plain" in data:
