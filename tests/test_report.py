@@ -257,8 +257,8 @@ def test_pdf_has_no_blank_or_near_empty_pages(pdf):
             assert p.fill >= 0.25, f"page {p.number} is only {p.fill:.0%} full"
 
 
-#: The smallest fraction of its natural size a figure may print at: its 8 pt tick labels at
-#: 4.4 pt, the 10 pt labels of task 3's block diagram (the widest figure) at 5.5 pt.
+#: The smallest fraction of its natural size a figure may print at: its 9 pt tick labels at
+#: 5 pt, the 10 pt labels of task 3's block diagram (the widest figure) at 5.5 pt.
 MIN_FIGURE_SCALE = 0.55
 
 

@@ -19,11 +19,12 @@ STYLE = {
     "grid.alpha": 0.35,
     "axes.spines.top": False,
     "axes.spines.right": False,
-    "axes.titlesize": 10,
-    "axes.labelsize": 9,
-    "legend.fontsize": 8,
-    "xtick.labelsize": 8,
-    "ytick.labelsize": 8,
+    # printed at 0.65 (the report's scale): ticks and legends at 5.9 pt, labels at 6.5 pt
+    "axes.titlesize": 11,
+    "axes.labelsize": 10,
+    "legend.fontsize": 9,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
     "lines.linewidth": 1.6,
 }
 
@@ -186,7 +187,8 @@ def tornado(ax, oat, result: str, top: int = 6, label: str | None = None):
                 continue
             ax.barh(row, 100 * (value - y0) / y0, color=colour, height=0.6,
                     label=name if row == len(keys) - 1 else None)
-    ax.set_yticks(range(len(keys)), keys, fontsize=7)
+    ax.set_yticks(range(len(keys)), keys, fontsize=8)
     unit = "" if r.unit == "-" else f" {r.unit}"
-    ax.set_xlabel(f"change of {result} [%] (nominal {y0:.4g}{unit})")
+    # on two lines: the labels of charts side by side stay apart
+    ax.set_xlabel(f"change of {result} [%]\n(nominal {y0:.4g}{unit})")
     return keys[::-1]

@@ -73,6 +73,10 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
   body { max-width: none; margin: 0; padding: 0; }
   section.task, section.front { break-before: page; }
   h1, h2, h3, h4, caption { break-after: avoid; }
+  h1, h2, h3, h4 { break-inside: avoid; }
+  /* a table's or a list's title stays with it, a group's head row with the group */
+  p:has(+ ul, + ol, + table) { break-after: avoid; }
+  tr.group { break-after: avoid; }
   img { width: var(--print-width, auto); max-height: 120mm; break-inside: avoid; }
   tr, math[display="block"] { break-inside: avoid; }
   pre { break-inside: auto; }
@@ -271,7 +275,8 @@ def _top_level_rows(tex: str) -> list[str]:
 
 
 #: A figure prints at this fraction of its natural size (its pixels at the dpi it was drawn
-#: with): the workbook's 8 pt tick labels at 5.2 pt, its 9 pt axis labels at 5.9 pt...
+#: with): the workbook's 9 pt tick labels and legends at 5.9 pt, its 10 pt axis labels at
+#: 6.5 pt...
 PRINT_SCALE = 0.65
 #: ... or smaller where the text width or this height would be exceeded (a tall figure stays
 #: within half a page and on one page with its heading).

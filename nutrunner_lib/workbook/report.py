@@ -96,8 +96,9 @@ _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 def eng(value, digits: int = 4) -> str:
     """A number to ``digits`` significant digits, as an engineer writes it.
 
-    No exponent between 0.001 and 10⁶ (``10367`` -> ``10370``; ``0.0001234`` ->
-    ``1.234·10⁻⁴``), and a true minus sign.
+    No exponent between 0.001 and 10^digits; outside, a power of ten (``0.0001234`` ->
+    ``1.234·10⁻⁴``, and ``10367`` -> ``1.037·10⁴``, which does not pass for an exact count);
+    a true minus sign.
     """
     if isinstance(value, bool):
         return "yes" if value else "no"
@@ -107,16 +108,19 @@ def eng(value, digits: int = 4) -> str:
     if v == 0:
         return "0"
     exponent = math.floor(math.log10(abs(float(f"{v:.{digits - 1}e}"))))
-    if exponent < -3 or exponent >= 6:
+    if exponent < -3 or exponent >= digits:
         mantissa = f"{v / 10 ** exponent:.{digits - 1}f}".rstrip("0").rstrip(".")
         text = f"{mantissa}·10{str(exponent).translate(_SUPERSCRIPT)}"
-    elif exponent >= digits:
-        text = str(int(round(v, digits - 1 - exponent)))
     else:
         text = f"{v:.{max(0, digits - 1 - exponent)}f}"
         if "." in text:
             text = text.rstrip("0").rstrip(".")
     return text.replace("-", "−")
+
+
+def _said(info) -> str:
+    """A key's description as the front tables show it (yes/no, not results.json's 1/0)."""
+    return info.description.replace(" (1) or not (0)", "")
 
 
 def _symbol_html(symbol: str) -> str:
@@ -176,7 +180,7 @@ def _key_results_html(data: dict, titles: dict, extras: bool, given=(),
         for key in groups[task]:
             value, unit = _value_cells(key, data["results"][key])
             info = keyres.key_info(key)
-            rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(info.description)}"
+            rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(_said(info))}"
                         f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
                         f"<td>{html.escape(unit)}</td></tr>")
     if part == "extras":
@@ -188,7 +192,7 @@ def _key_results_html(data: dict, titles: dict, extras: bool, given=(),
             continue
         value, unit = _value_cells(key, v)
         info = keyres.key_info(key)
-        rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(info.description)}"
+        rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(_said(info))}"
                     f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
                     f"<td>{html.escape(unit)}</td></tr>")
     return _front_table(rows, "key-results")
@@ -223,7 +227,7 @@ def _answers_html(found: list[dict], titles: dict) -> str:
 
 
 #: Entries of data/ that are identifiers, not quantities (named below the table instead).
-_IDENTIFIERS = ("task13.seed",)
+_IDENTIFIERS = ("task13.seed", "task16.seed")
 
 
 def _group_order(head: str):
