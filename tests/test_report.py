@@ -288,6 +288,18 @@ def test_figures_are_drawn_at_the_workbook_dpi(report):
         assert pixels / width_mm * 25.4 == pytest.approx(STYLE["figure.dpi"], rel=1e-3)
 
 
+def test_printed_tables_have_at_most_eight_columns(report):
+    """A table wider than the text width holds without breaking its numbers prints as parts."""
+    html = (report["out"] / "appendix.html")
+    if not html.exists():
+        pytest.skip("no PDF was printed")
+    for table in re.findall(r"<table\b.*?</table>", html.read_text(encoding="utf-8"), re.S):
+        head = re.search(r"<tr\b.*?</tr>", table, re.S)
+        if head and "colspan" not in table:
+            assert len(re.findall(r"<t[hd]\b", head.group(0))) <= pg.MAX_PRINT_COLUMNS, \
+                table[:300]
+
+
 @needs_browser
 def test_pdf_text_is_at_least_10_pt(pdf):
     """Body text, tables and output are 10 pt or more; what is smaller is the sub- and

@@ -297,6 +297,29 @@ ATTACK = ("md:Text <script>document.title = 'PWNED-script';</script>\n\n"
           "<a href='javascript:alert(1)'>link</a>")
 
 
+def test_wide_tables_print_as_parts_repeating_their_first_column():
+    from nutrunner_lib.display.tables import Table
+    from nutrunner_lib.workbook import pages
+
+    wide = Table(["design"] + [f"c{k}" for k in range(15)],
+                 [[f"d{j}"] + [str(10 * j + k) for k in range(15)] for j in range(3)],
+                 title="Sixteen columns", notes=["a note"])
+    out = pages.split_wide_tables(pages.sanitise(wide._repr_html_()))
+    parts = re.findall(r"<table.*?</table>", out, re.S)
+    assert len(parts) == 3 and out.count("a note") == 1
+    widths = [len(re.findall(r"<th\b", re.search(r"<thead>.*?</thead>", p, re.S).group(0)))
+              for p in parts]
+    assert max(widths) <= pages.MAX_PRINT_COLUMNS and sum(w - 1 for w in widths) == 15
+    for p in parts:                                     # every part has every row and label
+        assert all(f"<td>d{j}</td>" in p for j in range(3)) and "Sixteen columns" in p
+    assert "<td>24</td>" in out and "(columns 12–16 of 16)" in out
+    narrow = pages.sanitise(Table(["a", "b"], [["1", "2"]])._repr_html_())
+    assert pages.split_wide_tables(narrow) == narrow
+    spanned = "<table><thead><tr>" + "<th>h</th>" * 12 + "</tr></thead><tbody><tr>" \
+        "<td colspan='12'>x</td></tr></tbody></table>"
+    assert pages.split_wide_tables(spanned) == spanned
+
+
 def test_formulas_inside_an_html_output_are_mathml():
     """python-control's transfer function shows its formula as $$...$$ inside its HTML (for
     MathJax): the pages give it as MathML, with the text around it kept and sanitised."""

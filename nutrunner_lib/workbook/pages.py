@@ -51,8 +51,9 @@ caption { text-align: left; font-weight: bold; padding-bottom: 0.2em; }
 td, th { border-bottom: 1px solid #ccc; padding: 2px 6px; text-align: left;
          vertical-align: top; overflow-wrap: break-word; }
 th { border-bottom: 1.5px solid #555; }
-/* a table of many columns fits the page: its cells may break anywhere */
-table:has(tr > :nth-child(8)) :is(th, td) { overflow-wrap: anywhere; padding: 2px 3px; }
+/* a table of many columns fits the page: its cells may break anywhere (the PDF prints such a
+   table as parts, split_wide_tables) */
+table:has(tr > :nth-child(9)) :is(th, td) { overflow-wrap: anywhere; padding: 2px 3px; }
 math { font-family: "DejaVu Math TeX Gyre", "Latin Modern Math", "STIX Two Math",
        "Cambria Math", math; }   /* a font with a MATH table: brackets stretch */
 math[display="block"] { margin: 0.4em 0; overflow-wrap: normal; }
@@ -77,6 +78,8 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
   /* a table's or a list's title stays with it, a group's head row with the group */
   p:has(+ ul, + ol, + table) { break-after: avoid; }
   tr.group { break-after: avoid; }
+  /* a column's head may break inside a long identifier; its numbers never do */
+  th { overflow-wrap: anywhere; }
   img { width: var(--print-width, auto); max-height: 120mm; break-inside: avoid; }
   tr, math[display="block"] { break-inside: avoid; }
   pre { break-inside: auto; }
@@ -381,6 +384,65 @@ def _code_html(source: str) -> str:
 
     return ("<pre class='code'>" + highlight(source, PythonLexer(), HtmlFormatter(nowrap=True))
             .rstrip("\n") + "</pre>")
+
+
+#: A table of more columns than this is printed as parts (see :func:`split_wide_tables`).
+MAX_PRINT_COLUMNS = 8
+_TABLE = re.compile(r"<table\b[^>]*>(?:(?!<table\b).)*?</table>", re.S)
+_CELL = re.compile(r"<(t[hd])\b([^>]*)>(.*?)</\1>", re.S)
+
+
+def _rows(block: str) -> list[list[tuple[str, str, str]]]:
+    """The rows of an HTML table block: ``[(tag, attributes, inner HTML), ...]`` each."""
+    return [_CELL.findall(row) for row in re.findall(r"<tr\b[^>]*>(.*?)</tr>", block, re.S)]
+
+
+def _split_table(table: str) -> str:
+    """One wide table as parts of at most :data:`MAX_PRINT_COLUMNS` columns.
+
+    Each part repeats the first column (the rows' labels) and has the caption with "columns
+    a–b of n"; the table is unchanged if it is narrow enough or not a plain grid (spanned
+    cells, rows of unequal length).
+    """
+    if "colspan" in table or "rowspan" in table:
+        return table
+    m = re.match(r"(<table\b[^>]*>)(?:\s*<caption\b[^>]*>(.*?)</caption>)?(.*)</table>\s*$",
+                 table, re.S)
+    if not m:
+        return table
+    opening, caption, rest = m.group(1), m.group(2), m.group(3)
+    head_m = re.search(r"<thead\b[^>]*>(.*?)</thead>", rest, re.S)
+    body_m = re.search(r"<tbody\b[^>]*>(.*?)</tbody>", rest, re.S)
+    if not head_m or not body_m:
+        return table
+    head, body = _rows(head_m.group(1)), _rows(body_m.group(1))
+    width = len(head[0]) if head else 0
+    if width <= MAX_PRINT_COLUMNS or any(len(r) != width for r in head + body):
+        return table
+    others = width - 1
+    parts = -(-others // (MAX_PRINT_COLUMNS - 1))
+    size = -(-others // parts)
+    out = []
+    for k in range(parts):
+        cols = [0] + list(range(1 + k * size, min(width, 1 + (k + 1) * size)))
+
+        def row(cells, cols=cols):
+            return "<tr>" + "".join(f"<{t}{a}>{c}</{t}>" for t, a, c in
+                                    (cells[j] for j in cols)) + "</tr>"
+        label = f"columns {cols[1] + 1}–{cols[-1] + 1} of {width}"
+        title = (f"{caption} ({label})" if caption else label)
+        out.append(f"{opening}<caption style='text-align:left'>{title}</caption><thead>"
+                   + "".join(row(r) for r in head) + "</thead><tbody>"
+                   + "".join(row(r) for r in body) + "</tbody></table>")
+    return "".join(out)
+
+
+def split_wide_tables(fragment: str) -> str:
+    """Every table of ``fragment`` wider than :data:`MAX_PRINT_COLUMNS`, as parts.
+
+    The PDF's text width holds about eight columns of 10 pt numbers without breaking one.
+    """
+    return _TABLE.sub(lambda m: _split_table(m.group(0)), fragment)
 
 
 def render_notebook(nb, code: str = "collapsed") -> str:

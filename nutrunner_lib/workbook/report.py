@@ -514,6 +514,11 @@ def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer) -> in
 
 # --- the build -------------------------------------------------------------------------------
 
+def _printed(nb, mode: str) -> str:
+    """A notebook's body for the PDF: its wide tables in parts the text width holds."""
+    return pages.split_wide_tables(pages.render_notebook(nb, mode))
+
+
 def _order(paths, out: Path) -> list[Path]:
     """Longest notebooks first, by the previous build's timings.
 
@@ -651,15 +656,15 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
         mode = "shown" if code else "hidden"
         if is_extra:
             extras_bodies.append(f"<section class='task' id='{o.path.stem}'>"
-                                 f"{pages.render_notebook(o.notebook, mode)}</section>")
+                                 f"{_printed(o.notebook, mode)}</section>")
             continue
         own, rest = _split_beyond(o.notebook)
         bodies.append(f"<section class='task' id='{o.path.stem}'>"
-                      f"{pages.render_notebook(own, mode)}</section>")
+                      f"{_printed(own, mode)}</section>")
         if rest is not None and extras:
             beyond.append(f"<div class='beyond' id='{o.path.stem}-beyond'><h2>"
                           f"{html.escape(title)}: beyond the task</h2>"
-                          f"{pages.render_notebook(rest, mode)}</div>")
+                          f"{_printed(rest, mode)}</div>")
     if extras and (beyond or extras_bodies):
         if not part_done:
             entries.append(("part", "", "Beyond the exercise"))
