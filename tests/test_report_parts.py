@@ -326,6 +326,7 @@ def test_formulas_inside_an_html_output_are_mathml():
     import control as ct
 
     from nutrunner_lib.workbook.pages import _data_html
+    from nutrunner_lib.workbook.pages import mathml as pages_mathml
 
     G = ct.tf([0.0435], [6.6e-10, 8.7e-6, 1.9e-3], name="motor_tf_omega")
     out = _data_html({"text/html": G._repr_html_(), "text/plain": repr(G)})
@@ -333,6 +334,9 @@ def test_formulas_inside_an_html_output_are_mathml():
     assert "TransferFunction motor_tf_omega" in out
     evil = _data_html({"text/html": "<b onclick='x()'>a</b> $$x^2$$ <script>y()</script>"})
     assert "onclick" not in evil and "<script" not in evil and "<msup>" in evil
+    # sympy's \phi is the text's curly φ (U+03C6), not the straight ϕ (U+03D5)
+    phi = pages_mathml(r"\phi_1 + \dot{\phi}_{2}", False)
+    assert "&#x003C6;" in phi and "&#x003D5;" not in phi
 
 
 def test_sanitiser_drops_scripts_handlers_and_javascript_links():

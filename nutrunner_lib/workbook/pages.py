@@ -128,10 +128,15 @@ _DISPLAY = re.compile(r"\$\$(.+?)\$\$", re.S)
 _INLINE = re.compile(r"(?<![\\$])\$((?:[^$\n]|\n(?![ \t]*\n)){1,600}?)\$(?!\$)")
 
 
+_PHI = re.compile(r"\\phi(?![A-Za-z])")
+
+
 def mathml(tex: str, display: bool) -> str:
     """LaTeX to MathML (which Chromium renders natively, offline); the source on failure."""
     import latex2mathml.converter
 
+    # sympy writes \phi for φ; the text uses the curly φ (latex2mathml gives \phi as ϕ)
+    tex = _PHI.sub(r"\\varphi", tex)
     try:
         out = latex2mathml.converter.convert(tex.strip(), display="block" if display
                                              else "inline")
