@@ -320,6 +320,17 @@ def test_wide_tables_print_as_parts_repeating_their_first_column():
     assert pages.split_wide_tables(spanned) == spanned
 
 
+def test_answers_read_as_mathematics_not_python():
+    from nutrunner_lib.workbook.report import readable
+
+    assert readable("Ω(s)/U(s) = k_M/(J*L*s**2 + R*b)") == \
+        "Ω(s)/U(s) = k<sub>M</sub>/(J·L·s² + R·b)"
+    assert readable("[-12960, -223.3] 1/s") == "-12960, -223.3 1/s"
+    assert readable("A = [[-R/L], [0]]") == "A = [[-R/L], [0]]"          # a matrix keeps them
+    assert readable("13.54 J [task12.E_tightening] <b>") == \
+        "13.54 J [task12.E_tightening] &lt;b&gt;"                       # keys as they are
+
+
 def test_formulas_inside_an_html_output_are_mathml():
     """python-control's transfer function shows its formula as $$...$$ inside its HTML (for
     MathJax): the pages give it as MathML, with the text around it kept and sanitised."""
