@@ -97,7 +97,8 @@ def eng(value, digits: int = 4) -> str:
     """A number to ``digits`` significant digits, as an engineer writes it.
 
     No exponent between 0.001 and 10^digits; outside, a power of ten (``0.0001234`` ->
-    ``1.234·10⁻⁴``, and ``10367`` -> ``1.037·10⁴``, which does not pass for an exact count);
+    ``1.234·10⁻⁴``, and ``10367`` -> ``1.037·10⁴``, which does not pass for an exact count),
+    except for a whole number below 10⁶ that the digits give exactly (``10000``, ``120000``);
     a true minus sign.
     """
     if isinstance(value, bool):
@@ -107,8 +108,11 @@ def eng(value, digits: int = 4) -> str:
         return str(v)
     if v == 0:
         return "0"
-    exponent = math.floor(math.log10(abs(float(f"{v:.{digits - 1}e}"))))
-    if exponent < -3 or exponent >= digits:
+    rounded = float(f"{v:.{digits - 1}e}")
+    exponent = math.floor(math.log10(abs(rounded)))
+    if digits <= exponent < 6 and rounded == v and v == int(v):
+        text = str(int(v))                    # exact as written: a count, a data sheet's 120000
+    elif exponent < -3 or exponent >= digits:
         mantissa = f"{v / 10 ** exponent:.{digits - 1}f}".rstrip("0").rstrip(".")
         text = f"{mantissa}·10{str(exponent).translate(_SUPERSCRIPT)}"
     else:
