@@ -37,9 +37,8 @@ def test_table_writes_truth_values_as_yes_and_no():
     import numpy as np
 
     from nutrunner_lib.display.tables import fmt
-    t = Table(["property", "holds"], [["symmetric", True], ["definite", np.False_],
-                                      ["reversed", str(False)]])
-    assert [r[1] for r in t.rows] == ["yes", "no", "no"] and "True" not in repr(t)
+    t = Table(["property", "holds"], [["symmetric", True], ["definite", np.False_]])
+    assert [r[1] for r in t.rows] == ["yes", "no"] and "True" not in repr(t)
     assert fmt(1.0) == "1" and fmt([True, 0.5]) == "[yes, 0.5]"
     assert fmt(0j) == "0" and fmt(np.complex128(-3 + 0j)) == "-3"
     assert fmt(-1.5 - 2.25j) == "-1.5 - 2.25j" and fmt(complex(0.0, 4.0)) == "0 + 4j"

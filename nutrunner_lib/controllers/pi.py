@@ -100,12 +100,7 @@ class SmoothRamp(_Ramp):
     ``final/t_acc (1 - cos(2 pi tau))`` starts and ends at zero (no jerk step), peaking at
     ``2 final/t_acc`` halfway.
 
-    Parameters
-    ----------
-    final : float
-        Final value [rad/s].
-    t_acc : float
-        Duration of the acceleration [s].
+    ``final`` [rad/s] and ``t_acc`` [s] as for every ramp (``_Ramp``).
     """
 
     #: Weight of the sine term of the exact route's exosystem (:mod:`nutrunner_lib.sim.exact`).
@@ -128,12 +123,7 @@ class LinearRamp(_Ramp):
     the exercise's *Components.mdl*). Its acceleration jumps at both ends of the ramp, unlike
     :class:`SmoothRamp`'s; both reach the same speed in the same time.
 
-    Parameters
-    ----------
-    final : float
-        Final value [rad/s].
-    t_acc : float
-        Duration of the acceleration [s].
+    ``final`` [rad/s] and ``t_acc`` [s] as for every ramp (``_Ramp``).
     """
 
     #: Weight of the sine term of the exact route's exosystem (:mod:`nutrunner_lib.sim.exact`):

@@ -39,7 +39,7 @@ class DesignCheckFailed(AssertionError):
 def _num(value: float, unit: str = "") -> str:
     """A number as a check line prints it: 4 significant digits, then the unit."""
     if isinstance(value, (bool, np.bool_)):
-        return str(bool(value))
+        return "yes" if value else "no"
     text = f"{value:.4g}" if np.isfinite(value) else str(value)
     return f"{text} {unit}".strip()
 

@@ -18,13 +18,12 @@ __all__ = ["Table", "parameter_table", "key_table", "fmt", "pretty_unit", "estim
 def fmt(value, digits=4) -> str:
     """A number with ``digits`` significant digits (lists element-wise).
 
-    A truth value (or the text ``True``/``False``) as yes or no: a report reads "yes", not
-    Python's ``True``.
+    A truth value as yes or no: a report reads "yes", not Python's ``True``.
     """
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(fmt(v, digits) for v in value) + "]"
     if isinstance(value, str):
-        return _TRUTH.get(value, value)
+        return value
     if isinstance(value, (bool, np.bool_)):
         return "yes" if value else "no"
     if isinstance(value, (complex, np.complexfloating)):
@@ -34,9 +33,6 @@ def fmt(value, digits=4) -> str:
         return f"{re_:.{digits}g} {'+' if im > 0 else '-'} {abs(im):.{digits}g}j"
     return f"{value:.{digits}g}"
 
-
-#: A cell written as ``str(True)`` reads as the table's yes or no too.
-_TRUTH = {"True": "yes", "False": "no"}
 
 
 def pretty_unit(unit: str) -> str:

@@ -173,6 +173,7 @@ def _drivetrain_part(P: Parameters) -> dict:
 
 
 def _study_part(fill, P: Parameters) -> dict:
+    """The keys one study's ``fill(P, res)`` writes."""
     res = {}
     fill(P, res)
     return res
