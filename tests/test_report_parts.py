@@ -18,6 +18,7 @@ import pint
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
+from nutrunner_lib.display import answers
 from nutrunner_lib.studies import results as keyres
 from nutrunner_lib.workbook import notebooks, pages, report
 from nutrunner_lib.workbook.browser import ENV_VAR, BrowserNotFound, find_browser
@@ -225,6 +226,33 @@ def test_nbval_fails_a_dead_kernel_quickly_and_says_so(tmp_path):
     assert time.monotonic() - t0 < 60
     assert proc.returncode == 1
     assert "the kernel died" in proc.stdout, proc.stdout[-2000:]
+
+
+def test_nbval_compares_an_answers_text_but_not_its_raw_digits(tmp_path):
+    # the committed record's raw value differs in the 9th digit (another machine's rounding):
+    # nbval passes; where the printed text differs it fails
+    code = ("from nutrunner_lib.display.answers import Answers\n"
+            "a = Answers(1)\na.add('Q1', 'gain', {value!r}, 'V·s/rad', 'why')\na")
+    nbp = make_notebook(tmp_path / "records.ipynb", code.format(value=0.1234567891),
+                        code.format(value=0.1234567891))
+    nb = nbformat.read(nbp, as_version=4)
+    from nutrunner_lib.display.answers import Answers
+    for cell, value, shown in ((nb.cells[1], 0.1234567812, 0.1234567891),
+                               (nb.cells[2], 0.1239, 0.1239)):
+        committed = Answers(1)
+        committed.add("Q1", "gain", shown, "V·s/rad", "why")
+        bundle = committed._repr_mimebundle_()
+        bundle[answers.MIME]["answers"][0]["value_si"] = value
+        cell.outputs = [nbformat.v4.new_output("execute_result", data=bundle, execution_count=1)]
+        cell.execution_count = 1
+    nbformat.write(nb, nbp)
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-c", str(ROOT / "pyproject.toml"),
+                           "--rootdir", str(tmp_path), str(nbp), "-q", "-rA"],
+                          capture_output=True, text=True, timeout=240, cwd=ROOT)
+    # nbval numbers the code cells from 0
+    assert re.search(r"PASSED \S*records.ipynb::Cell 0", proc.stdout), proc.stdout[-3000:]
+    assert re.search(r"FAILED \S*records.ipynb::Cell 1", proc.stdout), proc.stdout[-3000:]
+    assert "0.1235 V·s/rad" in proc.stdout and answers.MIME not in proc.stdout
 
 
 def test_pyproject_gives_nbval_a_cell_timeout_of_minutes():
@@ -460,6 +488,8 @@ def test_no_browser_still_writes_the_html(tmp_path, monkeypatch):
     res = build_report(tmp_path / "out", notebooks=[nbp])
     assert res.pdf is None and "PDF skipped" in res.pdf_note and ENV_VAR in res.pdf_note
     assert (tmp_path / "out" / "task01_x.html").exists()
+    printable = (tmp_path / "out" / "appendix.html").read_text(encoding="utf-8")
+    assert "class='contents'" in printable and "<pre" in printable   # the whole, printable
 
 
 # --- numbers ---------------------------------------------------------------------------------

@@ -897,9 +897,11 @@ def findings(s: Study, count: int = 3) -> list:
         else:
             largest = max((abs(s.oat.elasticity(r.name, i.key)) for i in s.oat.inputs
                            if not np.isnan(s.oat.elasticity(r.name, i.key))), default=0.0)
+            # far below the threshold it is round-off, whose digits differ between machines
+            floor = NEGLIGIBLE * 1e-2
+            shown = f"below {floor:g}" if largest < floor else f"{largest:.1g}"
             lines.append(f"{r.label} [{r.name}]: no estimate moves it (largest |elasticity| "
-                         f"{largest:.1g}); it follows from sourced values and design choices "
-                         f"alone.")
+                         f"{shown}); it follows from sourced values and design choices alone.")
         if unreached:
             lines.append(f"  ({r.name}: {'; '.join(unreached)} for some estimates)")
     for c in CONCLUSIONS:

@@ -6,16 +6,28 @@ by default) even when the kernel is gone, and then reports a timeout. With this 
 slices of :data:`POLL` seconds and the kernel's process is checked between them: a dead
 kernel fails its cell within seconds with "the kernel died". A kernel that is alive but stuck
 still fails at the cell timeout (``pyproject.toml`` sets it to minutes).
+
+It also leaves the answers' and checks' machine-readable records (:data:`RECORDS`) out of
+nbval's comparison. Each such output carries its text twice, as ``text/plain`` and
+``text/html``, which nbval still compares; the record adds the raw SI values to ten digits,
+and those digits differ between machines (another BLAS kernel, another rounding of an ODE
+step) where the printed four do not. ``tests/test_answers.py`` checks the raw values against
+the key results instead.
 """
 from __future__ import annotations
 
 import time
 from queue import Empty
 
-__all__ = ["KernelDied", "POLL", "pytest_configure"]
+from ..display import answers, checks
+
+__all__ = ["KernelDied", "POLL", "RECORDS", "pytest_configure", "pytest_collection_modifyitems"]
 
 #: Seconds between two checks that the kernel still lives.
 POLL = 1.0
+
+#: The mimetypes nbval does not compare: the answers' and checks' records.
+RECORDS = (answers.MIME, checks.MIME)
 
 
 class KernelDied(RuntimeError):
@@ -58,3 +70,11 @@ def pytest_configure(config) -> None:
         return
     if not getattr(RunningKernel.get_message, "nutrunner_guard", False):
         RunningKernel.get_message = _guarded(RunningKernel.get_message)
+
+
+def pytest_collection_modifyitems(items) -> None:
+    """Leave the records (:data:`RECORDS`) out of every notebook's comparison."""
+    for notebook in {item.parent for item in items}:
+        skip = getattr(notebook, "skip_compare", None)
+        if isinstance(skip, tuple) and not set(RECORDS) <= set(skip):
+            notebook.skip_compare = skip + RECORDS

@@ -513,6 +513,16 @@ def pdf_page_count(path: Path) -> int:
     return len(optional("pypdf").PdfReader(str(path)).pages)
 
 
+def _write_printable(path: Path, front_for, body: str, entries, numbers: dict | None) -> None:
+    """The whole appendix as one page, the one the PDF is printed from.
+
+    ``numbers`` are the contents' page numbers (None: a contents without them).
+    """
+    path.write_text(pages.page(f"{TITLE}: report appendix",
+                               front_for(_contents_html(entries, numbers)) + body, FRONT_CSS),
+                    encoding="utf-8")
+
+
 def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer) -> int:
     """Print the appendix, then again with the contents' page numbers filled in.
 
@@ -522,9 +532,7 @@ def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer) -> in
     numbers: dict | None = None
     combined, pdf = out / "appendix.html", out / "appendix.pdf"
     for _ in range(3):
-        doc = pages.page(f"{TITLE}: report appendix",
-                         front_for(_contents_html(entries, numbers)) + body, FRONT_CSS)
-        combined.write_text(doc, encoding="utf-8")
+        _write_printable(combined, front_for, body, entries, numbers)
         printer.print(combined, pdf, draft=numbers is None)   # the first for the numbers
         found = _destinations(pdf)
         wanted = {target: found.get(target) for kind, target, _ in entries if target}
@@ -758,6 +766,9 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
     try:
         executable = find_browser(browser)
     except BrowserNotFound as exc:
+        # the printable whole is still written: any browser's print dialog makes a PDF of it
+        # (without the contents' page numbers)
+        _write_printable(new / "appendix.html", front, "".join(bodies), front_entries, None)
         result.pdf_note = f"PDF skipped: {exc}"
         return
     footer = html.escape(f"{TITLE} · commit {prov['short']}")
