@@ -1,10 +1,13 @@
-"""The report appendix, built once for the whole module through the README's command.
+"""The report appendix, built once for the whole module from the committed notebooks.
 
-One build (``python -m nutrunner_lib report``, about a minute and a half on two cores) is
-shared by every check of it; the other tests use small notebooks of their own.
+One build (``python -m nutrunner_lib report --as-saved``) is shared by every check of its pages
+and PDF. It runs no notebook: nbval runs each of them in this same suite and fails where a
+re-run would not reproduce the committed outputs, so the pages of a build that runs them
+would be these. The stale-check of ``--as-saved`` finds none here (the committed answers are
+those of the committed design). What only a build that runs the notebooks shows (its progress,
+no kernel warnings, notebooks left untouched) is checked on small notebooks of its own.
 """
 import base64
-import hashlib
 import json
 import re
 import subprocess
@@ -47,20 +50,16 @@ needs_browser = pytest.mark.skipif(BROWSER is None, reason="no Chromium-based br
                                    "(the PDF and the browser checks need one)")
 
 
-def _digests():
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in TASKS}
-
-
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "report"
-    before = _digests()
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "report", "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "report", "--as-saved",
+                           "--out", str(out)],
                           capture_output=True, text=True, timeout=1200, cwd=ROOT)
     seconds = time.perf_counter() - t0
     assert proc.returncode == 0, proc.stderr[-3000:]
-    return {"out": out, "proc": proc, "before": before, "seconds": seconds}
+    return {"out": out, "proc": proc, "seconds": seconds}
 
 
 @pytest.fixture(scope="module")
@@ -77,12 +76,42 @@ def _html_pages(out):
 
 # --- the command and its pages ---------------------------------------------------------------
 
-def test_quiet_progress_with_times(report):
-    err = report["proc"].stderr
+def test_quiet_progress_with_times_and_notebooks_untouched(tmp_path):
+    # a build that runs its notebooks: three small ones, two at once, each in a fresh kernel
+    made = []
+    for k, code in enumerate(("import os\nprint(os.getpid())", "import os\nprint(os.getpid())",
+                              "import time\ntime.sleep(0.5)"), 1):
+        nb = {"cells": [{"cell_type": "markdown", "metadata": {}, "source": f"# Task {k}: small"},
+                        {"cell_type": "code", "metadata": {}, "source": code, "outputs": [],
+                         "execution_count": None}],
+              "metadata": {"kernelspec": {"name": "python3", "display_name": "Python 3",
+                                          "language": "python"}},
+              "nbformat": 4, "nbformat_minor": 5}
+        path = tmp_path / f"task0{k}_small.ipynb"
+        path.write_text(json.dumps(nb), encoding="utf-8")
+        made.append(path)
+    before = {p: p.read_bytes() for p in made}
+    proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "report", "--no-pdf",
+                           "--jobs", "2", "--out", str(tmp_path / "out"), *map(str, made)],
+                          capture_output=True, text=True, timeout=600, cwd=ROOT)
+    err = proc.stderr
+    assert proc.returncode == 0, err[-3000:]
     assert "WARNING" not in err and "IPKernelApp" not in err and "Traceback" not in err, err
-    for nb in TASKS:
-        assert re.search(rf"{nb.stem}\s+\d+\.\d s\s+ok", err), nb.stem
+    for path in made:
+        assert re.search(rf"{path.stem}\s+\d+\.\d s\s+ok", err), path.stem
     assert "s left]" in err
+    assert {p: p.read_bytes() for p in made} == before          # run on copies
+    pids = {re.search(r"<pre[^>]*>\s*(\d+)", (tmp_path / "out" / f"{p.stem}.html").read_text())
+            .group(1) for p in made[:2]}
+    assert len(pids) == 2                                         # a kernel each
+    cover = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
+    assert "each run top to bottom in a fresh kernel" in cover
+
+
+def test_as_saved_runs_nothing_and_says_so(report):
+    assert "s left]" not in report["proc"].stderr and "FAILED" not in report["proc"].stderr
+    cover = (report["out"] / "index.html").read_text(encoding="utf-8")
+    assert "as saved: this report ran none of them" in cover and "What failed" not in cover
 
 
 def test_every_task_page_has_its_title_and_figures(report):
@@ -215,10 +244,6 @@ def test_estimates_marked_in_the_parameter_table(report):
     table = re.search(r"<table id='parameters'.*?</table>", index, re.S).group(0)
     assert table.count("class='estimate'") >= 10
     assert "estimate E1" in table and "battery.mass" in index
-
-
-def test_notebooks_untouched_without_in_place(report):
-    assert _digests() == report["before"]
 
 
 # --- the PDF ---------------------------------------------------------------------------------

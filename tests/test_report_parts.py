@@ -80,6 +80,53 @@ def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
     assert "task02.T_stall" in keys and not any(k.startswith(("task13.", "task16.")) for k in keys)
 
 
+def _saved_answer(path, value_si):
+    """A notebook as JupyterLab saves it: one run cell whose output is an answer quoting
+    task03.k_p (the PD gain of the design)."""
+    a = answers.Answers(3)
+    a.add("Q1", "proportional gain", value_si, "V·s/rad", "kept", key="task03.k_p")
+    nb = nbformat.read(make_notebook(path, "a"), as_version=4)
+    nb.cells[1].execution_count = 1
+    nb.cells[1].outputs = [nbformat.v4.new_output("execute_result",
+                                                  data=a._repr_mimebundle_(), execution_count=1)]
+    nbformat.write(nb, path)
+    return path
+
+
+def test_as_saved_names_notebooks_not_run_failed_or_stale(tmp_path):
+    k_p = keyres.compute(studies=False, drivetrain=False)["results"]["task03.k_p"]
+    fresh = _saved_answer(tmp_path / "task03_fresh.ipynb", k_p)
+    stale = _saved_answer(tmp_path / "task03_stale.ipynb", 1.5 * k_p)
+    never = make_notebook(tmp_path / "task04_never.ipynb", "print('not run')")
+    broken = nbformat.read(make_notebook(tmp_path / "task05_broken.ipynb", "1 / 0"), as_version=4)
+    broken.cells[1].execution_count = 1
+    broken.cells[1].outputs = [nbformat.v4.new_output("error", ename="ZeroDivisionError",
+                                                      evalue="division by zero", traceback=[])]
+    nbformat.write(broken, tmp_path / "task05_broken.ipynb")
+    paths = [fresh, stale, never, tmp_path / "task05_broken.ipynb"]
+    before = {p: p.read_bytes() for p in paths}
+    t0 = time.monotonic()
+    res = build_report(tmp_path / "out", pdf=False, notebooks=paths, as_saved=True)
+    assert res.seconds["notebooks"] < 5 and time.monotonic() - t0 < 120     # no kernel
+    failed = dict(res.failures)
+    assert set(failed) == {"task03_stale.ipynb", "task04_never.ipynb", "task05_broken.ipynb"}
+    assert "stale" in failed["task03_stale.ipynb"] and "task03.k_p" in failed["task03_stale.ipynb"]
+    assert f"{answers.number(1.5 * k_p)} V·s/rad as saved, {answers.number(k_p)} V·s/rad now" \
+        in failed["task03_stale.ipynb"]
+    assert "code cell 1 was not run" in failed["task04_never.ipynb"]
+    assert "ZeroDivisionError" in failed["task05_broken.ipynb"]
+    # the stale notebook is still shown (named as stale); the ones that did not run are not
+    assert [p[0] for p in res.pages] == ["task03_fresh", "task03_stale"]
+    assert {p: p.read_bytes() for p in paths} == before
+    index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
+    assert "as saved: this report ran none of them" in index and "stale" in index
+
+
+def test_as_saved_and_in_place_exclude_each_other(tmp_path):
+    with pytest.raises(SystemExit, match="--as-saved runs no notebook"):
+        build_report(tmp_path / "out", as_saved=True, in_place=True)
+
+
 def test_key_results_that_cannot_be_computed_are_named_not_a_traceback(tmp_path, monkeypatch):
     """A design the notebooks ran with but whose key results raise: the report is written with
     the key results of tasks 1-5 and names what failed (the CLI exits 1)."""

@@ -73,6 +73,9 @@ def main(argv=None) -> int:
     p_rep.add_argument("--force", action="store_true",
                        help="with --in-place: overwrite notebooks with uncommitted edits, or "
                             "outside git")
+    p_rep.add_argument("--as-saved", action="store_true",
+                       help="run no notebook: show them as saved (a notebook not run, or "
+                            "whose answers are not those of the current design, is named)")
     p_rep.add_argument("--no-pdf", action="store_true", help="skip the PDF")
     p_rep.add_argument("--code", action="store_true",
                        help="print the code cells in the PDF (the HTML pages always have "

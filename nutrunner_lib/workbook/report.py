@@ -1,12 +1,16 @@
 """The report appendix: execute every task notebook and write HTML pages, an index and a PDF.
 
 ``python -m nutrunner_lib report [--out DIR] [--jobs N] [--code] [--no-extras] [--paper a4]
-[--browser PATH] [--no-pdf] [--in-place [--force]] [NOTEBOOK ...]``
+[--browser PATH] [--no-pdf] [--in-place [--force] | --as-saved] [NOTEBOOK ...]``
 
 * Each notebook runs top to bottom in a fresh kernel, ``--jobs`` at once (default: the number
   of cores), on a copy: ``notebooks/`` is untouched unless ``--in-place``, which refuses to
   overwrite a notebook that differs from its committed version (or that git cannot vouch for)
   unless ``--force``.
+* ``--as-saved`` runs nothing: the report shows the notebooks as saved (as run in JupyterLab,
+  or as committed). A notebook with a cell not run or an error is listed as failed, and one
+  whose answers are not those of the current design (``data/design.toml``) as stale, with the
+  key results that differ: the report is still written, and the exit status is 1.
 * ``DIR/taskNN_....html``: one page per task, its figures embedded, its code collapsed,
   inert (sanitised, no scripts, nothing from a network: see :mod:`.pages`).
 * ``DIR/index.html``: date and commit, package versions, contents, the key results grouped by
@@ -40,6 +44,8 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from ..display import answers
 from ..params import load
@@ -393,6 +399,7 @@ def _front_html(prov, contents, data, P, titles, failures, extras, answers=(),
              f"of a cordless electric angle nut-runner</p><dl>"
              f"<dt>Date</dt><dd>{html.escape(prov['date'])} (of the commit)</dd>"
              f"<dt>Commit</dt><dd>{html.escape(prov['commit'])}</dd>"
+             f"<dt>Notebooks</dt><dd>{html.escape(prov['run'])}</dd>"
              f"<dt>Python</dt><dd>{html.escape(prov['python'])}</dd>"
              f"<dt>Packages</dt><dd>{html.escape(prov['packages'])}</dd></dl>"
              + (f"<h2>What failed</h2><ul id='failures'>{fails}</ul>" if fails else "")
@@ -599,7 +606,7 @@ class _Progress:
 def build_report(out: str | Path = "report", *, in_place: bool = False, force: bool = False,
                  pdf: bool = True, notebooks=None, jobs: int | None = None, code: bool = False,
                  extras: bool = True, paper: str = "a4", browser: str | None = None,
-                 stream=sys.stderr) -> ReportResult:
+                 as_saved: bool = False, stream=sys.stderr) -> ReportResult:
     """Execute the notebooks and write the appendix; see the module docstring.
 
     Raises
@@ -614,6 +621,9 @@ def build_report(out: str | Path = "report", *, in_place: bool = False, force: b
     out = Path(out)
     if paper not in ("a4", "letter"):
         raise SystemExit(f"report --paper: expected 'a4' or 'letter', got {paper!r}")
+    if as_saved and in_place:
+        raise SystemExit("report: --as-saved runs no notebook, so there is nothing to write "
+                         "back with --in-place; give one of them")
     jobs = default_jobs() if jobs is None else jobs
     paths = [Path(p) for p in notebooks] if notebooks else task_notebooks()
     for p in paths:
@@ -629,7 +639,8 @@ def build_report(out: str | Path = "report", *, in_place: bool = False, force: b
         # the notebooks' kernels and the front page compute each part of the key results once
         with keyres.shared(new / SHARE_DIR):
             _build(new, out, paths, result, in_place=in_place, pdf=pdf, jobs=jobs, code=code,
-                   extras=extras, paper=paper, browser=browser, stream=stream)
+                   extras=extras, paper=paper, browser=browser, as_saved=as_saved,
+                   stream=stream)
         (new / MARKER).write_text("written by python -m nutrunner_lib report\n")
         _swap(new, out)
     finally:
@@ -642,20 +653,62 @@ def build_report(out: str | Path = "report", *, in_place: bool = False, force: b
     return result
 
 
+def _saved(path: Path) -> Outcome:
+    """A notebook as saved, as the outcome of a run: failed if a cell was not run or raised."""
+    import nbformat
+
+    nb = nbformat.read(path, as_version=4)
+    for number, cell in enumerate((c for c in nb.cells if c.cell_type == "code"), 1):
+        error = next((o for o in cell.get("outputs", []) if o.get("output_type") == "error"),
+                     None)
+        if error is not None:
+            return Outcome(path, None, f"code cell {number} raised {error.get('ename')}: "
+                           f"{error.get('evalue')} (as saved)", 0.0)
+        if cell.source.strip() and cell.get("execution_count") is None:
+            return Outcome(path, None, f"code cell {number} was not run (as saved); run the "
+                           "notebook, or build without --as-saved", 0.0)
+    return Outcome(path, nb, None, 0.0)
+
+
+def _stale(found: dict, data: dict) -> str | None:
+    """How a saved notebook's answers depart from the current design's key results, if they do.
+
+    ``found`` is :func:`.answers.collect` of the notebook, ``data`` the key results (SI).
+    """
+    differ = []
+    for a in found["answers"]:
+        saved, now = a["value_si"], data.get(a["key"]) if a["key"] else None
+        if now is None or saved is None or isinstance(saved, str):
+            continue
+        saved, now = np.atleast_1d(np.asarray(saved, float)), np.atleast_1d(np.asarray(now, float))
+        if saved.shape != now.shape or not np.allclose(saved, now, rtol=1e-6,
+                                                        atol=a["zero_below"]):
+            shown_now = ", ".join(answers.number(v * a["scale"]) for v in now)
+            differ.append(f"{a['key']} is {a['shown']} as saved, {shown_now} {a['unit']} now")
+    if not differ:
+        return None
+    more = f"; and {len(differ) - 3} more" if len(differ) > 3 else ""
+    return (f"stale: its answers are not those of the current design ({'; '.join(differ[:3])}"
+            f"{more}); run it again, or build without --as-saved")
+
+
 def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper, browser,
-           stream) -> None:
+           as_saved, stream) -> None:
     t0 = time.perf_counter()
-    progress = _Progress(len(paths), min(jobs, max(1, len(paths))), stream)
-    try:
-        outcomes = execute_all(_order(paths, out), jobs, on_done=progress, log_dir=new)
-    finally:
-        progress.close()
-    outcomes.sort(key=lambda o: paths.index(o.path))
+    if as_saved:
+        outcomes = [_saved(p) for p in paths]
+    else:
+        progress = _Progress(len(paths), min(jobs, max(1, len(paths))), stream)
+        try:
+            outcomes = execute_all(_order(paths, out), jobs, on_done=progress, log_dir=new)
+        finally:
+            progress.close()
+        outcomes.sort(key=lambda o: paths.index(o.path))
+        (new / TIMINGS).write_text(json.dumps({o.path.name: round(o.seconds, 2)
+                                               for o in outcomes}, indent=1), encoding="utf-8")
+        for log in new.glob("*.kernel.log"):
+            log.unlink()
     result.seconds["notebooks"] = time.perf_counter() - t0
-    (new / TIMINGS).write_text(json.dumps({o.path.name: round(o.seconds, 2) for o in outcomes},
-                                          indent=1), encoding="utf-8")
-    for log in new.glob("*.kernel.log"):
-        log.unlink()
 
     t1 = time.perf_counter()
     bodies, titles, entries = [], {}, []
@@ -719,8 +772,14 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
         data = keyres.compute(P, drivetrain=False)
     (new / "results.json").write_text(keyres.as_json(data), encoding="utf-8")
     result.seconds["results"] = time.perf_counter() - t2
-    prov = _provenance()
+    prov = dict(_provenance(), run="as saved: this report ran none of them" if as_saved else
+                "each run top to bottom in a fresh kernel by this report")
     found = [answers.collect(o.notebook) for o in outcomes if o.ok]
+    if as_saved:                 # saved outputs of another design would contradict the front
+        for o, f in zip([o for o in outcomes if o.ok], found, strict=True):
+            stale = _stale(f, data["results"])
+            if stale:
+                result.failures.append((o.path.name, stale))
     front_entries = ([("front", "answers-title", "Answers")]
                      if any(r["answers"] for r in found) else []) + \
         [("front", "key-results-title", "Key results"),
@@ -787,6 +846,7 @@ def main(args) -> int:
     try:
         with handle_signals():
             res = build_report(args.out, in_place=args.in_place, force=args.force,
+                               as_saved=args.as_saved,
                                pdf=not args.no_pdf, notebooks=args.notebooks or None,
                                jobs=args.jobs, code=args.code, extras=not args.no_extras,
                                paper=args.paper, browser=args.browser)
