@@ -1,14 +1,15 @@
 """A student's own valid design never stops a notebook: every notebook runs for design variants.
 
 Each variant is a temporary copy of ``data/design.toml`` with some keys changed the way a
-student would change them (the tuners' "Keep", or an edit): a non-integer stage ratio with a
-longer acceleration, a low snug torque and a smaller Monte Carlo sample; another friction
-coefficient within the assignment's range together with kept gains from each tuner's slider
-range that respect the limits; a current limit no gains can meet. Only the notebooks that read
-a changed key (``params.READ_BY``) are executed, in fresh kernels pointed at the copy
-(``NUTRUNNER_DESIGN``), with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may raise,
-and the checks a variant breaks (a rule it departs from, a limit it cannot meet) show as failed
-lines.
+student would change them (the tuners' "Keep", or an edit). One is a student's whole design:
+a non-integer stage ratio with a longer acceleration, a low snug torque and a smaller Monte
+Carlo sample, another friction coefficient within the assignment's range, and kept gains from
+each tuner's slider range that respect the limits (together rather than as two variants: the
+notebooks that read either change run once, not twice). The other is a current limit no gains
+can meet. Only the notebooks that read a changed key (``params.READ_BY``) are executed, in
+fresh kernels pointed at the copy (``NUTRUNNER_DESIGN``), with the checks not strict
+(``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant breaks (a rule it departs
+from, a limit it cannot meet) show as failed lines.
 """
 import os
 import shutil
@@ -28,16 +29,15 @@ from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, execute_all
 
 #: The variants: name -> design keys changed (SI values).
 VARIANTS = {
-    "non-integer stage ratio": {
+    "a student's design": {
         "gear.n_stage": 8.7,
         # a longer acceleration, and a snug torque below the free nut's damping torque: both
         # pass the snug torque within the reference's ramp (task 13's vectorised runs)
         "task07.t_acc": 0.08, "task13.T_snug": 4.0,
         # a quicker Monte Carlo of task 13 (a student's choice as well)
         "task13.samples": 2000,
-    },
-    "other friction and kept gains": {
         "bolt.mu": 0.12,
+        # gains kept from each tuner, within its slider range and the limits at this ratio
         "task03.k_p": 1.6, "task03.k_d": 1.4e-4,
         "task07.k_p": 0.2, "task07.k_i": 50.0,
         "task09.p.k_p": 1.5, "task09.pi.k_p": 0.15, "task09.pi.k_i": 40.0,
@@ -48,12 +48,12 @@ VARIANTS = {
     # limits' checks fail, the auto-tuning has nothing to suggest, and still no cell may raise
     "a current limit below the clamping's need": {"motor.I_max": 5.0},
 }
-#: Variants that respect every limit of the design (the others break some, on purpose).
-WITHIN_LIMITS = ("non-integer stage ratio", "other friction and kept gains")
+#: Variants that respect every limit of the design (the other breaks some, on purpose).
+WITHIN_LIMITS = ("a student's design",)
 
-#: Where a variant departs from a notebook's rule, that notebook must show a failed check line.
-SHOWS_A_FAILED_CHECK = {"non-integer stage ratio": (5, 13),
-                        "other friction and kept gains": (7,),
+#: Where a variant departs from a notebook's rule, that notebook must show a failed check line:
+#: tasks 5 and 13 for the non-integer ratio, task 7 for its other rule.
+SHOWS_A_FAILED_CHECK = {"a student's design": (5, 7, 13),
                         "a current limit below the clamping's need": (3, 9, 14)}
 
 
@@ -121,7 +121,7 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
         text = _text(nb)
         if task in SHOWS_A_FAILED_CHECK[name]:
             assert "[FAILED]" in text, f"{nb_path.name}: the departure is not shown"
-        if name == "other friction and kept gains" and task == 7:
+        if name == "a student's design" and task == 7:
             got = {a["key"]: a["value_si"] for a in answers.collect(nb)["answers"]}
             assert got["task07.k_p"] == VARIANTS[name]["task07.k_p"]   # the kept gain is used
     assert not failed, "notebooks that failed for a valid design:\n" + "\n".join(failed)
