@@ -7,8 +7,11 @@ import scipy.linalg as sl
 
 from nutrunner_lib.checks import ParameterError
 from nutrunner_lib.controllers.pi import SmoothRamp
+from nutrunner_lib.models import drivetrain as dtm
+from nutrunner_lib.models import motor
 from nutrunner_lib.sim import exact
 from nutrunner_lib.sim.loop import simulate_speed_loop
+from nutrunner_lib.sim.solver import simulate_lti, time_grid
 from nutrunner_lib.studies import tightening as tg
 
 
@@ -26,6 +29,39 @@ def test_expm_matches_scipy(scale):
 def test_expm_rejects_nan():
     with pytest.raises(ParameterError, match="NaN"):
         exact.expm(np.array([[np.nan]]))
+
+
+@pytest.mark.parametrize("model", ["motor, task 2", "rundown, task 6", "clamping, task 8"])
+def test_linear_step_equals_forced_response(P, model):
+    """The voltage steps from the matrices (no python-control) against python-control's
+    forced_response of the same named system: the same signals, equal to 1e-10 of each peak."""
+    if model.startswith("motor"):
+        mats, sys = motor.matrices(P.motor), motor.state_space(P.motor)
+        names, t, u = (motor.STATES, motor.OUTPUTS), time_grid(0.05, 4001), P.u_step
+    else:
+        k_nut = 0.0 if model.startswith("rundown") else tg.clamp_stiffness(P, 0.0)
+        mats, sys = dtm.matrices(P.motor, P.drivetrain, k_nut), \
+            dtm.state_space(P.motor, P.drivetrain, k_nut)
+        names = (dtm.STATES, dtm.OUTPUTS)
+        t, u = (time_grid(0.06, 6001), 1.0) if k_nut == 0 else (time_grid(40.0, 4001), P.U_max)
+    fast = exact.linear_step(*mats, t, u, *names)
+    ref = simulate_lti(sys, t, u)
+    assert list(fast.signals) == list(ref.signals) and fast.state_names == ref.state_names
+    for name in ref.signals:
+        scale = max(np.max(np.abs(ref[name])), 1e-300)
+        np.testing.assert_allclose(fast[name], ref[name], rtol=0, atol=1e-10 * scale,
+                                   err_msg=name)
+
+
+def test_linear_step_rejects_a_bad_grid_or_shape(P):
+    A, B, C, D = motor.matrices(P.motor)
+    with pytest.raises(ParameterError, match="uniform time grid"):
+        exact.linear_step(A, B, C, D, np.array([0.0, 1e-4, 3e-4]), 1.0, motor.STATES,
+                          motor.OUTPUTS)
+    with pytest.raises(ParameterError, match="do not fit"):
+        exact.linear_step(A, B, C, D, time_grid(1e-3, 11), 1.0, motor.STATES, ("i", "omega"))
+    with pytest.raises(ParameterError, match="u = nan"):
+        exact.linear_step(A, B, C, D, time_grid(1e-3, 11), np.nan, motor.STATES, motor.OUTPUTS)
 
 
 def _both(run_fn, **kw):

@@ -28,7 +28,7 @@ from .motor import MotorParams
 
 __all__ = ["DrivetrainParams", "STATES", "OUTPUTS", "SPEED_STATE", "NUT_ANGLE_STATE",
            "NUT_SPEED_STATE", "mdk", "check_mdk", "first_order_form",
-           "state_space", "output_matrices", "steady_speeds", "static_twist", "modes",
+           "matrices", "state_space", "output_matrices", "steady_speeds", "static_twist", "modes",
            "undamped_torsion_frequency", "energy_parts",
            "Modes", "InertiaPart", "OutputGeometry", "inertia_budget", "total_inertias"]
 
@@ -167,16 +167,25 @@ def output_matrices(m: MotorParams, p: DrivetrainParams):
     return C, Dm
 
 
-def state_space(m: MotorParams, p: DrivetrainParams, k_nut: float = 0.0,
-                name: str = "drivetrain") -> ct.StateSpace:
-    """The 4th-order model as a named state-space system.
+def matrices(m: MotorParams, p: DrivetrainParams, k_nut: float = 0.0):
+    """``A, B, C, D`` of the 4th-order model, states :data:`STATES`, outputs :data:`OUTPUTS`.
 
-    Input ``u`` [V]; outputs ``phi_1, phi_2, omega_1, omega_2, twist, T_sensed, i``.
+    Input ``u`` [V]; ``k_nut`` [N·m/rad] is the stiffness on the nut angle, as in :func:`mdk`
+    (0 in the rundown).
     """
     A, B = first_order_form(*mdk(m, p, k_nut))
     C, D = output_matrices(m, p)
-    return ct.ss(A, B, C, D, inputs=["u"], outputs=list(OUTPUTS), states=list(STATES),
-                 name=name)
+    return A, B, C, D
+
+
+def state_space(m: MotorParams, p: DrivetrainParams, k_nut: float = 0.0,
+                name: str = "drivetrain") -> ct.StateSpace:
+    """The 4th-order model as a named state-space system (the matrices of :func:`matrices`).
+
+    Input ``u`` [V]; outputs ``phi_1, phi_2, omega_1, omega_2, twist, T_sensed, i``.
+    """
+    return ct.ss(*matrices(m, p, k_nut), inputs=["u"], outputs=list(OUTPUTS),
+                 states=list(STATES), name=name)
 
 
 def steady_speeds(m: MotorParams, p: DrivetrainParams, u: float):

@@ -24,6 +24,10 @@ each other in the tests.
 A run costs a handful of matrix exponentials and a few matrix products per reference phase
 (the samples of a phase come from repeated squaring, ``Y_{2m} = Phi^m Y_m``), not thousands of
 right-hand-side calls: about a millisecond for a clamping run (``python -m nutrunner_lib bench``).
+
+Repeated squaring also gives the response of a linear model from its matrices to a constant
+input (:func:`linear_step`, the voltage steps of tasks 2, 6 and 8), without python-control,
+whose import costs seconds.
 """
 from __future__ import annotations
 
@@ -31,12 +35,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import ParameterError, check_kwargs
+from ..checks import ParameterError, check_kwargs, require
 from ..controllers.pi import SpeedLoop
-from .results import LoopRun, Stop
+from .results import LoopRun, SimResult, Stop
 
 __all__ = ["Augmented", "augment", "simulate_exact", "settled_below", "Settling", "event_rows",
-           "propagate", "expm", "balancing",
+           "propagate", "linear_step", "expm", "balancing",
            "STEP", "MAX_SWITCHES", "MAX_SAMPLES"]
 
 #: Sample step [s] at which the event functions are watched (the solution itself is exact).
@@ -197,9 +201,14 @@ def _rows_times(Y, M, chunk=2048):
 
 def propagate(A, y, h, m):
     """``Y_k = expm(A h)^k y`` for k = 0..m, by repeated squaring (shape (m+1, d))."""
+    return _powers(expm(A * h), y, m)
+
+
+def _powers(P, y, m):
+    """``Y_k = P^k y`` for k = 0..m, by repeated squaring (shape (m+1, d))."""
     out = np.empty((m + 1, y.size))
     out[0] = y
-    filled, P = 1, expm(A * h)
+    filled = 1
     while filled < m + 1:
         take = min(filled, m + 1 - filled)
         out[filled:filled + take] = _rows_times(out[:take], P)
@@ -207,6 +216,56 @@ def propagate(A, y, h, m):
         if filled < m + 1:
             P = P @ P
     return out
+
+
+def linear_step(A, B, C, D, t, u, states, outputs, input_name: str = "u") -> SimResult:
+    """Response of ``x' = A x + B u``, ``y = C x + D u`` from rest to a constant input.
+
+    The input is held as a state, ``(x, u)' = [[A, B], [0, 0]] (x, u)``, and the samples are
+    advanced by the matrix exponential of that system, by repeated squaring: exact on any step.
+    python-control's ``forced_response`` of the same model agrees to rounding (a test). The
+    exponential is scipy's, not the sliders' faster :func:`expm`: over thousands of steps a slow
+    mode compounds the step matrix's error, and task 8's 40 s clamping step stays within 2e-11
+    of the exact solution with scipy's, 4e-10 with :func:`expm`.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        The model's matrices, one input (``B`` and ``D`` have one column).
+    t : array_like
+        Uniform time grid [s] from 0.
+    u : float
+        The input from t = 0, in the model's unit (e.g. [V]).
+    states, outputs : sequence of str
+        Names of the states and of the outputs (the rows of ``C``); the signals carry them.
+    input_name : str
+        Name of the input's signal.
+    """
+    import scipy.linalg as sl
+
+    u = require("u", u, "finite", "linear_step")
+    A, B, C, D = (np.atleast_2d(np.asarray(X, float)) for X in (A, B, C, D))
+    n = A.shape[0]
+    if A.shape != (n, n) or B.shape != (n, 1) or C.shape != (len(outputs), n) \
+            or D.shape != (len(outputs), 1) or len(states) != n:
+        raise ParameterError(f"linear_step: A {A.shape}, B {B.shape}, C {C.shape}, D {D.shape} "
+                             f"do not fit {len(states)} states, one input and {len(outputs)} "
+                             f"outputs")
+    t = np.asarray(t, float)
+    h = np.diff(t)
+    if t.ndim != 1 or t.size < 2 or t[0] != 0 or not np.allclose(h, h[0], rtol=1e-9):
+        raise ParameterError("linear_step: needs a uniform time grid from 0")
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n] = A, B[:, 0]
+    y0 = np.zeros(n + 1)
+    y0[n] = u
+    Y = _powers(sl.expm(M * float(h[0])), y0, t.size - 1)
+    X = Y[:, :n].T
+    out = C @ X + D @ Y[None, :, n]
+    signals = {name: X[k] for k, name in enumerate(states)}
+    signals.update({name: out[k] for k, name in enumerate(outputs)})
+    signals[input_name] = np.full_like(t, u)
+    return SimResult(t, signals, tuple(states), {"method": "exact (matrix exponential)"})
 
 
 def _hermite(g0, g1, s0, s1, s):

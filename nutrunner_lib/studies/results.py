@@ -14,8 +14,9 @@ from ..controllers import limits
 from ..models import bolt as boltm
 from ..models import drivetrain, energy, gearbox, motor
 from ..params import Parameters, load
+from ..sim.exact import linear_step
 from ..sim.metrics import time_to_fraction
-from ..sim.solver import simulate_lti, time_grid
+from ..sim.solver import time_grid
 from . import pd_loop, sensitivity, strategies, tightening
 from .share import SHARE_ENV, fingerprint, shared
 from .share import once as _part
@@ -89,10 +90,13 @@ TASK = {"motor": "-", "gear": "5", "battery": "-", "drivetrain": "6", "bolt": "8
 
 
 def task02_step(P: Parameters, t=None):
-    """The task 2 voltage step on the full motor model (exact LTI simulation)."""
+    """The task 2 voltage step on the full motor model, exact (matrix exponential).
+
+    ``t``: a uniform time grid [s] from 0; by default eight mechanical time constants.
+    """
     if t is None:
         t = time_grid(8.0 * motor.mechanical_time_constant(P.motor), 4001)
-    return simulate_lti(motor.state_space(P.motor), t, P.u_step)
+    return linear_step(*motor.matrices(P.motor), t, P.u_step, motor.STATES, motor.OUTPUTS)
 
 
 def compute(P: Parameters | None = None, studies=True, drivetrain: bool = True,
@@ -241,7 +245,8 @@ def _drivetrain_results(P: Parameters, params: dict, res: dict, notes: dict) -> 
     res["task06.tau_mech"] = tightening.rundown_time_constant(P, step)
     res["task06.tau_mech_nut"] = tightening.rundown_time_constant_nut(P, step)
     res["task06.tau_twist"] = tightening.twist_relaxation_time(P)
-    modes = drivetrain.modes(drivetrain.state_space(P.motor, dt).A)
+    A, _, _, _ = drivetrain.matrices(P.motor, dt)
+    modes = drivetrain.modes(A)
     res["task06.f_osc"] = modes.oscillation_hz
     res["task06.f_damped_pairs"] = modes.frequencies_hz
     res["task06.f_torsion_undamped"] = drivetrain.undamped_torsion_frequency(dt)

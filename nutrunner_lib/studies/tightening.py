@@ -23,11 +23,11 @@ from ..models import bolt as boltm
 from ..models import drivetrain as dtm
 from ..models import human
 from ..params import Parameters
-from ..sim.exact import propagate
+from ..sim.exact import linear_step, propagate
 from ..sim.loop import simulate_speed_loop
 from ..sim.metrics import time_to_fraction
 from ..sim.results import LoopRun, SimResult
-from ..sim.solver import simulate_lti, simulate_until, time_grid
+from ..sim.solver import simulate_until, time_grid
 
 __all__ = ["rundown_step", "rundown_time_constant", "rundown_time_constant_nut",
            "twist_relaxation_time", "rundown_reference", "rundown_run",
@@ -39,9 +39,13 @@ __all__ = ["rundown_step", "rundown_time_constant", "rundown_time_constant_nut",
            "target_as_asked"]
 
 
-def rundown_step(P: Parameters, u=1.0, t_end=0.05, n=5001):
-    """Voltage step on the 4th-order rundown model (no bolt), exact LTI simulation."""
-    return simulate_lti(dtm.state_space(P.motor, P.drivetrain), time_grid(t_end, n), u)
+def rundown_step(P: Parameters, u=1.0, t_end=0.05, n=5001) -> SimResult:
+    """Voltage step ``u`` [V] on the 4th-order rundown model (no bolt), exact.
+
+    ``n`` samples up to ``t_end`` [s]; by the matrix exponential (:func:`~.exact.linear_step`).
+    """
+    return linear_step(*dtm.matrices(P.motor, P.drivetrain), time_grid(t_end, n), u,
+                       dtm.STATES, dtm.OUTPUTS)
 
 
 def rundown_time_constant(P: Parameters, step=None) -> float:
