@@ -353,6 +353,11 @@ LATENCY_CASES = {"task 3": (NOTEBOOK, 0, "k_p"), "task 7": (LATENCY_NOTEBOOKS[0]
                  "task 14 (task 3's)": (TASK14, 0, "k_p")}
 MOVES = 12
 LATENCY_FILE = ARTIFACTS / "latency.json"
+#: Set (by ``python -m nutrunner_lib bench``) to time every tuner of LATENCY_CASES. In the
+#: suite the latency test times the tuners the other tests have run anyway: running tasks 7's
+#: and 11's notebooks in the browser only to time them cost 40 s of the suite, and their
+#: tuners are the same component, tested without a browser in test_widgets.py.
+ALL_CASES_ENV = "NUTRUNNER_BROWSER_LATENCY_ALL"
 
 
 @pytest.fixture(scope="module")
@@ -547,7 +552,8 @@ def test_tuner_latency_in_the_browser(lab, page):
 
 
 #: Latencies measured so far in this session, by case (the tests that run a tuner's notebook
-#: anyway measure it there; the latency test measures the rest and writes them all).
+#: anyway measure it there; the latency test writes them all, and with ALL_CASES_ENV measures
+#: the rest).
 MEASURED: dict = {}
 
 
@@ -574,7 +580,10 @@ def _measure(page, case: str) -> None:
 
 
 def _latencies(lab, page) -> dict:
-    for case, (notebook, _index, _gain) in LATENCY_CASES.items():
+    wanted = (list(LATENCY_CASES) if os.environ.get(ALL_CASES_ENV) else
+              list(MEASURED) or [next(iter(LATENCY_CASES))])
+    for case in wanted:
+        notebook = LATENCY_CASES[case][0]
         if case not in MEASURED:
             _open(page, lab, notebook)
             _run_all(page, lab, notebook)

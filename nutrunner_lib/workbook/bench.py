@@ -212,7 +212,9 @@ def browser_latency() -> list[dict]:
     BROWSER_LATENCY.unlink(missing_ok=True)
     cmd = [sys.executable, "-m", "pytest", "tests/test_browser.py", "-q", "-p",
            "no:cacheprovider", "-k", "latency"]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    # every tuner (in the suite the test times only those the other tests ran)
+    env = dict(os.environ, NUTRUNNER_BROWSER_LATENCY_ALL="1")
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
     if proc.returncode != 0 or not BROWSER_LATENCY.is_file():
         raise RuntimeError(f"bench: the browser latency test failed:\n{proc.stdout[-2000:]}")
     return [{"case": case, **{k: v for k, v in r.items() if k != "times_ms"}}
