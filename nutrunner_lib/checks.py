@@ -7,6 +7,7 @@ numpy or scipy, nor as a silently wrong result.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 
@@ -48,6 +49,8 @@ def shown(value) -> str:
     >>> shown(10 ** 400)
     '1.000e+400 (a whole number of 401 digits)'
     """
+    if isinstance(value, float) and type(value) is not float:
+        value = float(value)               # numpy's float64 as the number, not np.float64(…)
     text = repr(value)
     if len(text) <= SHOWN_CHARS:
         return text
@@ -81,17 +84,23 @@ def require(name: str, value, condition: str = "positive", where: str = "") -> f
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; expected one of {sorted(CONDITIONS)}")
     expected, test = CONDITIONS[condition]
-    prefix = f"{where}: " if where else ""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ParameterError(f"{prefix}{name} = {shown(value)}: expected {expected}, got a "
-                             f"{type(value).__name__}")
+    # a float (numpy's too) or an int passes at once; the abstract check is slow, and the
+    # sensitivity study checks half a million values
+    if not (type(value) is int or isinstance(value, float)) and (
+            isinstance(value, bool) or not isinstance(value, numbers.Real)):
+        raise ParameterError(f"{_prefix(where)}{name} = {shown(value)}: expected {expected}, "
+                             f"got a {type(value).__name__}")
     try:
         ok = math.isfinite(value) and test(value)
     except OverflowError:          # an integer too large for a float
         ok = False
     if not ok:
-        raise ParameterError(f"{prefix}{name} = {shown(value)}: expected {expected}")
+        raise ParameterError(f"{_prefix(where)}{name} = {shown(value)}: expected {expected}")
     return int(value) if condition in INTEGER_CONDITIONS else float(value)
+
+
+def _prefix(where: str) -> str:
+    return f"{where}: " if where else ""
 
 
 def checked(condition: str, *, default=dataclasses.MISSING, sane: tuple | None = None):
@@ -124,8 +133,7 @@ def check_value(name: str, value, condition: str, sane: tuple | None, where: str
     """:func:`require` plus the sane range: the whole check of one field's value."""
     value = require(name, value, condition, where)
     if sane is not None and not sane[0] <= value <= sane[1]:
-        prefix = f"{where}: " if where else ""
-        raise ParameterError(f"{prefix}{name} = {shown(value)} is outside the sane range "
+        raise ParameterError(f"{_prefix(where)}{name} = {shown(value)} is outside the sane range "
                              f"[{sane[0]:g}, {sane[1]:g}]; check its unit")
     return value
 
@@ -138,13 +146,16 @@ def check_dataclass(obj) -> None:
     ``MotorParams(R=1, ...)`` stores ``1.0``.
     """
     where = type(obj).__name__
-    for f in dataclasses.fields(obj):
-        condition = f.metadata.get("condition")
-        if condition is None:
-            continue
-        value = check_value(f.name, getattr(obj, f.name), condition, f.metadata.get("sane"),
-                            where)
-        object.__setattr__(obj, f.name, value)
+    for name, condition, sane in _checked_fields(type(obj)):
+        object.__setattr__(obj, name, check_value(name, getattr(obj, name), condition, sane,
+                                                  where))
+
+
+@functools.cache
+def _checked_fields(cls) -> tuple:
+    """``(name, condition, sane)`` of each checked field of the dataclass ``cls``."""
+    return tuple((f.name, f.metadata["condition"], f.metadata.get("sane"))
+                 for f in dataclasses.fields(cls) if "condition" in f.metadata)
 
 
 def check_kwargs(function: str, given: dict, allowed) -> None:

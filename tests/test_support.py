@@ -115,6 +115,20 @@ def test_require_and_kwargs():
         check_kwargs("g", {"rtoll": 1}, ("rtol",))
 
 
+def test_require_takes_real_numbers_of_any_type_and_nothing_else():
+    import fractions
+
+    import numpy as np
+    for value in (3, 3.0, np.float64(3.0), np.float32(3.0), np.int64(3), fractions.Fraction(3)):
+        assert require("x", value) == 3.0 and type(require("x", value)) is float
+    assert type(require("n", np.int64(5), "count")) is int
+    for value, kind in ((True, "bool"), ("3", "str"), (None, "NoneType"), (3 + 0j, "complex")):
+        with pytest.raises(ParameterError, match=rf"x = .*: expected .*, got a {kind}"):
+            require("x", value)
+    with pytest.raises(ParameterError, match="x = nan: expected"):
+        require("x", np.float64("nan"))
+
+
 def test_simulate_ode_input_checks(P):
     t = time_grid(1e-3, 11)
     with pytest.raises(ParameterError, match=r"x0 has shape \(3,\), expected \(2,\)"):
