@@ -112,6 +112,11 @@ def test_as_saved_runs_nothing_and_says_so(report):
     assert "s left]" not in report["proc"].stderr and "FAILED" not in report["proc"].stderr
     cover = (report["out"] / "index.html").read_text(encoding="utf-8")
     assert "as saved: this report ran none of them" in cover and "What failed" not in cover
+    # the notebooks whose answers quote no key result cannot be checked, and are named
+    unchecked = re.search(r"\(([^()]*) quote none", cover).group(1).split(", ")
+    assert unchecked == ["task01_dc_motor_models", "task13_tightening_strategies",
+                         "task14_constrained_tuning", "task15_gear_ratio_explorer",
+                         "task16_sensitivity"]
 
 
 def test_every_task_page_has_its_title_and_figures(report):

@@ -772,14 +772,21 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
         data = keyres.compute(P, drivetrain=False)
     (new / "results.json").write_text(keyres.as_json(data), encoding="utf-8")
     result.seconds["results"] = time.perf_counter() - t2
-    prov = dict(_provenance(), run="as saved: this report ran none of them" if as_saved else
-                "each run top to bottom in a fresh kernel by this report")
+    run = "each run top to bottom in a fresh kernel by this report"
     found = [answers.collect(o.notebook) for o in outcomes if o.ok]
     if as_saved:                 # saved outputs of another design would contradict the front
+        unchecked = []
         for o, f in zip([o for o in outcomes if o.ok], found, strict=True):
             stale = _stale(f, data["results"])
             if stale:
                 result.failures.append((o.path.name, stale))
+            if not any(a["key"] for a in f["answers"]):
+                unchecked.append(o.path.stem)
+        run = ("as saved: this report ran none of them; each notebook's answers that quote a "
+               "key result were compared with the current design" +
+               (f" ({', '.join(unchecked)} quote none, so nothing tells whether they are "
+                "those of this design)" if unchecked else ""))
+    prov = dict(_provenance(), run=run)
     front_entries = ([("front", "answers-title", "Answers")]
                      if any(r["answers"] for r in found) else []) + \
         [("front", "key-results-title", "Key results"),
