@@ -80,11 +80,11 @@ def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
     assert "task02.T_stall" in keys and not any(k.startswith(("task13.", "task16.")) for k in keys)
 
 
-def _saved_answer(path, value_si):
+def _saved_answer(path, value_si, key="task03.k_p"):
     """A notebook as JupyterLab saves it: one run cell whose output is an answer quoting
-    task03.k_p (the PD gain of the design)."""
+    ``key`` (by default task03.k_p, the PD gain of the design)."""
     a = answers.Answers(3)
-    a.add("Q1", "proportional gain", value_si, "V·s/rad", "kept", key="task03.k_p")
+    a.add("Q1", "proportional gain", value_si, "V·s/rad", "kept", key=key, missing="not reached")
     nb = nbformat.read(make_notebook(path, "a"), as_version=4)
     nb.cells[1].execution_count = 1
     nb.cells[1].outputs = [nbformat.v4.new_output("execute_result",
@@ -103,20 +103,28 @@ def test_as_saved_names_notebooks_not_run_failed_or_stale(tmp_path):
     broken.cells[1].outputs = [nbformat.v4.new_output("error", ename="ZeroDivisionError",
                                                       evalue="division by zero", traceback=[])]
     nbformat.write(broken, tmp_path / "task05_broken.ipynb")
-    paths = [fresh, stale, never, tmp_path / "task05_broken.ipynb"]
+    # a value where the design now has none, and none where it now has one
+    gone = _saved_answer(tmp_path / "task03_gone.ipynb", 0.2, key="task03.no_such_result")
+    back = _saved_answer(tmp_path / "task03_back.ipynb", None)
+    paths = [fresh, stale, never, tmp_path / "task05_broken.ipynb", gone, back]
     before = {p: p.read_bytes() for p in paths}
     t0 = time.monotonic()
     res = build_report(tmp_path / "out", pdf=False, notebooks=paths, as_saved=True)
     assert res.seconds["notebooks"] < 5 and time.monotonic() - t0 < 120     # no kernel
     failed = dict(res.failures)
-    assert set(failed) == {"task03_stale.ipynb", "task04_never.ipynb", "task05_broken.ipynb"}
+    assert set(failed) == {"task03_stale.ipynb", "task04_never.ipynb", "task05_broken.ipynb",
+                           "task03_gone.ipynb", "task03_back.ipynb"}
+    assert "task03.no_such_result is 0.2 V·s/rad as saved, none now" in failed["task03_gone.ipynb"]
+    assert f"task03.k_p is not reached as saved, {answers.number(k_p)} V·s/rad now" in \
+        failed["task03_back.ipynb"]
     assert "stale" in failed["task03_stale.ipynb"] and "task03.k_p" in failed["task03_stale.ipynb"]
     assert f"{answers.number(1.5 * k_p)} V·s/rad as saved, {answers.number(k_p)} V·s/rad now" \
         in failed["task03_stale.ipynb"]
     assert "code cell 1 was not run" in failed["task04_never.ipynb"]
     assert "ZeroDivisionError" in failed["task05_broken.ipynb"]
     # the stale notebook is still shown (named as stale); the ones that did not run are not
-    assert [p[0] for p in res.pages] == ["task03_fresh", "task03_stale"]
+    assert [p[0] for p in res.pages] == ["task03_fresh", "task03_stale", "task03_gone",
+                                         "task03_back"]
     assert {p: p.read_bytes() for p in paths} == before
     index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
     assert "as saved: this report ran none of them" in index and "stale" in index

@@ -677,14 +677,18 @@ def _stale(found: dict, data: dict) -> str | None:
     """
     differ = []
     for a in found["answers"]:
-        saved, now = a["value_si"], data.get(a["key"]) if a["key"] else None
-        if now is None or saved is None or isinstance(saved, str):
+        saved, now = a["value_si"], data.get(a["key"])
+        if a["key"] is None or isinstance(saved, str) or (saved is None and now is None):
             continue
-        saved, now = np.atleast_1d(np.asarray(saved, float)), np.atleast_1d(np.asarray(now, float))
-        if saved.shape != now.shape or not np.allclose(saved, now, rtol=1e-6,
+        if saved is not None and now is not None:
+            saved, now = (np.atleast_1d(np.asarray(v, float)) for v in (saved, now))
+            if saved.shape == now.shape and np.allclose(saved, now, rtol=1e-6,
                                                         atol=a["zero_below"]):
-            shown_now = ", ".join(answers.number(v * a["scale"]) for v in now)
-            differ.append(f"{a['key']} is {a['shown']} as saved, {shown_now} {a['unit']} now")
+                continue
+        # a value against another, or against none (a target reached in one design only)
+        shown_now = "none" if now is None else ", ".join(
+            answers.number(v * a["scale"]) for v in np.atleast_1d(now)) + f" {a['unit']}".rstrip()
+        differ.append(f"{a['key']} is {a['shown']} as saved, {shown_now} now")
     if not differ:
         return None
     more = f"; and {len(differ) - 3} more" if len(differ) > 3 else ""
