@@ -130,6 +130,22 @@ def test_as_saved_names_notebooks_not_run_failed_or_stale(tmp_path):
     assert "as saved: this report ran none of them" in index and "stale" in index
 
 
+def test_as_saved_does_not_call_notebooks_stale_when_the_key_results_fail(tmp_path,
+                                                                         monkeypatch):
+    real = keyres.compute
+
+    def compute(P=None, studies=True, drivetrain=True, notes=None):
+        if drivetrain:
+            raise RuntimeError("no clamping for this design")
+        return real(P, studies=studies, drivetrain=drivetrain, notes=notes)
+    monkeypatch.setattr(keyres, "compute", compute)
+    saved = _saved_answer(tmp_path / "task06_saved.ipynb", 0.0037, key="task06.tau_mech")
+    res = build_report(tmp_path / "out", pdf=False, notebooks=[saved], as_saved=True)
+    assert [name for name, _ in res.failures] == ["key results"]    # not "stale" as well
+    index = (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
+    assert "could not be compared with the current design" in index
+
+
 def test_as_saved_and_in_place_exclude_each_other(tmp_path):
     with pytest.raises(SystemExit, match="--as-saved runs no notebook"):
         build_report(tmp_path / "out", as_saved=True, in_place=True)

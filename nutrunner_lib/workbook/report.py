@@ -673,7 +673,8 @@ def _saved(path: Path) -> Outcome:
 def _stale(found: dict, data: dict) -> str | None:
     """How a saved notebook's answers depart from the current design's key results, if they do.
 
-    ``found`` is :func:`.answers.collect` of the notebook, ``data`` the key results (SI).
+    ``found`` is :func:`.answers.collect` of the notebook, ``data`` the key results and the
+    entries of ``data/`` (SI) that answers may quote.
     """
     differ = []
     for a in found["answers"]:
@@ -778,10 +779,15 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
     result.seconds["results"] = time.perf_counter() - t2
     run = "each run top to bottom in a fresh kernel by this report"
     found = [answers.collect(o.notebook) for o in outcomes if o.ok]
-    if as_saved:                 # saved outputs of another design would contradict the front
+    if as_saved and any(name == "key results" for name, _ in result.failures):
+        run = ("as saved: this report ran none of them, and their answers could not be compared "
+               "with the current design (its key results failed)")
+    elif as_saved:               # saved outputs of another design would contradict the front
         unchecked = []
+        # an answer may quote a key result or an entry of data/ (gear.n_stage)
+        quoted = {**data["parameters"], **data["results"]}
         for o, f in zip([o for o in outcomes if o.ok], found, strict=True):
-            stale = _stale(f, data["results"])
+            stale = _stale(f, quoted)
             if stale:
                 result.failures.append((o.path.name, stale))
             if not any(a["key"] for a in f["answers"]):
