@@ -193,6 +193,10 @@ def _shared_parts(f: Family) -> np.ndarray:
     return np.concatenate([np.ravel(np.asarray(p, float)) for p in parts])
 
 
+#: The family's loops are affine only where the voltage is not limited: the linear mode.
+LINEAR = ("linear",)
+
+
 def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
                  ratio: float = 1.0, check: bool = True) -> Family:
     """The affine family of ``make_loop(k_p, k_i, k_nut) -> SpeedLoop``.
@@ -203,14 +207,14 @@ def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
     fails); a caller building many families of one builder may check the first only.
     """
     base = (0.1, 1.0, 100.0)
-    augs = [augment(make_loop(*base))]
+    L0 = make_loop(*base)
+    augs = [augment(L0, LINEAR)]
     for j in range(3):
         theta = list(base)
         theta[j] += 1.0
-        augs.append(augment(make_loop(*theta)))
+        augs.append(augment(make_loop(*theta), LINEAR))
     a0 = augs[0]
     n, d = a0.n, a0.y0.size
-    L0 = make_loop(*base)
     w_nut = L0.nut_speed_index
     phi_nut = L0.nut_angle_index
     ic = n + 1
@@ -223,7 +227,7 @@ def clamp_family(make_loop: Callable[[float, float, float], SpeedLoop],
         dT0[w_nut, ic] = dirs[2][w_nut, phi_nut]       # -1/J_nut: a torque T_0 against the nut
         # affine check at another point (a misuse, e.g. a nonlinear builder, fails here)
         probe = (0.37, 11.0, 250.0)
-        want = augment(make_loop(*probe)).A["linear", phase] if check else None
+        want = augment(make_loop(*probe), LINEAR).A["linear", phase] if check else None
         got = intercept + sum(t * D for t, D in zip(probe, dirs, strict=True)) if check \
             else None
         if check and not np.allclose(got, want, rtol=1e-9, atol=1e-9 * np.max(np.abs(want))):

@@ -77,8 +77,12 @@ class Augmented:
     U_max: float
 
 
-def augment(L: SpeedLoop) -> Augmented:
-    """Build the mode/phase matrices of a :class:`~nutrunner_lib.controllers.pi.SpeedLoop`."""
+def augment(L: SpeedLoop, modes: tuple = _MODES) -> Augmented:
+    """Build the mode/phase matrices of a :class:`~nutrunner_lib.controllers.pi.SpeedLoop`.
+
+    ``modes``: those of ``("linear", "upper limit", "lower limit")`` to build (an affine
+    family of loops needs only the linear one).
+    """
     n = L.n_plant
     d = n + 1 + len(_EXO)
     iz, ic, ip, is_, ico = n, n + 1, n + 2, n + 3, n + 4
@@ -107,7 +111,7 @@ def augment(L: SpeedLoop) -> Augmented:
     exo[is_, ico], exo[ico, is_] = w, -w
     A = {}
     for phase, (r, u) in enumerate(zip(r_rows, u_rows, strict=True)):
-        for mode in _MODES:
+        for mode in modes:
             M = exo.copy()
             M[:n, :n] = L.A
             e_row = r - s_row
