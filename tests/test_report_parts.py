@@ -130,8 +130,9 @@ def test_as_saved_names_notebooks_not_run_failed_or_stale(tmp_path):
     assert "as saved: this report ran none of them" in index and "stale" in index
 
 
-def test_as_saved_does_not_call_notebooks_stale_when_the_key_results_fail(tmp_path,
-                                                                         monkeypatch):
+@pytest.fixture
+def no_drivetrain_results(monkeypatch):
+    """The key results of tasks 6-12 raise (a design the notebooks ran with, the library not)."""
     real = keyres.compute
 
     def compute(P=None, studies=True, drivetrain=True, notes=None):
@@ -139,6 +140,10 @@ def test_as_saved_does_not_call_notebooks_stale_when_the_key_results_fail(tmp_pa
             raise RuntimeError("no clamping for this design")
         return real(P, studies=studies, drivetrain=drivetrain, notes=notes)
     monkeypatch.setattr(keyres, "compute", compute)
+
+
+def test_as_saved_does_not_call_notebooks_stale_when_the_key_results_fail(
+        tmp_path, no_drivetrain_results):
     saved = _saved_answer(tmp_path / "task06_saved.ipynb", 0.0037, key="task06.tau_mech")
     res = build_report(tmp_path / "out", pdf=False, notebooks=[saved], as_saved=True)
     assert [name for name, _ in res.failures] == ["key results"]    # not "stale" as well
@@ -151,16 +156,10 @@ def test_as_saved_and_in_place_exclude_each_other(tmp_path):
         build_report(tmp_path / "out", as_saved=True, in_place=True)
 
 
-def test_key_results_that_cannot_be_computed_are_named_not_a_traceback(tmp_path, monkeypatch):
+def test_key_results_that_cannot_be_computed_are_named_not_a_traceback(
+        tmp_path, no_drivetrain_results):
     """A design the notebooks ran with but whose key results raise: the report is written with
     the key results of tasks 1-5 and names what failed (the CLI exits 1)."""
-    real = keyres.compute
-
-    def compute(P=None, studies=True, drivetrain=True, notes=None):
-        if drivetrain:
-            raise RuntimeError("no clamping for this design")
-        return real(P, studies=studies, drivetrain=drivetrain, notes=notes)
-    monkeypatch.setattr(keyres, "compute", compute)
     nbp = make_notebook(tmp_path / "task01_fine.ipynb", "print('fine')")
     res = build_report(tmp_path / "out", pdf=False, notebooks=[nbp])
     assert res.failures == [("key results", "RuntimeError: no clamping for this design")]
