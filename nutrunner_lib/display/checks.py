@@ -15,6 +15,7 @@ from __future__ import annotations
 import html
 import json
 import os
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,7 +168,8 @@ class Checks:
             extra = "" if c.passed or not c.consequence else \
                 f"<br><i>{html.escape(c.consequence)}</i>"
             rows.append(f"<tr><td style='color:{colour};font-weight:bold'>{mark}</td>"
-                        f"<td>{html.escape(c.name)}</td><td>{html.escape(c.detail)}{extra}</td>"
+                        f"<td>{html.escape(c.name)}</td><td>{_unbroken_numbers(c.detail)}{extra}"
+                        f"</td>"
                         f"</tr>")
         return (f"<table class='nutrunner-checks'><caption style='text-align:left'>"
                 f"<b>{html.escape(self.summary())}</b></caption>{''.join(rows)}</table>")
@@ -178,3 +180,20 @@ class Checks:
                             "kind": c.kind, "consequence": c.consequence} for c in self.items]}
         return {"text/plain": repr(self), "text/html": self._repr_html_(),
                 MIME: json.loads(json.dumps(data))}
+
+
+#: A number as the check lines print it (``-3.3e-11``, ``0.04754``, ``1e-09``).
+_NUMBER = re.compile(r"[-+−]?\d[\d.]*(?:e[-+]\d+)?")
+
+
+def _unbroken_numbers(text: str) -> str:
+    """``text`` as HTML, each number in a ``<span class='num'>`` that a line may not break.
+
+    A browser breaks a line after a hyphen, so "1e-06" in a narrow cell printed as "1e-" and
+    "06"; the report's pages keep ``span.num`` whole.
+    """
+    out, end = [], 0
+    for m in _NUMBER.finditer(text):          # escaped piece by piece: no entity is split
+        out += [html.escape(text[end:m.start()]), f"<span class='num'>{m.group(0)}</span>"]
+        end = m.end()
+    return "".join(out) + html.escape(text[end:])

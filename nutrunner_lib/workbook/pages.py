@@ -30,6 +30,7 @@ WIDGET_NOTE = ("[interactive tuner: open the notebook in JupyterLab to use it; t
 
 CSS = """
 @page { margin: 13mm 13mm 16mm 13mm; }
+span.num { white-space: nowrap; }
 html { font-family: "DejaVu Sans", "Liberation Sans", Arial, Helvetica, sans-serif;
        font-size: 10.5pt; line-height: 1.38; color: #111; }
 body { max-width: 190mm; margin: 1.5em auto; padding: 0 1em; }
