@@ -22,6 +22,7 @@ import math
 import numbers
 import os
 import re
+import shutil
 import stat
 import tempfile
 import tomllib
@@ -30,6 +31,7 @@ from pathlib import Path
 
 import filelock
 import pint
+import platformdirs
 import tomlkit
 
 from .checks import (
@@ -75,8 +77,31 @@ def design_file() -> Path:
     """The design file in use: ``$NUTRUNNER_DESIGN`` if set, else ``data/design.toml``."""
     return Path(os.environ.get(DESIGN_ENV) or DESIGN_FILE)
 
-_UREG = pint.UnitRegistry()
-_UREG.define("Nm = newton * meter")        # data sheets print "mNm" and "Nm"
+
+def _unit_registry() -> pint.UnitRegistry:
+    """The unit registry, from pint's disk cache of its parsed definitions where it can.
+
+    Parsing pint's definitions costs ~0.2 s, paid again by every notebook kernel; pint's cache
+    (kept in the workbook's own folder of the user's cache, keyed by the definitions' content)
+    brings that to ~0.03 s. A cache that cannot be read (a file cut short) is removed and
+    written again; where none can be written (a read-only home) the definitions are parsed. The
+    units are the same either way (a test compares them).
+    """
+    folder = platformdirs.user_cache_path("nutrunner") / f"pint-{pint.__version__}"
+    for attempt in range(2):
+        try:
+            reg = pint.UnitRegistry(cache_folder=folder)
+            break
+        except Exception:                   # noqa: BLE001 - any trouble with the cache
+            if attempt == 0:
+                shutil.rmtree(folder, ignore_errors=True)
+    else:
+        reg = pint.UnitRegistry()
+    reg.define("Nm = newton * meter")       # data sheets print "mNm" and "Nm"
+    return reg
+
+
+_UREG = _unit_registry()
 
 # --- typed design specifications: what each task asks and what the workbook chose -------------
 

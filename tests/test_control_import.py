@@ -62,3 +62,30 @@ def test_the_matrix_paths_do_not_import_python_control():
         "python-control imported by the first path marked yes:\n" + "\n".join(out)
     # the check sees an import where there is one
     assert out[-1] == f"{DETECTED[0]}: yes"
+
+
+#: Imported on first use only: each costs a notebook kernel 0.3-2 s at start-up.
+ON_FIRST_USE = ("control", "scipy.integrate", "scipy.signal", "scipy.stats", "scipy.optimize")
+
+
+def test_importing_the_library_loads_no_solver_or_python_control():
+    """A notebook's first cell imports the library; the solvers it may not use wait for use.
+
+    Every module of the library (the workbook's tooling aside) imported in a fresh interpreter
+    loads none of :data:`ON_FIRST_USE`; a solver run then loads ``scipy.integrate`` (the check
+    sees an import where there is one).
+    """
+    code = ("import importlib, pkgutil, sys\n"
+            "import nutrunner_lib as nl\n"
+            "for m in pkgutil.walk_packages(nl.__path__, 'nutrunner_lib.'):\n"
+            "    if '.workbook' not in m.name and m.name != 'nutrunner_lib.__main__':\n"
+            "        importlib.import_module(m.name)\n"
+            f"print(sorted(m for m in {ON_FIRST_USE!r} if m in sys.modules))\n"
+            "from nutrunner_lib.sim.solver import simulate_ode\n"
+            "simulate_ode(lambda t, x, u, p: -x, [1.0], [0.0, 1.0], 0.0, None, ['x'])\n"
+            "print('scipy.integrate' in sys.modules)\n")
+    env = {k: v for k, v in os.environ.items() if k != SHARE_ENV}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == ["[]", "True"]

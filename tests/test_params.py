@@ -21,6 +21,35 @@ def test_conversions_match_hand_arithmetic(P):
     assert P.tool.n_free == pytest.approx(375 * RPM)
 
 
+
+def test_the_cached_unit_registry_converts_as_parsed_definitions_do(P, tmp_path, monkeypatch):
+    """pint's disk cache gives the units a fresh parse gives, and a cache cut short heals."""
+    import pint
+    import platformdirs
+
+    from nutrunner_lib import params
+
+    monkeypatch.setattr(platformdirs, "user_cache_path", lambda name: tmp_path / name)
+    params._unit_registry()                                   # writes the cache
+    pickles = sorted(tmp_path.rglob("*.pickle"))
+    assert pickles, "no cache written"
+    cached = params._unit_registry()                          # reads it
+    parsed = pint.UnitRegistry()
+    parsed.define("Nm = newton * meter")
+
+    def si(reg, e):
+        q = reg.Quantity(e.value, params._pint_unit(e.unit))
+        return q.to(params._pint_unit(e.si_unit)).magnitude
+
+    for e in P.entries:
+        assert si(cached, e) == si(parsed, e) == e.si_value, e.key
+    sizes = [p.stat().st_size for p in pickles]
+    for p in pickles:                                         # another kernel's write, cut short
+        p.write_bytes(p.read_bytes()[:100])
+    healed = params._unit_registry()
+    assert [p.stat().st_size for p in pickles] == sizes       # written again, whole
+    assert all(si(healed, e) == e.si_value for e in P.entries)
+
 def test_entries_keep_source_units_and_sources(P):
     e = P.entry("motor.k_E")
     assert (e.value, e.unit, e.si_unit) == (4.555, "mV/rpm", "V*s/rad")

@@ -9,7 +9,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .._lazy import ct
 from ..models import motor
@@ -115,6 +114,8 @@ def compare_solvers(A, B, u, t_end, methods=("RK45", "RK23", "Radau", "BDF", "LS
     exact = ct.forced_response(sys, t_out, np.full_like(t_out, u), return_x=True).states
     scale = np.max(np.abs(exact), axis=1)
     scale[scale == 0] = 1.0
+    from scipy.integrate import solve_ivp
+
     rows = []
     for method in methods:
         t0 = time.perf_counter()

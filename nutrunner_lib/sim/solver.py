@@ -12,7 +12,6 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .._lazy import ct
 from ..checks import ParameterError, check_kwargs
@@ -80,6 +79,8 @@ def simulate_ode(rhs, x0, t, u, p, state_names, outputs=None, settings: SolverSe
         raise ParameterError(f"simulate_ode: x0 has shape {x0.shape}, expected "
                              f"({len(state_names)},) for states {list(state_names)}")
     u_fun = u if callable(u) else (lambda _t, _u=float(u): _u)
+    from scipy.integrate import solve_ivp  # on first use: its import costs ~0.3 s a kernel
+
     sol = solve_ivp(lambda tt, x: rhs(tt, x, u_fun(tt), p), (t[0], t[-1]), x0,
                     method=settings.method, t_eval=t, rtol=settings.rtol, atol=settings.atol,
                     **kwargs)
@@ -224,6 +225,8 @@ def simulate_until(rhs, x0, t_max, p, state_names, event=None, watch=(), n_out=2
             raise RuntimeError(f"simulate_until: the solver stalled at t = {t:.6g} s after "
                                f"{MAX_NFEV} evaluations (a discontinuous or chattering model?)")
         return rhs(t, x, p)
+
+    from scipy.integrate import solve_ivp
 
     sol = solve_ivp(guarded, (t0, t_max), x0, method=settings.method, rtol=settings.rtol,
                     atol=settings.atol, dense_output=True, events=events or None, **kwargs)
