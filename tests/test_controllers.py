@@ -145,3 +145,24 @@ def test_the_pd_loop_by_matrix_exponential_equals_forced_response_and_the_diagra
         np.testing.assert_allclose(fast[name], diagram[name], rtol=0, atol=1e-9 * scale)
     with pytest.raises(ParameterError, match="uniform time grid"):
         simulate_pd(P.motor, P.pd_gains, 12.0, np.array([0.0, 1e-4, 3e-4]), method="exact")
+
+
+def test_a_solver_time_gives_what_an_array_of_times_gives(P):
+    """The ramps' and the PI law's fast path for one float time equals their array path."""
+    from nutrunner_lib.controllers.pi import LinearRamp, SmoothRamp, control_law
+    from nutrunner_lib.studies.tightening import clamp_run
+
+    L = clamp_run(P, P.clamp_pi_gains).loop
+    t = np.concatenate([np.linspace(-0.01, 0.2, 2001), [np.nan]])
+    for ramp in (SmoothRamp(3.0, 0.05), LinearRamp(3.0, 0.05), L.reference):
+        by_array = ramp(t)
+        by_float = np.array([ramp(float(tk)) for tk in t])
+        assert np.array_equal(by_float, by_array, equal_nan=True)
+    rng = np.random.default_rng(5)
+    X = rng.normal(size=(L.n_plant + 1, t.size)) * 1e3     # beyond the limits both ways
+    by_array = control_law(t, X, L)
+    for k in range(t.size):
+        by_float = control_law(float(t[k]), X[:, k], L)
+        assert np.array_equal([float(v) for v in by_float], [c[k] for c in by_array],
+                              equal_nan=True)
+    assert np.any(np.abs(by_array[1]) > P.U_max) and np.any(np.abs(by_array[1]) < P.U_max)

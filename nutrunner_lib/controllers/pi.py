@@ -82,6 +82,9 @@ class _Ramp:
         float or numpy.ndarray
             The reference [rad/s], of the shape of ``t``.
         """
+        if isinstance(t, float):            # a solver's time (float or numpy's float64)
+            tau = t / self.t_acc              # clipped as np.clip does, without its overhead
+            return self.final * self._shape(0.0 if tau < 0.0 else 1.0 if tau > 1.0 else tau)
         return self.final * self._shape(np.clip(np.asarray(t, float) / self.t_acc, 0.0, 1.0))
 
     def rate(self, t):
@@ -250,8 +253,9 @@ def control_law(t, x, L: SpeedLoop):
     """
     e = L.reference(t) - x[L.speed_index]
     u_c = L.gains.k_p * e + L.gains.k_i * x[L.integral_index]
-    u = np.clip(u_c, -L.U_max, L.U_max)
-    return e, u_c, u
+    if isinstance(u_c, float):                # one state: the solver's many calls
+        return e, u_c, -L.U_max if u_c < -L.U_max else L.U_max if u_c > L.U_max else u_c
+    return e, u_c, np.clip(u_c, -L.U_max, L.U_max)
 
 
 def speed_loop_rhs(t, x, L: SpeedLoop):

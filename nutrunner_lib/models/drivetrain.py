@@ -145,8 +145,12 @@ def first_order_form(M, D, K, B):
     """``A, B`` of ``x' = A x + B u`` for ``x = (q, q')``."""
     n = len(M)
     Minv = np.linalg.inv(M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ D]])
-    Bx = np.vstack([np.zeros((n, B.shape[1])), Minv @ B])
+    A = np.zeros((2 * n, 2 * n))          # filled in place: np.block costs ~50 µs a call
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = -Minv @ K
+    A[n:, n:] = -Minv @ D
+    Bx = np.zeros((2 * n, B.shape[1]))
+    Bx[n:] = Minv @ B
     return A, Bx
 
 
