@@ -66,6 +66,8 @@ DESIGN_FILE = DATA_DIR / "design.toml"
 #: Environment variables that point the workbook at other data files (a student's variant of
 #: the design, a test's temporary copy): every notebook, command and tuner then uses them.
 FACTS_ENV, DESIGN_ENV = "NUTRUNNER_FACTS", "NUTRUNNER_DESIGN"
+#: Names another folder for the workbook's cache (see :func:`user_cache`).
+CACHE_ENV = "NUTRUNNER_CACHE"
 
 
 def facts_file() -> Path:
@@ -78,6 +80,14 @@ def design_file() -> Path:
     return Path(os.environ.get(DESIGN_ENV) or DESIGN_FILE)
 
 
+def user_cache() -> Path:
+    """The workbook's folder in the user's cache (pint's parsed units, the notebooks' timings).
+
+    ``$NUTRUNNER_CACHE`` if set (the test session sets its own), else the platform's.
+    """
+    return Path(os.environ.get(CACHE_ENV) or platformdirs.user_cache_path("nutrunner"))
+
+
 def _unit_registry() -> pint.UnitRegistry:
     """The unit registry, from pint's disk cache of its parsed definitions where it can.
 
@@ -87,7 +97,7 @@ def _unit_registry() -> pint.UnitRegistry:
     written again; where none can be written (a read-only home) the definitions are parsed. The
     units are the same either way (a test compares them).
     """
-    folder = platformdirs.user_cache_path("nutrunner") / f"pint-{pint.__version__}"
+    folder = user_cache() / f"pint-{pint.__version__}"
     for attempt in range(2):
         try:
             reg = pint.UnitRegistry(cache_folder=folder)

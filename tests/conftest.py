@@ -8,30 +8,32 @@ import pytest
 matplotlib.use("Agg")
 
 from nutrunner_lib import load  # noqa: E402
-from nutrunner_lib.params import DESIGN_FILE, FACTS_FILE  # noqa: E402
+from nutrunner_lib.params import CACHE_ENV, DESIGN_FILE, FACTS_FILE  # noqa: E402
 from nutrunner_lib.studies.share import SHARE_ENV  # noqa: E402
 
 
 def pytest_configure(config):
-    """The session's processes share the key results' parts (``studies.share``).
+    """The session's processes share the key results' parts (``studies.share``), and a cache.
 
     Its workers, the notebooks' kernels and the CLI runs compute each part once per design,
-    as a report's do; set before xdist starts its workers, which inherit it.
+    as a report's do. The workbook's cache (pint's parsed units, the reports' notebook times)
+    is the session's own, so the test reports of small notebooks do not reorder the user's.
+    Both are set before xdist starts its workers, which inherit them.
     """
-    if not os.environ.get(SHARE_ENV):
-        folder = tempfile.mkdtemp(prefix="nutrunner-test-share-")
-        os.environ[SHARE_ENV] = folder
-        config.stash[_SHARE_KEY] = folder
+    made = {}
+    for env, prefix in ((SHARE_ENV, "nutrunner-test-share-"), (CACHE_ENV, "nutrunner-test-cache-")):
+        if not os.environ.get(env):
+            made[env] = os.environ[env] = tempfile.mkdtemp(prefix=prefix)
+    config.stash[_MADE_KEY] = made
 
 
 def pytest_unconfigure(config):
-    folder = config.stash.get(_SHARE_KEY, None)
-    if folder:
-        os.environ.pop(SHARE_ENV, None)
+    for env, folder in config.stash.get(_MADE_KEY, {}).items():
+        os.environ.pop(env, None)
         shutil.rmtree(folder, ignore_errors=True)
 
 
-_SHARE_KEY = pytest.StashKey[str]()
+_MADE_KEY = pytest.StashKey[dict]()
 
 
 @pytest.fixture(scope="session")

@@ -25,11 +25,10 @@ def test_conversions_match_hand_arithmetic(P):
 def test_the_cached_unit_registry_converts_as_parsed_definitions_do(P, tmp_path, monkeypatch):
     """pint's disk cache gives the units a fresh parse gives, and a cache cut short heals."""
     import pint
-    import platformdirs
 
     from nutrunner_lib import params
 
-    monkeypatch.setattr(platformdirs, "user_cache_path", lambda name: tmp_path / name)
+    monkeypatch.setenv(params.CACHE_ENV, str(tmp_path / "nutrunner"))
     params._unit_registry()                                   # writes the cache
     pickles = sorted(tmp_path.rglob("*.pickle"))
     assert pickles, "no cache written"

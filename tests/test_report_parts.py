@@ -600,3 +600,52 @@ def test_every_result_key_has_a_description():
     assert json.loads(keyres.as_json({"parameters": {}, "results": {"a": 1.5}})) == {
         "parameters": {}, "results": {"a": 1.5}}
     assert report.EXTRAS_FROM == 13
+
+
+def test_a_first_build_runs_the_machines_longest_notebooks_first(tmp_path, monkeypatch):
+    """Without a previous build in --out, the last build's times on this machine order the run.
+
+    So a fresh folder (bench's, a new student's) does not end on one long notebook either.
+    """
+    from types import SimpleNamespace
+
+    from nutrunner_lib.params import CACHE_ENV
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    paths = [Path(f"task{k:02d}.ipynb") for k in (1, 2, 3)]
+    out = tmp_path / "out"
+    assert report._order(paths, out) == paths                   # nothing known: as given
+    new = tmp_path / "new"
+    new.mkdir()
+    report._keep_timings(new, [SimpleNamespace(path=p, seconds=s)
+                               for p, s in zip(paths, (1.0, 3.0, 5.0), strict=True)])
+    assert json.loads((new / report.TIMINGS).read_text()) == {"task01.ipynb": 1.0,
+                                                              "task02.ipynb": 3.0,
+                                                              "task03.ipynb": 5.0}
+    assert report._order(paths, out) == paths[::-1]             # the machine's times
+    report._keep_timings(new, [SimpleNamespace(path=paths[0], seconds=9.0)])   # one notebook
+    assert report._order(paths, out) == [paths[0], paths[2], paths[1]]          # merged
+    out.mkdir()
+    (out / report.TIMINGS).write_text(json.dumps({"task02.ipynb": 20.0}))
+    assert report._order(paths, out)[0] == paths[1]             # the folder's own come first
+
+
+def test_the_estimate_of_the_rest_uses_the_previous_times_of_what_is_left():
+    """Longest first, the mean so far overestimates; the previous times, scaled, do not."""
+    import io
+    from types import SimpleNamespace
+
+    paths = [Path(f"task{k:02d}.ipynb") for k in (1, 2, 3)]
+    stream = io.StringIO()
+    prog = report._Progress(paths, 2, stream, expected={"task01.ipynb": 10.0,
+                                                        "task02.ipynb": 4.0,
+                                                        "task03.ipynb": 2.0})
+    prog(SimpleNamespace(path=paths[0], seconds=5.0, ok=True))   # twice as fast as before
+    assert prog.estimate() == pytest.approx((4.0 + 2.0) * 0.5 / 2)
+    assert "[1/3, about 2 s left]" in stream.getvalue()
+    prog.close()
+    naive = report._Progress(paths, 2, io.StringIO(), expected={"task01.ipynb": 10.0})
+    naive(SimpleNamespace(path=paths[0], seconds=5.0, ok=True))
+    elapsed = time.perf_counter() - naive.t0
+    assert naive.estimate() == pytest.approx(elapsed * 2, rel=0.5)   # some left unknown
+    naive.close()

@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from ..display import answers
-from ..params import load
+from ..params import load, user_cache
 from ..studies import results as keyres
 from . import pages
 from .browser import BrowserNotFound, Printer, find_browser
@@ -559,29 +559,73 @@ def _printed(nb, mode: str) -> str:
 def _order(paths, out: Path) -> list[Path]:
     """Longest notebooks first, by the previous build's timings.
 
-    So the parallel run does not end on one long notebook.
+    So the parallel run does not end on one long notebook. Without a previous build in
+    ``out``, the timings of the last build of any report on this machine (kept in the user's
+    cache) serve; without either, the given order.
     """
-    try:
-        previous = json.loads((out / TIMINGS).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return list(paths)
-    return sorted(paths, key=lambda p: -float(previous.get(p.name, 0.0)))
+    previous = _previous_times(out)
+    return sorted(paths, key=lambda p: -previous.get(p.name, 0.0))
+
+
+def _previous_times(out: Path) -> dict:
+    """Each notebook's time [s] in the previous build: ``out``'s, else this machine's last."""
+    previous = {}
+    for source in (_machine_timings(), out / TIMINGS):
+        with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
+            previous.update({str(k): float(v) for k, v in
+                             json.loads(source.read_text(encoding="utf-8")).items()})
+    return previous
+
+
+def _machine_timings() -> Path:
+    """Where the last build on this machine keeps its notebooks' times (the user's cache)."""
+    return user_cache() / "report-timings.json"
+
+
+def _keep_timings(new: Path, outcomes) -> None:
+    """The notebooks' times, in the build and (merged with earlier ones) in the user's cache."""
+    times = {o.path.name: round(o.seconds, 2) for o in outcomes}
+    (new / TIMINGS).write_text(json.dumps(times, indent=1), encoding="utf-8")
+    kept = _machine_timings()
+    with contextlib.suppress(OSError, ValueError, TypeError):
+        earlier = json.loads(kept.read_text(encoding="utf-8"))
+        times = {**{str(k): float(v) for k, v in earlier.items()}, **times}
+    with contextlib.suppress(OSError):
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        tmp = kept.with_name(f".{kept.name}.{os.getpid()}")
+        tmp.write_text(json.dumps(times, indent=1), encoding="utf-8")
+        os.replace(tmp, kept)
 
 
 class _Progress:
     """A progress bar (tqdm, on a terminal) and a line per finished notebook.
 
-    The line gives the notebook's elapsed time and an estimate of the rest.
+    The line gives the notebook's elapsed time and an estimate of the rest: from the previous
+    build's times of the notebooks still to finish (scaled by how this build's finished ones
+    compare with theirs), shared by the ``jobs`` running at once; without those times, from
+    the mean so far.
     """
 
-    def __init__(self, total: int, jobs: int, stream):
-        self.total, self.jobs, self.stream, self.done = total, jobs, stream, 0
+    def __init__(self, paths, jobs: int, stream, expected: dict | None = None):
+        self.total, self.jobs, self.stream, self.done = len(paths), jobs, stream, 0
+        self.left = {p.name for p in paths}
+        self.expected = dict(expected or {})
+        self.took, self.had = 0.0, 0.0        # this build's and the previous one's, finished
         self.t0 = time.perf_counter()
         tty = getattr(stream, "isatty", lambda: False)()
-        self.bar = optional("tqdm").tqdm(total=total, file=stream, unit="nb", leave=False,
+        self.bar = optional("tqdm").tqdm(total=self.total, file=stream, unit="nb", leave=False,
                                          disable=not tty, dynamic_ncols=True,
                                          bar_format="{l_bar}{bar}| {n}/{total} [{elapsed}]")
-        self._say(f"executing {total} notebook(s), {jobs} at a time, each in a fresh kernel")
+        self._say(f"executing {self.total} notebook(s), {jobs} at a time, each in a fresh "
+                  f"kernel")
+
+    def estimate(self) -> float:
+        """Seconds until the last notebook finishes, as far as can be told now."""
+        if self.had > 0 and all(name in self.expected for name in self.left):
+            rest = sum(self.expected[name] for name in self.left) * self.took / self.had
+            return rest / self.jobs
+        elapsed = time.perf_counter() - self.t0
+        return elapsed / max(self.done, 1) * len(self.left)
 
     def _say(self, line: str) -> None:
         if self.bar.disable:
@@ -591,9 +635,11 @@ class _Progress:
 
     def __call__(self, outcome: Outcome) -> None:
         self.done += 1
-        elapsed = time.perf_counter() - self.t0
-        left = self.total - self.done
-        eta = f", about {elapsed / self.done * left:.0f} s left" if left else ""
+        name = outcome.path.name
+        self.left.discard(name)
+        if name in self.expected:
+            self.took, self.had = self.took + outcome.seconds, self.had + self.expected[name]
+        eta = f", about {self.estimate():.0f} s left" if self.left else ""
         state = "ok" if outcome.ok else "FAILED"
         self._say(f"  {outcome.path.stem:<38} {outcome.seconds:6.1f} s  {state:<6} "
                   f"[{self.done}/{self.total}{eta}]")
@@ -703,14 +749,14 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
     if as_saved:
         outcomes = [_saved(p) for p in paths]
     else:
-        progress = _Progress(len(paths), min(jobs, max(1, len(paths))), stream)
+        progress = _Progress(paths, min(jobs, max(1, len(paths))), stream,
+                             expected=_previous_times(out))
         try:
             outcomes = execute_all(_order(paths, out), jobs, on_done=progress, log_dir=new)
         finally:
             progress.close()
         outcomes.sort(key=lambda o: paths.index(o.path))
-        (new / TIMINGS).write_text(json.dumps({o.path.name: round(o.seconds, 2)
-                                               for o in outcomes}, indent=1), encoding="utf-8")
+        _keep_timings(new, outcomes)
         for log in new.glob("*.kernel.log"):
             log.unlink()
     result.seconds["notebooks"] = time.perf_counter() - t0
