@@ -100,6 +100,17 @@ def notebook_client(nb, path: Path, timeout: int = CELL_TIMEOUT):
         record_timing=False, store_widget_state=True, shutdown_kernel="immediate")
 
 
+def coalesce_streams(nb):
+    """Join each cell's consecutive outputs of one stream into one (nbconvert's preprocessor).
+
+    How a cell's printed text arrives in chunks depends on when the kernel flushed it: one
+    ``print`` came as one output in one run and two in another, and the saved notebook changed
+    with no text changed. Joined, the same text gives the same file.
+    """
+    optional("nbconvert.preprocessors").CoalesceStreamsPreprocessor().preprocess(nb, {})
+    return nb
+
+
 def execute_notebook(path: Path, timeout: int = CELL_TIMEOUT):
     """Execute one notebook top to bottom in a fresh kernel (cwd = its folder); return it.
 
@@ -108,7 +119,7 @@ def execute_notebook(path: Path, timeout: int = CELL_TIMEOUT):
     """
     nb = optional("nbformat").read(path, as_version=4)
     notebook_client(nb, path, timeout).execute()
-    return nb
+    return coalesce_streams(nb)
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -204,7 +215,7 @@ class _Run:
                 client.on_notebook_start = started
                 client.on_cell_start = cell_start
                 await client.async_execute(stdout=log, stderr=log)
-                outcome = Outcome(path, nb, None, time.perf_counter() - t0)
+                outcome = Outcome(path, coalesce_streams(nb), None, time.perf_counter() - t0)
             except asyncio.CancelledError:
                 raise
             except Exception as exc:         # a failing cell, a dead kernel, a broken file
