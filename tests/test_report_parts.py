@@ -666,3 +666,40 @@ def test_a_print_flushed_in_two_chunks_is_saved_as_one_output(tmp_path):
     outputs = outcome.notebook.cells[0].outputs
     assert [(o.name, o.text) for o in outputs] == [("stdout", "switch-off at 0.358 s\n"),
                                                    ("stderr", "stderr\n")]
+
+
+def test_the_contents_numbers_of_the_last_build_make_one_print_where_they_hold(tmp_path,
+                                                                               monkeypatch):
+    """A first build prints a draft for the numbers, then the whole; a next build of the same
+    pages prints once; where a page moved, it prints again, and the contents say the new page."""
+    from nutrunner_lib.params import CACHE_ENV
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    entries = [("front", "answers-title", "Answers"), ("task", "task01", "Task 1"),
+               ("task", "task02", "Task 2")]
+    pages_found = {"answers-title": 2, "task01": 5, "task02": 9}
+    monkeypatch.setattr(report, "_destinations", lambda pdf: dict(pages_found))
+    monkeypatch.setattr(report, "pdf_page_count", lambda pdf: 12)
+
+    class Printer:
+        def __init__(self):
+            self.drafts, self.contents = [], []
+
+        def print(self, html_path, pdf_path, draft=False):
+            self.drafts.append(draft)
+            self.contents.append(re.findall(r"<span class='page'>([^<]*)</span>",
+                                            Path(html_path).read_text(encoding="utf-8")))
+
+    def build(kind="a4"):
+        printer = Printer()
+        assert report._print_pdf(tmp_path, lambda c: c, "", entries, printer, kind) == 12
+        return printer
+
+    first = build()
+    assert first.drafts == [True, False] and first.contents[-1] == ["2", "5", "9"]
+    again = build()
+    assert again.drafts == [False] and again.contents == [["2", "5", "9"]]
+    pages_found["task02"] = 10                                   # a task grew by a page
+    moved = build()
+    assert moved.drafts == [False, False] and moved.contents[-1] == ["2", "5", "10"]
+    assert build("letter").drafts == [True, False]               # another kind of PDF

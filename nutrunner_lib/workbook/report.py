@@ -530,22 +530,30 @@ def _write_printable(path: Path, front_for, body: str, entries, numbers: dict | 
                     encoding="utf-8")
 
 
-def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer) -> int:
+def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer,
+               kind: str = "") -> int:
     """Print the appendix, then again with the contents' page numbers filled in.
 
     Until the numbers printed are those found (a line of the contents that grows can move a
-    page); the last print is a whole one (tagged, with its outline).
+    page); the last print is a whole one (tagged, with its outline). The first print takes the
+    numbers the last build of this ``kind`` of PDF on this machine found: where they still
+    hold, that print is the only one; where none are kept, it is a quicker draft for the
+    numbers alone.
     """
-    numbers: dict | None = None
+    targets = [target for _, target, _ in entries if target]
+    kept = _kept(PAGES_KEPT).get(kind)
+    numbers: dict | None = kept if isinstance(kept, dict) and sorted(kept) == sorted(targets) \
+        else None
     combined, pdf = out / "appendix.html", out / "appendix.pdf"
     for _ in range(3):
         _write_printable(combined, front_for, body, entries, numbers)
-        printer.print(combined, pdf, draft=numbers is None)   # the first for the numbers
+        printer.print(combined, pdf, draft=numbers is None)   # a draft: for the numbers
         found = _destinations(pdf)
-        wanted = {target: found.get(target) for kind, target, _ in entries if target}
+        wanted = {target: found.get(target) for target in targets}
         if wanted == numbers:
             break
         numbers = wanted
+    _keep(PAGES_KEPT, {kind: numbers})
     return pdf_page_count(pdf)
 
 
@@ -570,31 +578,43 @@ def _order(paths, out: Path) -> list[Path]:
 def _previous_times(out: Path) -> dict:
     """Each notebook's time [s] in the previous build: ``out``'s, else this machine's last."""
     previous = {}
-    for source in (_machine_timings(), out / TIMINGS):
+    for read in (lambda: _kept(TIMINGS_KEPT),
+                 lambda: json.loads((out / TIMINGS).read_text(encoding="utf-8"))):
         with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
-            previous.update({str(k): float(v) for k, v in
-                             json.loads(source.read_text(encoding="utf-8")).items()})
+            previous.update({str(k): float(v) for k, v in read().items()})
     return previous
 
 
-def _machine_timings() -> Path:
-    """Where the last build on this machine keeps its notebooks' times (the user's cache)."""
-    return user_cache() / "report-timings.json"
+#: What the builds on this machine keep in the user's cache (:func:`.params.user_cache`): the
+#: notebooks' times (to run the longest first) and the contents' page numbers per kind of PDF
+#: (the first print's guess).
+TIMINGS_KEPT, PAGES_KEPT = "report-timings.json", "report-pages.json"
+
+
+def _kept(name: str) -> dict:
+    """A mapping kept by earlier builds on this machine (empty where none is, or unreadable)."""
+    with contextlib.suppress(OSError, ValueError):
+        kept = json.loads((user_cache() / name).read_text(encoding="utf-8"))
+        if isinstance(kept, dict):
+            return kept
+    return {}
+
+
+def _keep(name: str, updates: dict) -> None:
+    """Merge ``updates`` into the kept mapping ``name``, written whole (or not at all)."""
+    path = user_cache() / name
+    with contextlib.suppress(OSError):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}")
+        tmp.write_text(json.dumps({**_kept(name), **updates}, indent=1), encoding="utf-8")
+        os.replace(tmp, path)
 
 
 def _keep_timings(new: Path, outcomes) -> None:
     """The notebooks' times, in the build and (merged with earlier ones) in the user's cache."""
     times = {o.path.name: round(o.seconds, 2) for o in outcomes}
     (new / TIMINGS).write_text(json.dumps(times, indent=1), encoding="utf-8")
-    kept = _machine_timings()
-    with contextlib.suppress(OSError, ValueError, TypeError):
-        earlier = json.loads(kept.read_text(encoding="utf-8"))
-        times = {**{str(k): float(v) for k, v in earlier.items()}, **times}
-    with contextlib.suppress(OSError):
-        kept.parent.mkdir(parents=True, exist_ok=True)
-        tmp = kept.with_name(f".{kept.name}.{os.getpid()}")
-        tmp.write_text(json.dumps(times, indent=1), encoding="utf-8")
-        os.replace(tmp, kept)
+    _keep(TIMINGS_KEPT, times)
 
 
 class _Progress:
@@ -895,8 +915,8 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
         return
     footer = html.escape(f"{TITLE} · commit {prov['short']}")
     with Printer(executable, paper, footer) as printer:
-        result.pdf_pages = _print_pdf(new, front, "".join(bodies),
-                                      front_entries, printer)
+        result.pdf_pages = _print_pdf(new, front, "".join(bodies), front_entries, printer,
+                                      kind=f"{paper}, code {code}, extras {extras}")
     result.pdf = new / "appendix.pdf"
     result.seconds["pdf"] = time.perf_counter() - t3
 
