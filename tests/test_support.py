@@ -181,3 +181,29 @@ def test_refresh_executes_in_place_and_names_failures(tmp_path):
     out = nbformat.read(good, as_version=4).cells[0].outputs[0].text
     assert out == "42\n"
     assert json.loads(bad.read_text())["cells"][0]["outputs"] == []   # left unchanged
+
+
+def test_the_report_floor_imports_what_a_notebook_loads_only_later(tmp_path):
+    """The floor's kernels import every module a notebook has loaded by its end, also those
+    its import lines do not name (the library imports its solvers where first used)."""
+    from nutrunner_lib.workbook import bench
+
+    nb = new_notebook(cells=[new_code_cell("import json"),
+                             new_code_cell("def later():\n    import fractions\n    return 1\n"
+                                           "later()")])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    path = tmp_path / "task99_lazy.ipynb"
+    nbformat.write(nb, path)
+    loaded = bench.loaded_modules([path], jobs=1)[path.name]
+    assert "fractions" in loaded and "json" in loaded
+    assert not any(m.startswith("_") or "._" in m for m in loaded)
+    cell = bench._floor_cell(path, loaded)
+    assert cell.startswith("import json\n") and "'fractions'" in cell
+    lines_only = bench._floor_cell(path)
+    assert lines_only == "import json"
+    code = cell + "\nimport sys\nprint('fractions' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.stdout.strip() == "True", proc.stderr
+    assert bench.kernel_floor(1, [path], {path.name: loaded}) > 0

@@ -15,8 +15,8 @@ One run measures, as medians of repeated trials:
   ``--quick``;
 * the report command's wall time (all notebooks, pages and PDF, in a fresh process) against
   its floor measured in the same run: one fresh kernel per notebook that only imports what
-  the notebook imports, as many at once as the report runs — skipped with ``--quick``, alone
-  with ``--report``.
+  the notebook loads by its end, as many at once as the report runs — skipped with
+  ``--quick``, alone with ``--report``.
 
 The targets come from the issue that asked for these numbers; each row says whether it is met.
 """
@@ -256,11 +256,61 @@ def _import_cell(path: Path) -> str:
     return "\n".join(lines)
 
 
-def kernel_floor(jobs: int | None = None, paths=None) -> float:
+#: The last cell of a probe run: the modules the notebook has imported by its end.
+_LOADED_CELL = ("import json as _json, sys as _sys\n"
+                "print('NUTRUNNER-MODULES ' + _json.dumps(sorted(_m for _m in _sys.modules "
+                "if not _m.startswith('_') and '._' not in _m)))")
+
+
+def loaded_modules(paths=None, jobs: int | None = None) -> dict:
+    """Per notebook, the modules it has imported by its end (its name -> sorted names).
+
+    Each notebook runs top to bottom in a fresh kernel with one cell added at its end that
+    lists ``sys.modules`` (public names). The library imports the heavy packages where they are
+    first used (scipy.integrate, python-control, ...), so a notebook's import lines alone miss
+    them; this is what the notebook really loads.
+    """
+    import nbformat
+    from nbformat.v4 import new_code_cell
+
+    from .notebooks import execute_all, task_notebooks
+
+    paths = list(paths or task_notebooks())
+    with tempfile.TemporaryDirectory() as tmp:
+        probes = []
+        for path in paths:
+            nb = nbformat.read(path, as_version=4)
+            nb.cells.append(new_code_cell(_LOADED_CELL))
+            probe = Path(tmp) / path.name
+            nbformat.write(nb, probe)
+            probes.append(probe)
+        outcomes = execute_all(probes, jobs)
+    out = {}
+    for path, outcome in zip(paths, outcomes, strict=True):
+        if not outcome.ok:
+            raise RuntimeError(f"bench: {path.name} failed: {outcome.error}")
+        text = "".join(o.get("text", "") for o in outcome.notebook.cells[-1].outputs)
+        out[path.name] = json.loads(text.split("NUTRUNNER-MODULES ", 1)[1])
+    return out
+
+
+def _floor_cell(path: Path, modules=()) -> str:
+    """The floor's cell for one notebook: its import lines, then every module it loads."""
+    cell = _import_cell(path)
+    if modules:
+        cell += ("\nimport importlib as _il\n"
+                 f"for _m in {list(modules)!r}:\n"
+                 "    try:\n        _il.import_module(_m)\n"
+                 "    except Exception:\n        pass\n")
+    return cell
+
+
+def kernel_floor(jobs: int | None = None, paths=None, modules: dict | None = None) -> float:
     """Wall time [s] of the report's floor: a fresh kernel per notebook, only importing.
 
-    For every task notebook a fresh kernel runs the notebook's imports, ``jobs`` at once
-    (as the report runs them).
+    For every task notebook a fresh kernel runs the notebook's import lines and, given
+    ``modules`` (:func:`loaded_modules`), imports every module the notebook loads by its end,
+    ``jobs`` at once (as the report runs them).
     """
     import nbformat
     from nbformat.v4 import new_code_cell, new_notebook
@@ -271,7 +321,8 @@ def kernel_floor(jobs: int | None = None, paths=None) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         stubs = []
         for path in paths:
-            nb = new_notebook(cells=[new_code_cell(_import_cell(path))])
+            cell = _floor_cell(path, (modules or {}).get(path.name, ()))
+            nb = new_notebook(cells=[new_code_cell(cell)])
             nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
                                          "language": "python"}
             stub = Path(tmp) / path.name
@@ -311,16 +362,23 @@ def report_time(jobs: int | None = None) -> dict:
 def report_vs_floor(jobs: int | None = None) -> dict:
     """The report's wall time and its floor, measured one after the other in this run.
 
-    The floor is measured twice, before and after the report; its smaller time counts.
+    The floor imports what each notebook loads by its end (:func:`loaded_modules`, one probe
+    run of the notebooks first): the library imports scipy.integrate, python-control and
+    sympy where first used, so the import lines alone would leave them out of the floor and
+    count them as the notebooks' work. It is measured twice, before and after the report; its
+    smaller time counts. The import lines' floor is given as well.
     """
     from .notebooks import default_jobs
 
     jobs = jobs or default_jobs()
-    floor_before = kernel_floor(jobs)
+    modules = loaded_modules(jobs=jobs)
+    floor_before = kernel_floor(jobs, modules=modules)
     rep = report_time(jobs)
-    floor = min(floor_before, kernel_floor(jobs))
+    floor = min(floor_before, kernel_floor(jobs, modules=modules))
+    lines = kernel_floor(jobs)        # what the floor was before the library imported lazily
     return {"jobs": jobs, "report_s": rep["seconds"], "pdf_pages": rep["pdf_pages"],
-            "floor_s": floor, "ratio": rep["seconds"] / floor}
+            "floor_s": floor, "ratio": rep["seconds"] / floor, "import_lines_floor_s": lines,
+            "import_lines_ratio": rep["seconds"] / lines}
 
 
 def machine() -> dict:
@@ -433,8 +491,10 @@ def _report_rows(res: dict) -> list[str]:
     if "report" not in res:
         return []
     r = res["report"]
-    return [f"| report floor: a fresh kernel per notebook importing what it imports, "
-            f"{r['jobs']} at once | {r['floor_s']:.0f} s | | |",
+    return [f"| report floor: a fresh kernel per notebook importing every module it loads by "
+            f"its end, {r['jobs']} at once | {r['floor_s']:.0f} s | | |",
+            f"| (the notebooks' import lines alone: {r['import_lines_floor_s']:.0f} s, the "
+            f"report {r['import_lines_ratio']:.2f} x that) | | | |",
             f"| report, PDF included ({r['pdf_pages']} pages), {r['jobs']} notebooks at once | "
             f"{r['report_s']:.0f} s = {r['ratio']:.2f} x the floor | ≤ 120 s, ≤ 1.5 x the floor | "
             f"{_verdict(r['report_s'] <= 120 and r['ratio'] <= 1.5)} |"]

@@ -97,7 +97,7 @@ def main(argv=None) -> int:
                          help="skip the workbook under nbval (the slow part, ~2 min)")
     p_bench.add_argument("--moves", type=int, default=25, help="slider moves per tuner")
     p_bench.add_argument("--report", action="store_true",
-                         help="only the report's wall time against its floor (~2 min)")
+                         help="only the report's wall time against its floor (~3 min)")
     args = parser.parse_args(argv)
     try:
         return _run(args, parser)
