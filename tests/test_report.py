@@ -9,6 +9,7 @@ no kernel warnings, notebooks left untouched) is checked on small notebooks of i
 """
 import base64
 import json
+import os
 import re
 import subprocess
 import sys
@@ -19,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from nutrunner_lib.display.plotting import STYLE
+from nutrunner_lib.params import CACHE_ENV
 from nutrunner_lib.studies import results as keyres
 from nutrunner_lib.workbook import pages as pg
 from nutrunner_lib.workbook.browser import BrowserNotFound, find_browser
@@ -52,14 +54,26 @@ needs_browser = pytest.mark.skipif(BROWSER is None, reason="no Chromium-based br
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
+    """The one build every check reads: as saved, its first print with stale page numbers.
+
+    A rebuild starts from the contents' page numbers the last build found (kept in the
+    workbook's cache); here they are all off by one, as if every task had moved, so the build
+    must print again with the right ones (the contents test then checks them).
+    """
     out = tmp_path_factory.mktemp("report") / "report"
+    cache = tmp_path_factory.mktemp("cache")
+    targets = ["answers-title", "key-results-title", "parameters-title", PART_ID,
+               *(nb.stem for nb in TASKS)]
+    (cache / "report-pages.json").write_text(json.dumps(
+        {"a4, code False, extras True": {t: k + 2 for k, t in enumerate(targets)}}))
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "report", "--as-saved",
                            "--out", str(out)],
-                          capture_output=True, text=True, timeout=1200, cwd=ROOT)
+                          capture_output=True, text=True, timeout=1200, cwd=ROOT,
+                          env={**os.environ, CACHE_ENV: str(cache)})
     seconds = time.perf_counter() - t0
     assert proc.returncode == 0, proc.stderr[-3000:]
-    return {"out": out, "proc": proc, "seconds": seconds}
+    return {"out": out, "proc": proc, "seconds": seconds, "cache": cache, "guessed": targets}
 
 
 @pytest.fixture(scope="module")
@@ -356,6 +370,11 @@ def test_pdf_contents_give_the_right_page_numbers(report, pdf):
     assert {"answers-title", "key-results-title", "parameters-title", PART_ID} <= set(listed)
     for target, page in listed.items():
         assert pdf["dest"][target] == int(page), target
+    # the stale guess had exactly these targets (so the build took it, and printed again) and
+    # the numbers found are kept for the next build
+    assert sorted(report["guessed"]) == sorted(listed)
+    kept = json.loads((report["cache"] / "report-pages.json").read_text())
+    assert kept["a4, code False, extras True"] == {t: int(p) for t, p in listed.items()}
     # each task starts a page under its own title
     for nb in TASKS:
         start = pdf["pages"][pdf["dest"][nb.stem] - 1]
