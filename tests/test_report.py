@@ -382,6 +382,17 @@ def test_pdf_contents_give_the_right_page_numbers(report, pdf):
 
 
 @needs_browser
+def test_lead_ins_stay_with_what_they_lead_to(pdf):
+    """A paragraph that ends with a colon introduces what follows (a figure, a table, an
+    output): the page does not end on it. Without the lead-in rule 12 pages did; one long
+    lead-in still breaks inside itself."""
+    ends = [[line for line in p.body_text.splitlines() if line.strip()][-1]
+            for p in pdf["pages"] if p.body_text.strip()]
+    on_lead_in = [line[-60:] for line in ends if line.rstrip().endswith(":")]
+    assert len(on_lead_in) <= 2, on_lead_in
+
+
+@needs_browser
 def test_pdf_has_no_markers_code_or_raw_sympy(pdf):
     text = "".join(p.body_text for p in pdf["pages"])
     assert "NBVAL" not in text and "¶" not in text

@@ -703,3 +703,12 @@ def test_the_contents_numbers_of_the_last_build_make_one_print_where_they_hold(t
     moved = build()
     assert moved.drafts == [False, False] and moved.contents[-1] == ["2", "5", "10"]
     assert build("letter").drafts == [True, False]               # another kind of PDF
+
+
+def test_a_lead_in_is_marked_to_stay_with_what_follows():
+    nb = new_notebook(cells=[new_markdown_cell("The same step through both models:"),
+                             new_markdown_cell("A conclusion."),
+                             new_code_cell("x")])
+    html = pages.render_notebook(nb, "hidden")
+    assert html.count("class='md lead-in'") == 1 and html.count("class='md'") == 1
+    assert "div.lead-in" in pages.CSS and "break-after: avoid" in pages.CSS

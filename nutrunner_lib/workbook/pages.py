@@ -69,7 +69,7 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
 @media print {
   /* dense but readable: 10 pt, a tighter leading; a figure at the width figure_print_width
      gives it (one scale for all, so that their lettering prints alike) */
-  html { font-size: 10pt; line-height: 1.27; }
+  html { font-size: 10pt; line-height: 1.25; }
   p { margin: 0.35em 0; } h2 { margin: 0.9em 0 0.3em; } h3 { margin: 0.8em 0 0.25em; }
   pre { line-height: 1.2; }
   body { max-width: none; margin: 0; padding: 0; }
@@ -78,6 +78,7 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
   h1, h2, h3, h4 { break-inside: avoid; }
   /* a table's or a list's title stays with it, a group's head row with the group */
   p:has(+ ul, + ol, + table) { break-after: avoid; }
+  div.lead-in, div.lead-in > :last-child { break-after: avoid; }
   tr.group { break-after: avoid; }
   /* a column's head may break inside a long identifier; its numbers never do */
   th { overflow-wrap: anywhere; }
@@ -467,7 +468,9 @@ def render_notebook(nb, code: str = "collapsed") -> str:
     parts = []
     for cell in nb.cells:
         if cell.cell_type == "markdown":
-            parts.append(f"<div class='md'>{markdown_html(cell.source)}</div>")
+            # a lead-in ("... the same 24 V step through both models:") stays with what it leads to
+            kind = "md lead-in" if cell.source.rstrip().endswith(":") else "md"
+            parts.append(f"<div class='{kind}'>{markdown_html(cell.source)}</div>")
         elif cell.cell_type == "code":
             src = strip_markers(cell.source)
             block = ""
