@@ -8,6 +8,7 @@ those of the committed design). What only a build that runs the notebooks shows 
 no kernel warnings, notebooks left untouched) is checked on small notebooks of its own.
 """
 import base64
+import hashlib
 import json
 import os
 import re
@@ -126,6 +127,11 @@ def test_as_saved_runs_nothing_and_says_so(report):
     assert "s left]" not in report["proc"].stderr and "FAILED" not in report["proc"].stderr
     cover = (report["out"] / "index.html").read_text(encoding="utf-8")
     assert "as saved: this report ran none of them" in cover and "What failed" not in cover
+    # the data every number comes from: the committed files, with their contents' digests
+    data = re.search(r"<dt>Data</dt><dd>([^<]*)</dd>", cover).group(1)
+    for name in ("parameters.toml", "design.toml"):
+        digest = hashlib.sha256((ROOT / "data" / name).read_bytes()).hexdigest()[:12]
+        assert f"data/{name} (" in data and f"sha256 {digest}" in data, data
     # the notebooks whose answers quote no key result cannot be checked, and are named
     unchecked = re.search(r"\(([^()]*) quote none", cover).group(1).split(", ")
     assert unchecked == ["task01_dc_motor_models", "task13_tightening_strategies",

@@ -712,3 +712,39 @@ def test_a_lead_in_is_marked_to_stay_with_what_follows():
     html = pages.render_notebook(nb, "hidden")
     assert html.count("class='md lead-in'") == 1 and html.count("class='md'") == 1
     assert "div.lead-in" in pages.CSS and "break-after: avoid" in pages.CSS
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
+def test_the_cover_names_the_data_files_each_number_comes_from(tmp_path, monkeypatch):
+    """As committed, changed since the commit, or a variant named by its variable, each with
+    its content's digest: a grader can tell which design an appendix shows."""
+    import hashlib
+
+    from nutrunner_lib.params import DESIGN_ENV, DESIGN_FILE, FACTS_ENV, FACTS_FILE
+
+    def digest(path):
+        return "sha256 " + hashlib.sha256(Path(path).read_bytes()).hexdigest()[:12]
+
+    repo = tmp_path / "repo"
+    (repo / "data").mkdir(parents=True)
+    facts, design = repo / "data" / "parameters.toml", repo / "data" / "design.toml"
+    shutil.copy(FACTS_FILE, facts)
+    shutil.copy(DESIGN_FILE, design)
+    _git(repo, "init", "-q")
+    _git(repo, "add", ".")
+    _git(repo, "commit", "-qm", "x")
+    monkeypatch.setattr(report, "pages_root", lambda: repo)
+    monkeypatch.setenv(FACTS_ENV, str(facts))
+    monkeypatch.setenv(DESIGN_ENV, str(design))
+    assert report._data_provenance() == (
+        f"parameters: data/parameters.toml (as committed), named by {FACTS_ENV}, "
+        f"{digest(facts)}; design: data/design.toml (as committed), named by {DESIGN_ENV}, "
+        f"{digest(design)}")
+    design.write_text(design.read_text(encoding="utf-8") + "\n", encoding="utf-8")
+    assert f"design: data/design.toml (changed since the commit), named by {DESIGN_ENV}, " \
+           f"{digest(design)}" in report._data_provenance()
+    variant = tmp_path / "student.toml"
+    shutil.copy(DESIGN_FILE, variant)
+    monkeypatch.setenv(DESIGN_ENV, str(variant))
+    assert report._data_provenance().endswith(
+        f"design: {variant.resolve()}, named by {DESIGN_ENV}, {digest(variant)}")

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
 import html
 import importlib.metadata as md
 import json
@@ -48,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from ..display import answers
-from ..params import load, user_cache
+from ..params import DESIGN_ENV, FACTS_ENV, design_file, facts_file, load, user_cache
 from ..studies import results as keyres
 from . import pages
 from .browser import BrowserNotFound, Printer, find_browser
@@ -340,7 +341,35 @@ def _provenance() -> dict:
             versions.append(f"{p} {md.version(p)}")
     return {"commit": commit + (" with uncommitted changes" if dirty else ""),
             "short": commit, "date": date, "python": sys.version.split()[0],
-            "packages": ", ".join(versions)}
+            "packages": ", ".join(versions), "data": _data_provenance()}
+
+
+def _data_provenance() -> str:
+    """Which data files every number comes from, for the cover.
+
+    Each file as committed, changed since the commit, or named by its environment variable (a
+    design variant), with the first 12 hex digits of its SHA-256.
+    """
+    root, rows = pages_root(), []
+    for label, env, path in (("parameters", FACTS_ENV, facts_file()),
+                             ("design", DESIGN_ENV, design_file())):
+        path = Path(path).resolve()
+        try:
+            digest = "sha256 " + hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+        except OSError:
+            digest = "unreadable"
+        try:
+            rel = path.relative_to(root)
+        except ValueError:
+            where = f"{path}, named by {env}"
+        else:
+            changed = _git("status", "--porcelain", "--", str(rel))
+            state = ("changed since the commit" if changed else "as committed") \
+                if changed is not None else "not under git"
+            where = f"{rel.as_posix()} ({state})" if not os.environ.get(env) else \
+                f"{rel.as_posix()} ({state}), named by {env}"
+        rows.append(f"{label}: {where}, {digest}")
+    return "; ".join(rows)
 
 
 def _task(stem: str) -> int | None:
@@ -399,6 +428,7 @@ def _front_html(prov, contents, data, P, titles, failures, extras, answers=(),
              f"of a cordless electric angle nut-runner</p><dl>"
              f"<dt>Date</dt><dd>{html.escape(prov['date'])} (of the commit)</dd>"
              f"<dt>Commit</dt><dd>{html.escape(prov['commit'])}</dd>"
+             f"<dt>Data</dt><dd>{html.escape(prov.get('data', ''))}</dd>"
              f"<dt>Notebooks</dt><dd>{html.escape(prov['run'])}</dd>"
              f"<dt>Python</dt><dd>{html.escape(prov['python'])}</dd>"
              f"<dt>Packages</dt><dd>{html.escape(prov['packages'])}</dd></dl>"
