@@ -83,9 +83,15 @@ def design_file() -> Path:
 def user_cache() -> Path:
     """The workbook's folder in the user's cache (pint's parsed units, the notebooks' timings).
 
-    ``$NUTRUNNER_CACHE`` if set (the test session sets its own), else the platform's.
+    ``$NUTRUNNER_CACHE`` if set (the test session sets its own), else the platform's (a folder
+    of the temporary directory where the platform names none: a cache is never worth a failure).
     """
-    return Path(os.environ.get(CACHE_ENV) or platformdirs.user_cache_path("nutrunner"))
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    try:
+        return Path(platformdirs.user_cache_path("nutrunner"))
+    except Exception:                       # noqa: BLE001 - no home, no platform folder
+        return Path(tempfile.gettempdir()) / "nutrunner-cache"
 
 
 def _unit_registry() -> pint.UnitRegistry:

@@ -1,5 +1,6 @@
 """The data loader: SI conversion against hand arithmetic, and one error per kind of bad input."""
 import math
+from pathlib import Path
 
 import pytest
 
@@ -48,6 +49,25 @@ def test_the_cached_unit_registry_converts_as_parsed_definitions_do(P, tmp_path,
     healed = params._unit_registry()
     assert [p.stat().st_size for p in pickles] == sizes       # written again, whole
     assert all(si(healed, e) == e.si_value for e in P.entries)
+
+
+def test_the_cache_folder_never_fails(tmp_path, monkeypatch):
+    """``$NUTRUNNER_CACHE`` first; where the platform names no cache folder, a temporary one."""
+    import tempfile
+
+    import platformdirs
+
+    from nutrunner_lib import params
+
+    monkeypatch.setenv(params.CACHE_ENV, str(tmp_path / "mine"))
+    assert params.user_cache() == tmp_path / "mine"
+    monkeypatch.delenv(params.CACHE_ENV)
+
+    def no_home(*_args, **_kwargs):
+        raise KeyError("HOME")
+
+    monkeypatch.setattr(platformdirs, "user_cache_path", no_home)
+    assert params.user_cache() == Path(tempfile.gettempdir()) / "nutrunner-cache"
 
 def test_entries_keep_source_units_and_sources(P):
     e = P.entry("motor.k_E")
