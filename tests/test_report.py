@@ -26,7 +26,7 @@ from nutrunner_lib.studies import results as keyres
 from nutrunner_lib.workbook import pages as pg
 from nutrunner_lib.workbook.browser import BrowserNotFound, find_browser
 from nutrunner_lib.workbook.pages import PRINT_SCALE
-from nutrunner_lib.workbook.report import EXTRAS_FROM, PART_ID, _destinations
+from nutrunner_lib.workbook.report import EXTRAS_FROM, PART_ID, _destinations, pdf_kind
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import pdf_pages  # noqa: E402
@@ -66,7 +66,7 @@ def report(tmp_path_factory):
     targets = ["answers-title", "key-results-title", "parameters-title", PART_ID,
                *(nb.stem for nb in TASKS)]
     (cache / "report-pages.json").write_text(json.dumps(
-        {"a4, code False, extras True": {t: k + 2 for k, t in enumerate(targets)}}))
+        {pdf_kind("a4", False, True): {t: k + 2 for k, t in enumerate(targets)}}))
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "report", "--as-saved",
                            "--out", str(out)],
@@ -380,7 +380,7 @@ def test_pdf_contents_give_the_right_page_numbers(report, pdf):
     # the numbers found are kept for the next build
     assert sorted(report["guessed"]) == sorted(listed)
     kept = json.loads((report["cache"] / "report-pages.json").read_text())
-    assert kept["a4, code False, extras True"] == {t: int(p) for t, p in listed.items()}
+    assert kept[pdf_kind("a4", False, True)] == {t: int(p) for t, p in listed.items()}
     # each task starts a page under its own title
     for nb in TASKS:
         start = pdf["pages"][pdf["dest"][nb.stem] - 1]

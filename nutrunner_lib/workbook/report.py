@@ -65,7 +65,8 @@ from .notebooks import (
     write_atomic,
 )
 
-__all__ = ["build_report", "ReportResult", "eng", "pdf_page_count", "EXTRAS_FROM", "main"]
+__all__ = ["build_report", "ReportResult", "eng", "pdf_page_count", "pdf_kind", "EXTRAS_FROM",
+           "main"]
 
 TITLE = "Nut-runner design workbook"
 PACKAGES = ("numpy", "scipy", "sympy", "control", "matplotlib", "pint", "ipywidgets",
@@ -560,6 +561,11 @@ def _write_printable(path: Path, front_for, body: str, entries, numbers: dict | 
                     encoding="utf-8")
 
 
+def pdf_kind(paper: str, code: bool, extras: bool) -> str:
+    """The kind of PDF whose contents' page numbers a build keeps for the next of its kind."""
+    return f"{paper}, code {code}, extras {extras}"
+
+
 def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer,
                kind: str = "") -> int:
     """Print the appendix, then again with the contents' page numbers filled in.
@@ -946,7 +952,7 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
     footer = html.escape(f"{TITLE} · commit {prov['short']}")
     with Printer(executable, paper, footer) as printer:
         result.pdf_pages = _print_pdf(new, front, "".join(bodies), front_entries, printer,
-                                      kind=f"{paper}, code {code}, extras {extras}")
+                                      kind=pdf_kind(paper, code, extras))
     result.pdf = new / "appendix.pdf"
     result.seconds["pdf"] = time.perf_counter() - t3
 
