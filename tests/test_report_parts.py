@@ -711,7 +711,9 @@ def test_a_lead_in_is_marked_to_stay_with_what_follows():
                              new_code_cell("x")])
     html = pages.render_notebook(nb, "hidden")
     assert html.count("class='md lead-in'") == 1 and html.count("class='md'") == 1
-    assert "div.lead-in" in pages.CSS and "break-after: avoid" in pages.CSS
+    # the print CSS keeps a lead-in's block with the next one
+    rule = re.search(r"div\.lead-in[^{]*\{([^}]*)\}", pages.CSS)
+    assert rule and re.search(r"break-after:\s*avoid", rule.group(1)), rule
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")

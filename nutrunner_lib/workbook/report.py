@@ -614,10 +614,9 @@ def _order(paths, out: Path) -> list[Path]:
 def _previous_times(out: Path) -> dict:
     """Each notebook's time [s] in the previous build: ``out``'s, else this machine's last."""
     previous = {}
-    for read in (lambda: _kept(TIMINGS_KEPT),
-                 lambda: json.loads((out / TIMINGS).read_text(encoding="utf-8"))):
-        with contextlib.suppress(OSError, ValueError, TypeError, AttributeError):
-            previous.update({str(k): float(v) for k, v in read().items()})
+    for kept in (_mapping(user_cache() / TIMINGS_KEPT), _mapping(out / TIMINGS)):
+        with contextlib.suppress(ValueError, TypeError):
+            previous.update({str(k): float(v) for k, v in kept.items()})
     return previous
 
 
@@ -627,13 +626,18 @@ def _previous_times(out: Path) -> dict:
 TIMINGS_KEPT, PAGES_KEPT = "report-timings.json", "report-pages.json"
 
 
-def _kept(name: str) -> dict:
-    """A mapping kept by earlier builds on this machine (empty where none is, or unreadable)."""
+def _mapping(path: Path) -> dict:
+    """The JSON mapping in ``path`` (empty where there is none, or it is unreadable)."""
     with contextlib.suppress(OSError, ValueError):
-        kept = json.loads((user_cache() / name).read_text(encoding="utf-8"))
+        kept = json.loads(path.read_text(encoding="utf-8"))
         if isinstance(kept, dict):
             return kept
     return {}
+
+
+def _kept(name: str) -> dict:
+    """A mapping kept by earlier builds on this machine (:func:`_mapping` of the cache's)."""
+    return _mapping(user_cache() / name)
 
 
 def _keep(name: str, updates: dict) -> None:
@@ -641,9 +645,7 @@ def _keep(name: str, updates: dict) -> None:
     path = user_cache() / name
     with contextlib.suppress(OSError):
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}")
-        tmp.write_text(json.dumps({**_kept(name), **updates}, indent=1), encoding="utf-8")
-        os.replace(tmp, path)
+        write_atomic(path, json.dumps({**_kept(name), **updates}, indent=1))
 
 
 def _keep_timings(new: Path, outcomes) -> None:
