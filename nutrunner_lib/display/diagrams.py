@@ -44,10 +44,7 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
             ax.add_patch(FancyBboxPatch((x - width / 2, y - height / 2), width, height,
                                         boxstyle="round,pad=0.02", fill=False, lw=1.2))
             ax.text(x, y, b.label, ha="center", va="center", fontsize=10)
-        if b.kind == "sum":     # name above: feedback arrows and signs come from below
-            ax.text(x - radius * 0.9, y + radius + 0.02, b.name, ha="right", va="bottom",
-                    fontsize=6, color="0.5")
-        else:
+        if b.kind != "sum":     # a sum's name goes where none of its signs is (below)
             ax.text(x, y - height / 2 - 0.06, b.name, ha="center", va="top", fontsize=6,
                     color="0.5")
 
@@ -63,6 +60,7 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
                                     shrinkA=0, shrinkB=0))
 
     taps = {}
+    signs = {}                  # per sum, the corners its signs take: ("upper", "left"), ...
     for consumer in diagram.blocks:
         cx0, cy = consumer.pos
         n_side = max(len(consumer.inputs) - 1, 1)
@@ -88,6 +86,8 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
                 else:
                     xo = start[0] + 0.3 * d
                     pts = [start, (xo, start[1]), (xo, level), (cx, level), end]
+                signs.setdefault(consumer.name, set()).add(
+                    ("lower" if below else "upper", "right" if dx >= 0 else "left"))
                 ax.text(cx + (0.07 if dx >= 0 else -0.07), end[1] + (-0.05 if below else 0.05),
                         minus, ha="left" if dx >= 0 else "right",
                         va="top" if below else "bottom", fontsize=10, color="tab:red"
@@ -104,6 +104,8 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
                     xi = end[0] - 0.3 * e
                     pts = [start, (xo, start[1]), (xo, level), (xi, level), (xi, cy), end]
                 if consumer.kind == "sum":
+                    signs.setdefault(consumer.name, set()).add(
+                        ("upper", "left" if e > 0 else "right"))
                     ax.text(end[0] - 0.03 * e, cy + 0.05, minus, ha="right" if e > 0
                             else "left", va="bottom", fontsize=10, color="tab:red"
                             if signed.startswith("-") else "k")
@@ -118,6 +120,9 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
                    (b.pos[0] - src.pos[0]) * d > 0 for b in diagram.blocks):
             arrow([start, (start[0] + 0.7 * d, start[1])])
             taps.setdefault(sig, set()).add("out")
+    for b in diagram.blocks:
+        if b.kind == "sum":
+            _name_sum(ax, b, radius, signs.get(b.name, set()))
     for b in diagram.blocks:
         (x, y), d = out_port(b)
         ax.text(x + 0.06 * d, y + 0.05, _signal_label(b.output), fontsize=8,
@@ -136,6 +141,21 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
     return ax
 
 
+
+
+#: Where a sum's name may go, in order of preference: a corner beside the circle.
+SUM_NAME_CORNERS = (("lower", "left"), ("upper", "right"), ("lower", "right"),
+                    ("upper", "left"))
+
+
+def _name_sum(ax, b, radius: float, taken: set) -> None:
+    """A sum's name, small and grey, at the first corner none of its signs takes."""
+    vertical, side = next((c for c in SUM_NAME_CORNERS if c not in taken), SUM_NAME_CORNERS[0])
+    x, y = b.pos
+    ax.text(x + (0.9 if side == "right" else -0.9) * radius,
+            y + (radius + 0.02 if vertical == "upper" else -radius - 0.02), b.name,
+            ha="left" if side == "right" else "right",
+            va="bottom" if vertical == "upper" else "top", fontsize=6, color="0.5")
 
 
 def _signal_label(name: str) -> str:

@@ -1,14 +1,22 @@
 """Plot helpers: every figure of the workbook gets labelled axes with units and the same look."""
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backend_bases import FigureCanvasBase
 
 from ..checks import require
 
-__all__ = ["Trace", "apply_style", "plot_signals", "overlay", "tornado", "TIME_UNITS"]
+__all__ = ["Trace", "apply_style", "plot_signals", "overlay", "tornado", "TIME_UNITS",
+           "FIGURE_CHECK_ENV", "FigureLayoutError", "overlapping_texts", "check_figure",
+           "figure_check"]
+
+#: Set to anything but ``0`` (the test suite's ``conftest.py`` does) to check every figure a
+#: notebook shows or a tuner redraws: where texts overlap, :class:`FigureLayoutError`.
+FIGURE_CHECK_ENV = "NUTRUNNER_FIGURE_CHECK"
 
 TIME_UNITS = {"s": 1.0, "ms": 1e3, "µs": 1e6}
 
@@ -30,8 +38,154 @@ STYLE = {
 
 
 def apply_style() -> None:
-    """Set the workbook's matplotlib style (call once at the top of a notebook)."""
+    """Set the workbook's matplotlib style (call once at the top of a notebook).
+
+    With :data:`FIGURE_CHECK_ENV` set, every figure printed from then on (shown inline, saved)
+    is checked by :func:`check_figure` first.
+    """
     plt.rcParams.update(STYLE)
+    if figure_check():
+        _check_printed_figures()
+
+
+class FigureLayoutError(AssertionError):
+    """Texts of a figure overlap (labels, tick labels, titles, legends): it cannot be read."""
+
+
+def figure_check() -> bool:
+    """Whether figures are checked (:data:`FIGURE_CHECK_ENV` set to anything but ``0``)."""
+    return os.environ.get(FIGURE_CHECK_ENV, "0") not in ("", "0")
+
+
+def _texts(fig, renderer):
+    """``(owner, what, bounding box)`` of every text drawn: owner is an axes' number or -1."""
+    found, seen = [], set()
+
+    def add(owner, what, artist):
+        if artist is None or id(artist) in seen or not artist.get_visible():
+            return
+        seen.add(id(artist))
+        if hasattr(artist, "get_text") and not artist.get_text().strip():
+            return
+        found.append((owner, what, artist.get_window_extent(renderer)))
+
+    for k, ax in enumerate(fig.axes):
+        if not ax.get_visible():
+            continue
+        for axis, name in ((ax.xaxis, "x"), (ax.yaxis, "y")):
+            if not axis.get_visible():
+                continue
+            add(k, f"{name} label {axis.label.get_text()!r}", axis.label)
+            lo, hi = sorted(axis.get_view_interval())
+            slack = 1e-9 * (abs(lo) + abs(hi))
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                loc = tick.get_loc()
+                if loc is None or not lo - slack <= loc <= hi + slack or not tick.get_visible():
+                    continue
+                for label in (tick.label1, tick.label2):
+                    add(k, f"{name} tick label {label.get_text()!r}", label)
+        for title in (ax.title, ax._left_title, ax._right_title):
+            add(k, f"title {title.get_text()!r}", title)
+        for text in ax.texts:
+            add(k, f"text {text.get_text()!r}", text)
+        legend = ax.get_legend()
+        if legend is not None:
+            add(k, "legend", legend)
+    for name in ("_suptitle", "_supxlabel", "_supylabel"):
+        text = getattr(fig, name, None)
+        if text is not None:
+            add(-1, f"figure title {text.get_text()!r}", text)
+    for text in fig.texts:
+        add(-1, f"text {text.get_text()!r}", text)
+    for legend in fig.legends:
+        add(-1, "figure legend", legend)
+    return found
+
+
+def overlapping_texts(fig, renderer=None, tolerance_px: float = 1.0) -> list[str]:
+    """Texts of ``fig`` that overlap another text or another axes' plot, described.
+
+    ``[]`` where every text is clear. The texts are the axis labels, drawn tick labels,
+    titles, texts and legends of every visible axes, and the figure's own titles and legends,
+    as laid out by ``renderer`` (a draw's; by default the figure is laid out without
+    rendering). Two boxes overlap where they share more than ``tolerance_px`` pixels both
+    ways. Tick labels of one axis that touch each other count too (crowded ticks do not read
+    either), and so does a text over the plotting area of another axes than its own or its
+    twin's.
+    """
+    if renderer is None:
+        fig.draw_without_rendering()
+        renderer = fig.canvas.get_renderer()
+    texts = _texts(fig, renderer)
+
+    def where(own):
+        return "the figure" if own < 0 else f"axes {own}"
+
+    def overlap(a, b):
+        return min(a.x1, b.x1) - max(a.x0, b.x0) > tolerance_px and \
+            min(a.y1, b.y1) - max(a.y0, b.y0) > tolerance_px
+
+    clash = []
+    for i, (own_a, what_a, a) in enumerate(texts):
+        clash += [f"{what_a} of {where(own_a)} overlaps {what_b} of {where(own_b)}"
+                  for own_b, what_b, b in texts[i + 1:] if overlap(a, b)]
+    # a text of one axes (or of the figure) over the plotting area of another
+    areas = [(k, ax.get_window_extent(renderer)) for k, ax in enumerate(fig.axes)
+             if ax.get_visible() and ax.axison]
+    for own, what, box in texts:
+        clash += [f"{what} of {where(own)} runs into the plotting area of axes {k}"
+                  for k, area in areas if k != own and not _twins(fig, own, k)
+                  and overlap(box, area)]
+    return clash
+
+
+def _twins(fig, a: int, b: int) -> bool:
+    """Whether axes ``a`` and ``b`` of ``fig`` share their area (``twinx``, ``twiny``)."""
+    if a < 0:
+        return False
+    first, second = fig.axes[a], fig.axes[b]
+    return second in first._twinned_axes.get_siblings(first)
+
+
+def _title_of(fig) -> str:
+    suptitle = getattr(fig, "_suptitle", None)
+    if suptitle is not None and suptitle.get_text():
+        return suptitle.get_text()
+    return next((ax.get_title() for ax in fig.axes if ax.get_title()), "untitled")
+
+
+def check_figure(fig, renderer=None) -> None:
+    """Raise :class:`FigureLayoutError` naming the texts of ``fig`` that overlap, if any."""
+    _raise_on(fig, overlapping_texts(fig, renderer))
+
+
+def _raise_on(fig, clash: list) -> None:
+    if clash:
+        more = f"; and {len(clash) - 3} more" if len(clash) > 3 else ""
+        raise FigureLayoutError(f"figure {_title_of(fig)!r}: texts overlap: "
+                                f"{'; '.join(clash[:3])}{more}")
+
+
+_PRINT_FIGURE = FigureCanvasBase.print_figure
+
+
+def _checked_print_figure(self, *args, **kwargs):
+    """``print_figure``, and :func:`check_figure` on the texts as that print laid them out."""
+    seen = []
+    cid = self.mpl_connect("draw_event", lambda event: seen.append(
+        overlapping_texts(self.figure, event.renderer)))
+    try:
+        out = _PRINT_FIGURE(self, *args, **kwargs)
+    finally:
+        self.mpl_disconnect(cid)
+    if seen:
+        _raise_on(self.figure, seen[-1])
+    return out
+
+
+def _check_printed_figures() -> None:
+    """From now on, every figure printed in this process is checked (see :func:`apply_style`)."""
+    FigureCanvasBase.print_figure = _checked_print_figure
 
 
 @dataclass(frozen=True)
@@ -80,9 +234,11 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
     if axes is None:
         columns = require("columns", columns, "count", "plot_signals")
         rows = -(-len(traces) // columns)
+        # columns wide enough apart for the tick labels and a label on two lines between them
         fig, grid = plt.subplots(rows, columns, sharex=True, squeeze=False,
                                  figsize=(8.0 if columns == 1 else 5.5 * columns,
-                                          (1.9 if columns == 1 else 1.6) * rows + 0.6))
+                                          (1.9 if columns == 1 else 1.6) * rows + 0.6),
+                                 gridspec_kw=None if columns == 1 else {"wspace": 0.3})
         axes = list(grid.ravel()[:len(traces)])
         for ax in grid.ravel()[len(traces):]:
             ax.set_visible(False)
@@ -96,7 +252,7 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
         (line,) = ax.plot(t, np.asarray(result[tr.signal])[keep] * tr.scale, label=label,
                           **(style or {}))
         lines.append(line)
-        ax.set_ylabel(f"{tr.label} [{tr.unit}]")
+        _fit_ylabel(ax, tr)
     for ax in _bottom_axes(axes):
         ax.set_xlabel(f"time [{time_unit}]")
         ax.xaxis.set_tick_params(labelbottom=True)
@@ -108,6 +264,18 @@ def plot_signals(result, traces, time_unit="ms", title=None, axes=None, label=No
         axes[0].legend(loc="best")
     fig.align_ylabels(axes)
     return fig, axes, lines
+
+
+def _fit_ylabel(ax, tr: Trace) -> None:
+    """``label [unit]`` beside the axes, on two lines where one would be taller than the axes.
+
+    One line longer than the axes' height runs into the labels of the axes above and below.
+    """
+    label = ax.set_ylabel(f"{tr.label} [{tr.unit}]")
+    get_renderer = getattr(ax.figure.canvas, "get_renderer", None)
+    if get_renderer is not None and \
+            label.get_window_extent(get_renderer()).height > ax.get_window_extent().height:
+        ax.set_ylabel(f"{tr.label}\n[{tr.unit}]")
 
 
 def _bottom_axes(axes):

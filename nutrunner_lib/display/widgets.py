@@ -55,7 +55,7 @@ from ..studies.tightening import (
     rundown_run,
     stop_violations,
 )
-from .plotting import TIME_UNITS, Trace, plot_signals
+from .plotting import TIME_UNITS, Trace, check_figure, figure_check, plot_signals
 
 __all__ = ["GainSlider", "GainTuner", "pd_tuner", "rundown_tuner", "clamp_tuner", "held_tuner",
            "ClampTuning", "STEP_RATIO", "DIGITS", "rounded", "PIXEL_RATIO", "NOTE"]
@@ -395,6 +395,8 @@ class GainTuner:
                 ax.relim()
                 ax.autoscale_view()
             canvas.draw()                    # everything except the animated lines
+            if figure_check():
+                check_figure(self.fig, canvas.get_renderer())
             self._background = canvas.copy_from_bbox(self.fig.bbox)
             self.redraws += 1
         else:

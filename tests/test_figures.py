@@ -1,0 +1,155 @@
+"""Figures that read: no text of a figure runs into another (labels, ticks, titles, legends).
+
+Under the suite every figure a notebook shows, and every tuner's full redraw, is checked
+(``NUTRUNNER_FIGURE_CHECK``, set by ``conftest.py`` and inherited by nbval's kernels); these
+tests check the check, and the layouts that needed it.
+"""
+import io
+import os
+import subprocess
+import sys
+import types
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.backend_bases import FigureCanvasBase
+
+from nutrunner_lib.controllers.pd import pd_block_diagram
+from nutrunner_lib.display import plotting, widgets
+from nutrunner_lib.display.diagrams import draw
+from nutrunner_lib.display.plotting import (
+    FIGURE_CHECK_ENV,
+    FigureLayoutError,
+    Trace,
+    check_figure,
+    overlapping_texts,
+    plot_signals,
+)
+from nutrunner_lib.models import motor
+from nutrunner_lib.sim.results import SimResult
+
+#: Task 6's every-state figure: seven traces in two columns, labels up to 28 characters.
+TASK06_TRACES = [Trace("a", "φ_1 motor", "rad"), Trace("b", "φ_2 nut", "rad"),
+                 Trace("c", "φ̇_1 motor", "rad/s"), Trace("d", "φ̇_2 nut", "rad/s"),
+                 Trace("e", "twist φ_1/n − φ_2", "mrad"), Trace("f", "transmission torque", "N·m"),
+                 Trace("g", "current", "A")]
+
+
+@pytest.fixture
+def figures():
+    yield
+    plt.close("all")
+
+
+#: The sizes of task 6's signals: the nut's angle has the widest tick labels (0.006).
+SCALES = (0.5, 0.006, 20.0, 0.25, 0.5, 0.37, 0.7)
+
+
+def _result(names):
+    t = np.linspace(0.0, 0.03, 301)
+    return SimResult(t, types.MappingProxyType({n: SCALES[k] * (1 - np.exp(-200 * t))
+                                                for k, n in enumerate(names)}), ())
+
+
+def test_long_labels_of_stacked_axes_are_found_and_short_ones_pass(figures):
+    fig, axes = plt.subplots(4, 1, figsize=(4, 6), sharex=True)
+    for ax in axes:
+        ax.set_ylabel("a label much longer than its axes [N·m]")
+    clash = overlapping_texts(fig)
+    assert "y label 'a label much longer than its axes [N·m]' of axes 0 overlaps y label 'a " \
+        "label much longer than its axes [N·m]' of axes 1" in clash
+    with pytest.raises(FigureLayoutError, match="texts overlap: y label"):
+        check_figure(fig)
+    for ax in axes:
+        ax.set_ylabel("T [N·m]")
+    assert overlapping_texts(fig) == []
+    check_figure(fig)
+
+
+def test_crowded_tick_labels_are_found_but_twins_and_ticks_off_the_axis_are_not(figures):
+    fig, ax = plt.subplots(figsize=(3, 2))
+    ax.plot([0, 1], [0, 1])
+    ax.set_xticks(np.linspace(0, 1, 11), [f"{v:.6f}" for v in np.linspace(0, 1, 11)])
+    assert any("x tick label" in c for c in overlapping_texts(fig))
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.plot([0, 100], [0, 1])
+    ax.set_ylabel("torque [N·m]")
+    twin = ax.twinx()                      # its x axis repeats the ticks, hidden
+    twin.plot([0, 100], [5, 3])
+    twin.set_ylabel("speed [rad/s]")
+    ax.set_yticks([-5.0, 0.0, 0.5, 1.0, 7.0])   # two ticks beyond the limits: not drawn
+    ax.set_ylim(0, 1)
+    assert overlapping_texts(fig) == []
+
+
+def test_plot_signals_puts_a_label_longer_than_its_axes_on_two_lines(figures):
+    fig, axes, _ = plot_signals(_result("abcdefg"), TASK06_TRACES, "ms", title="every state",
+                                columns=2)
+    assert overlapping_texts(fig) == []
+    labels = {ax.get_ylabel() for ax in axes}
+    assert "twist φ_1/n − φ_2\n[mrad]" in labels        # 28 characters on 1.1 in of axes
+    assert "current [A]" in labels                      # a short one stays on one line
+    fig, axes, _ = plot_signals(_result("ab"), [Trace("a", "handle displacement r·θ", "mm"),
+                                                Trace("b", "sensed torque", "N·m")], "s")
+    assert overlapping_texts(fig) == []
+
+
+def test_block_diagrams_name_each_sum_clear_of_its_signs(P, figures):
+    for diagram in (motor.block_diagram(P.motor), motor.reduced_block_diagram(P.motor),
+                    pd_block_diagram(P.motor, P.pd_gains)):
+        ax = draw(diagram)
+        assert overlapping_texts(ax.figure) == [], diagram.name
+        names = [t.get_text() for t in ax.texts]
+        assert all(b.name in names for b in diagram.blocks)   # every block still named
+
+
+def test_figures_printed_after_apply_style_are_checked_where_the_suite_asks(figures,
+                                                                           monkeypatch):
+    # apply_style replaces print_figure for the process: put the original back afterwards
+    monkeypatch.setattr(FigureCanvasBase, "print_figure", FigureCanvasBase.print_figure)
+    assert plotting.figure_check()                 # conftest.py sets it for nbval's kernels
+
+    def bad():
+        fig, axes = plt.subplots(3, 1, figsize=(4, 2.5))
+        for ax in axes:
+            ax.set_ylabel("a label longer than its axes [N·m]")
+        return fig
+
+    monkeypatch.setenv(FIGURE_CHECK_ENV, "0")
+    plotting.apply_style()
+    bad().savefig(io.BytesIO(), format="png", bbox_inches="tight")       # not checked
+    monkeypatch.setenv(FIGURE_CHECK_ENV, "1")
+    plotting.apply_style()
+    with pytest.raises(FigureLayoutError, match="y label 'a label longer"):
+        bad().savefig(io.BytesIO(), format="png", bbox_inches="tight")
+    fig, ax = plt.subplots()
+    ax.set_ylabel("T [N·m]")
+    fig.savefig(io.BytesIO(), format="png", bbox_inches="tight")          # a clear one prints
+
+
+def test_a_fresh_process_of_the_suite_checks_what_it_shows():
+    # what a kernel nbval starts does: the notebook's first cell, then a figure shown
+    code = ("import matplotlib; matplotlib.use('Agg'); import io\n"
+            "import matplotlib.pyplot as plt\n"
+            "from nutrunner_lib.display.plotting import apply_style\n"
+            "apply_style()\n"
+            "fig, axes = plt.subplots(3, 1, figsize=(4, 2.5))\n"
+            "[ax.set_ylabel('a label longer than its axes [N·m]') for ax in axes]\n"
+            "fig.savefig(io.BytesIO(), format='png')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, env=dict(os.environ))
+    assert proc.returncode != 0 and "FigureLayoutError" in proc.stderr, proc.stderr[-2000:]
+
+
+def test_a_tuners_full_redraw_is_checked(P, figures, monkeypatch):
+    calls = []
+    monkeypatch.setattr(widgets, "check_figure", lambda fig, renderer=None: calls.append(fig))
+    tuner = widgets.pd_tuner(P)
+    assert calls == [tuner.fig]                     # the first, full drawing
+    redraws = tuner.redraws
+    tuner.set(k_p=1.9)                              # blitted: nothing new is laid out
+    assert tuner.redraws == redraws and len(calls) == 1
+    monkeypatch.setenv(FIGURE_CHECK_ENV, "0")
+    tuner.set(k_p=0.2)                              # a full redraw, not checked
+    assert tuner.redraws > redraws and len(calls) == 1
