@@ -241,6 +241,13 @@ class FrictionRange:
             raise ParameterError(f"FrictionRange: low = {self.low} must be below high = "
                                  f"{self.high}")
 
+    def cases(self, design: float) -> tuple:
+        """The friction values a comparison shows: both ends and ``design``, each once, ascending.
+
+        A design at an end of the range (a student's choice) gives two cases, not a repeated one.
+        """
+        return tuple(sorted({self.low, float(design), self.high}))
+
 
 @dataclass(frozen=True)
 class Design:

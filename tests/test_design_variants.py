@@ -3,7 +3,8 @@
 Each variant is a temporary copy of ``data/design.toml`` with some keys changed the way a
 student would change them (the tuners' "Keep", or an edit). One is a student's whole design:
 a non-integer stage ratio with a longer acceleration, a low snug torque and a smaller Monte
-Carlo sample, another friction coefficient within the assignment's range, and kept gains from
+Carlo sample, the friction coefficient at the top of the assignment's range (each friction
+case that tasks 10, 12 and 13 compare is then shown once, not twice), and kept gains from
 each tuner's slider range that respect the limits (together rather than as two variants: the
 notebooks that read either change run once, not twice). The other is a current limit no gains
 can meet. Only the notebooks that read a changed key (``params.READ_BY``) are executed, in
@@ -36,7 +37,7 @@ VARIANTS = {
         "task07.t_acc": 0.08, "task13.T_snug": 4.0,
         # a quicker Monte Carlo of task 13 (a student's choice as well)
         "task13.samples": 2000,
-        "bolt.mu": 0.12,
+        "bolt.mu": 0.2,                 # the top of the typical range, bolt.mu_high
         # gains kept from each tuner, within its slider range and the limits at this ratio
         "task03.k_p": 1.6, "task03.k_d": 1.4e-4,
         "task07.k_p": 0.2, "task07.k_i": 50.0,
@@ -60,6 +61,19 @@ SHOWS_A_FAILED_CHECK = {"a student's design": (5, 7, 13),
 def _notebook(task: int) -> Path:
     (path,) = NOTEBOOK_DIR.glob(f"task{task:02d}_*.ipynb")
     return path
+
+
+def _table_rows(nb, title: str) -> list[list[str]]:
+    """Header and rows of the text table titled ``title`` in ``nb``, split into cells."""
+    rows = []
+    for cell in nb.cells:
+        for o in cell.get("outputs", []):
+            text = o.get("data", {}).get("text/plain", "")
+            lines = text.splitlines()
+            if lines and lines[0].startswith(title):      # the title, the header, a rule
+                rows += [[c.strip() for c in line.split("  ") if c.strip()]
+                         for line in lines[1:] if not line.startswith("--")]
+    return rows
 
 
 def _text(nb) -> str:
@@ -121,6 +135,15 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
         text = _text(nb)
         if task in SHOWS_A_FAILED_CHECK[name]:
             assert "[FAILED]" in text, f"{nb_path.name}: the departure is not shown"
+        if name == "a student's design" and task in (10, 12):
+            # the design's friction is an end of the range: compared once, not twice
+            tables = {10: (("25 N·m with thread friction", True), ("Reduced target", True)),
+                      12: (("Energy per clamping", False),)}[task]
+            for title, in_rows in tables:              # μ in the first column, or the header
+                rows = _table_rows(nb, title)
+                assert rows, f"{nb_path.name}: no table {title!r}"
+                cases = [r[0] for r in rows[1:]] if in_rows else rows[0][1:]
+                assert cases and len(set(cases)) == len(cases), (nb_path.name, title, cases)
         if name == "a student's design" and task == 7:
             got = {a["key"]: a["value_si"] for a in answers.collect(nb)["answers"]}
             assert got["task07.k_p"] == VARIANTS[name]["task07.k_p"]   # the kept gain is used

@@ -208,3 +208,11 @@ def test_task16_is_re_run_for_every_design_key_its_study_reads(P):
             missing.append(key)
     assert not missing, f"task 16 reads {missing} but READ_BY does not say so"
     assert all(READ_BY[k] == (16,) for k in READ_BY if k.startswith("task16."))
+
+
+def test_friction_cases_are_the_ends_and_the_design_each_once(P):
+    r = P.design.friction
+    assert r.cases(P.bolt.mu) == (r.low, P.bolt.mu, r.high)        # the committed design
+    assert r.cases(r.high) == (r.low, r.high)                       # a design at an end
+    assert r.cases(r.low) == (r.low, r.high)
+    assert r.cases((r.low + r.high) / 2) == tuple(sorted(r.cases((r.low + r.high) / 2)))
