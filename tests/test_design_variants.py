@@ -2,15 +2,16 @@
 
 Each variant is a temporary copy of ``data/design.toml`` with some keys changed the way a
 student would change them (the tuners' "Keep", or an edit). One is a student's whole design:
-a non-integer stage ratio with a longer acceleration, a low snug torque and a smaller Monte
-Carlo sample, the friction coefficient at the top of the assignment's range (each friction
-case that tasks 10, 12 and 13 compare is then shown once, not twice), and kept gains from
-each tuner's slider range that respect the limits (together rather than as two variants: the
-notebooks that read either change run once, not twice). The other is a current limit no gains
-can meet. Only the notebooks that read a changed key (``params.READ_BY``) are executed, in
-fresh kernels pointed at the copy (``NUTRUNNER_DESIGN``), with the checks not strict
-(``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant breaks (a rule it departs
-from, a limit it cannot meet) show as failed lines.
+a non-integer stage ratio, task 2's step at half the voltage, a longer acceleration, a low
+snug torque and a smaller Monte Carlo sample, the friction coefficient at the top of the
+assignment's range (each friction case that tasks 10, 12 and 13 compare is then shown once,
+not twice), and kept gains from each tuner's slider range that respect the limits (together
+rather than as two variants: the notebooks that read either change run once, not twice). The
+other is a current limit no gains can meet. Only the notebooks that read a changed key
+(``params.READ_BY``) are executed, in fresh kernels pointed at the copy
+(``NUTRUNNER_DESIGN``), with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may
+raise, and the checks a variant breaks (a rule it departs from, a limit it cannot meet) show
+as failed lines.
 """
 import os
 import shutil
@@ -32,6 +33,7 @@ from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, execute_all
 VARIANTS = {
     "a student's design": {
         "gear.n_stage": 8.7,
+        "task02.u_step": 12.0,          # the model verified at half the nominal voltage
         # a longer acceleration, and a snug torque below the free nut's damping torque: both
         # pass the snug torque within the reference's ramp (task 13's vectorised runs)
         "task07.t_acc": 0.08, "task13.T_snug": 4.0,
@@ -135,6 +137,8 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
         text = _text(nb)
         if task in SHOWS_A_FAILED_CHECK[name]:
             assert "[FAILED]" in text, f"{nb_path.name}: the departure is not shown"
+        if name == "a student's design" and task == 4:
+            assert "open loop, 12 V step" in text, "task 4 does not say which step it shows"
         if name == "a student's design" and task in (10, 12):
             # the design's friction is an end of the range: compared once, not twice
             tables = {10: (("25 N·m with thread friction", True), ("Reduced target", True)),

@@ -110,3 +110,22 @@ def test_study_keys_follow_the_strategy_runs(data, P):
     assert r["task13.below_F_min_gradient_pct"] <= r["task13.below_F_min_torque_pct"]
     assert r["task13.F_mean_gradient"] > r["task13.F_mean_torque"]
     assert all(not k.startswith("task13") for k in results.compute(P, studies=False)["results"])
+
+
+def test_the_gear_ratio_keys_use_the_supply_not_task_2s_step(P):
+    # task 2's step verifies the model; a student may verify it at 12 V. Task 5 (its notebook
+    # and its keys) sizes the ratio for the motor's free speed at the nominal voltage.
+    from nutrunner_lib.params import variant
+
+    half = variant(P, {"task02.u_step": P.ratings.U_N / 2})
+    at_24 = results.compute(P, studies=False, drivetrain=False)["results"]
+    at_12 = results.compute(half, studies=False, drivetrain=False)["results"]
+    for key in ("task05.n_total_for_torque", "task05.n_total_for_speed", "task05.T_capacity",
+                "task05.n_free_nut"):
+        assert at_12[key] == at_24[key], key
+    w_free = motor.steady_state(P.motor, P.ratings.U_N)[1]      # what the notebook computes
+    assert at_12["task05.n_total_for_speed"] == pytest.approx(w_free / P.tool.n_free, rel=1e-12)
+    assert at_12["task05.n_free_nut"] == pytest.approx(w_free / P.gear.n_total, rel=1e-12)
+    # the step's own results do follow the step (a linear model: half the voltage, half)
+    assert at_12["task02.omega_no_load"] == pytest.approx(at_24["task02.omega_no_load"] / 2,
+                                                           rel=1e-12)

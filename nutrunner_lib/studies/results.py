@@ -160,12 +160,14 @@ def _base_results(P: Parameters) -> dict:
     # task 4: poles
     res["task04.poles"] = [float(z.real) for z in motor.poles(m)]
     res["task04.reduced_pole"] = motor.reduced_pole(m)
-    # task 5: the gear ratio
-    sel = gearbox.select_stage_ratio(P.tool, P.ratings.M_H, omega_ss, P.gear.n_stage_max)
+    # task 5: the gear ratio, for the motor's free speed at its nominal voltage (the tool's
+    # supply), whatever voltage task 2 verifies the model with
+    _, omega_free = motor.steady_state(m, P.ratings.U_N)
+    sel = gearbox.select_stage_ratio(P.tool, P.ratings.M_H, omega_free, P.gear.n_stage_max)
     res["task05.n_total_for_torque"] = sel.n_total_for_torque
     res["task05.n_total_for_speed"] = sel.n_total_for_speed
     res["task05.T_capacity"] = float(gearbox.torque_capacity(P.gear.n_total, P.ratings.M_H))
-    res["task05.n_free_nut"] = float(gearbox.free_speed(P.gear.n_total, omega_ss))
+    res["task05.n_free_nut"] = float(gearbox.free_speed(P.gear.n_total, omega_free))
     return {"parameters": params, "results": res}
 
 
