@@ -26,8 +26,9 @@ from nutrunner_lib.controllers.pi import PIGains
 from nutrunner_lib.display import answers
 from nutrunner_lib.display.checks import STRICT_ENV
 from nutrunner_lib.params import DESIGN_ENV, DESIGN_FILE, tasks_reading, write_design_values
-from nutrunner_lib.studies import pd_loop, tightening
+from nutrunner_lib.studies import pd_loop, results, tightening
 from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, execute_all
+from nutrunner_lib.workbook.report import _stale
 
 #: The variants: name -> design keys changed (SI values).
 VARIANTS = {
@@ -58,6 +59,10 @@ WITHIN_LIMITS = ("a student's design",)
 #: tasks 5 and 13 for the non-integer ratio, task 7 for its other rule.
 SHOWS_A_FAILED_CHECK = {"a student's design": (5, 7, 13),
                         "a current limit below the clamping's need": (3, 9, 14)}
+
+
+#: The notebooks each variant ran (variant -> [(path, executed notebook)]), for the next test.
+RAN: dict = {}
 
 
 def _notebook(task: int) -> Path:
@@ -134,6 +139,7 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
             failed.append(f"{outcome.path.name}: {outcome.error}")
             continue
         nb, nb_path = outcome.notebook, outcome.path
+        RAN.setdefault(name, []).append((nb_path, nb))
         text = _text(nb)
         if task in SHOWS_A_FAILED_CHECK[name]:
             assert "[FAILED]" in text, f"{nb_path.name}: the departure is not shown"
@@ -152,3 +158,23 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
             got = {a["key"]: a["value_si"] for a in answers.collect(nb)["answers"]}
             assert got["task07.k_p"] == VARIANTS[name]["task07.k_p"]   # the kept gain is used
     assert not failed, "notebooks that failed for a valid design:\n" + "\n".join(failed)
+
+
+def test_each_answer_quoting_a_key_result_is_the_variants_key_result(variant, monkeypatch):
+    """The notebooks' answers and the key results (front page, results.json) agree for a
+    variant as for the committed design: each answer that quotes a key shows its value.
+
+    It reads the notebooks the test above ran (the same module's variant, in this process);
+    the studies' parts come from the session's share, where those kernels left them.
+    """
+    name, path = variant
+    ran = RAN.get(name)
+    if not ran:
+        pytest.skip("the notebooks of this variant did not run")
+    studies = [s for s in results.STUDIES if any(p.name.startswith(s) for p, _ in ran)]
+    data = results.compute(load(design=path), studies=studies)
+    quoted = {**data["parameters"], **data["results"]}
+    found = [(nb_path, answers.collect(nb)) for nb_path, nb in ran]
+    assert sum(1 for _, f in found for a in f["answers"] if a["key"]) >= len(ran)
+    differ = [f"{nb_path.name}: {stale}" for nb_path, f in found if (stale := _stale(f, quoted))]
+    assert not differ, "\n".join(differ)
