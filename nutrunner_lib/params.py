@@ -201,7 +201,9 @@ class Task13Spec:
     T_snug: float = checked("positive")           # [N·m]
     gradient_fraction: float = checked("fraction")  # yield-point stop [-]
     F_min: float = checked("positive")            # smallest preload the joint needs [N]
-    samples: int = checked("count")               # Monte Carlo sample size
+    # Monte Carlo sample size: at least 100 joints (a share of 1 % is one joint; a spread
+    # needs more than one)
+    samples: int = checked("count", sane=(100, 200_000))
     seed: int = checked("seed")                   # of numpy's default_rng
     plastic_ratio: float = checked("fraction")    # bolt stiffness beyond yield / elastic [-]
     # coefficients of variation of the axial stiffness and of the proof strength: the normal
@@ -921,6 +923,14 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
                           v["rundown.turns_low"], v["rundown.turns_high"]),
         task16=Task16Spec(v["task16.samples"], v["task16.seed"], v["task16.tool_angle_bound"]),
         friction=friction)
+    if not design.task13.T_snug < design.task10.T_target_reduced:
+        raise ParameterError(f"{at.get('task13.T_snug', design_name)}: task13.T_snug = "
+                             f"{design.task13.T_snug:g} N·m: expected below the reduced torque "
+                             f"target task10.T_target_reduced = "
+                             f"{design.task10.T_target_reduced:g} N·m of "
+                             f"{at.get('task10.T_target_reduced', design_name)} (task 13's "
+                             f"angle and gradient strategies start from the snug torque, "
+                             f"before the switch-off)")
     if not design.task13.turns_low <= design.task13.turns_high:
         raise ParameterError(f"{facts_name}: rundown.turns_low = {design.task13.turns_low} rad "
                              f"must not exceed rundown.turns_high = "

@@ -34,6 +34,8 @@ ATTACKS = [
      r"\[1, 200,000\]$"),                      # a dimensionless value without a unit "1"
     ("design", "[task13.samples]\nvalue = 10000", "[task13.samples]\nvalue = 1e12",
      r"design.toml:\d+: task13.samples: .*whole number in \[1, 200,000\]"),
+    ("design", "[task13.samples]\nvalue = 10000", "[task13.samples]\nvalue = 1",
+     r"design.toml:\d+: task13.samples: value = 1 is outside the sane range \[100, 200000\]"),
     ("design", "[task13.seed]\nvalue = 20261213", "[task13.seed]\nvalue = 1.5",
      r"design.toml:\d+: task13.seed: .*whole number"),
     ("design", "[task03.k_p]\nvalue = 2.0", "[task03.k_p]\nvalue = 1e4",
@@ -58,6 +60,10 @@ ATTACKS = [
      r"design.toml:\d+: gear.n_stage = 5: the stall torque at the nut, n_s² M_H = 17.95 N·m, is "
      r"below the tool's largest torque tool.T_max = 50 N·m of parameters.toml:\d+; expected a "
      r"stage ratio of at least 8.345"),
+    ("design", "[task13.T_snug]\nvalue = 6", "[task13.T_snug]\nvalue = 16",
+     r"design.toml:\d+: task13.T_snug = 16 N·m: expected below the reduced torque target "
+     r"task10.T_target_reduced = 15 N·m of design.toml:\d+ \(task 13's angle and gradient "
+     r"strategies start from the snug torque, before the switch-off\)$"),
     ("facts", "[tool.T_min]\nvalue = 15", "[tool.T_min]\nvalue = 80",
      r"parameters.toml:\d+: tool.T_min = 80.0 N·m must be below tool.T_max = 50.0 N·m$"),
 ]
