@@ -45,6 +45,7 @@ from .checks import (
     shown,
     with_unit,
 )
+from .controllers.limits import tuning_range
 from .controllers.pd import PDGains
 from .controllers.pi import PIGains, SmoothRamp
 from .models.bolt import BoltParams
@@ -923,6 +924,12 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
                           v["rundown.turns_low"], v["rundown.turns_high"]),
         task16=Task16Spec(v["task16.samples"], v["task16.seed"], v["task16.tool_angle_bound"]),
         friction=friction)
+    for key, loop in DESIGN_GAIN_LOOPS.items():
+        gain = tuning_range(loop, key.rpartition(".")[2])
+        if design_rules and not gain.lo <= v[key] <= gain.hi:
+            raise ParameterError(f"{at.get(key, design_name)}: {key} = {v[key]:g} {gain.unit}: "
+                                 f"expected a value in [{gain.lo:g}, {gain.hi:g}] {gain.unit}, "
+                                 f"the range of the task {int(loop[4:])} tuner's slider")
     if not design.task13.T_snug < design.task10.T_target_reduced:
         raise ParameterError(f"{at.get('task13.T_snug', design_name)}: task13.T_snug = "
                              f"{design.task13.T_snug:g} N·m: expected below the reduced torque "
@@ -940,6 +947,12 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
                       stage=stage, output=output, drivetrain=drivetrain, bolt=bolt,
                       operator=operator, body=body, hold=hold_params(operator, body),
                       design=design, entries=tuple(entries))
+
+
+#: The loop whose tuner (``controllers.limits.tuning_range``) sets each design gain's range.
+DESIGN_GAIN_LOOPS = {"task03.k_p": "task03", "task03.k_d": "task03", "task07.k_p": "task07",
+                     "task07.k_i": "task07", "task09.p.k_p": "task09", "task09.pi.k_p": "task09",
+                     "task09.pi.k_i": "task09", "task10.k_p": "task11", "task10.k_i": "task11"}
 
 
 @functools.lru_cache(maxsize=8)

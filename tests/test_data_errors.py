@@ -64,6 +64,13 @@ ATTACKS = [
      r"design.toml:\d+: task13.T_snug = 16 N·m: expected below the reduced torque target "
      r"task10.T_target_reduced = 15 N·m of design.toml:\d+ \(task 13's angle and gradient "
      r"strategies start from the snug torque, before the switch-off\)$"),
+    # a gain the loader's sane range allows but its tuner's slider cannot show
+    ("design", "[task03.k_p]\nvalue = 2.0", "[task03.k_p]\nvalue = 1000",
+     r"design.toml:\d+: task03.k_p = 1000 V·s/rad: expected a value in \[0.01, 20\] V·s/rad, "
+     r"the range of the task 3 tuner's slider$"),
+    ("design", "[task07.k_i]\nvalue = 27", "[task07.k_i]\nvalue = 0",
+     r"design.toml:\d+: task07.k_i = 0 V/rad: expected a value in \[0.01, 10000\] V/rad, the "
+     r"range of the task 7 tuner's slider$"),
     ("facts", "[tool.T_min]\nvalue = 15", "[tool.T_min]\nvalue = 80",
      r"parameters.toml:\d+: tool.T_min = 80.0 N·m must be below tool.T_max = 50.0 N·m$"),
 ]
