@@ -29,6 +29,7 @@ CONDITIONS = {
     "nonnegative": ("a finite number >= 0", lambda v: v >= 0),
     "finite": ("a finite number", lambda v: True),
     "fraction": ("a finite number in (0, 1]", lambda v: 0 < v <= 1),
+    "open_fraction": ("a finite number in (0, 1)", lambda v: 0 < v < 1),
     "above_one": ("a finite number > 1", lambda v: v > 1),
     "friction": ("a friction coefficient in [0, 1)", lambda v: 0 <= v < 1),
     "count": (f"a whole number in [1, {MAX_COUNT:,}]",

@@ -200,7 +200,9 @@ class Task13Spec:
     """Task 13 (beyond the exercise): the strategies' settings and the joints' scatter."""
 
     T_snug: float = checked("positive")           # [N·m]
-    gradient_fraction: float = checked("fraction")  # yield-point stop [-]
+    # yield-point stop: the gradient falls below this share of the elastic one [-]; at 1 the
+    # stop would come at once
+    gradient_fraction: float = checked("open_fraction")
     F_min: float = checked("positive")            # smallest preload the joint needs [N]
     # Monte Carlo sample size: at least 100 joints (a share of 1 % is one joint; a spread
     # needs more than one)

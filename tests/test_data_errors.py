@@ -36,6 +36,9 @@ ATTACKS = [
      r"design.toml:\d+: task13.samples: .*whole number in \[1, 200,000\]"),
     ("design", "[task13.samples]\nvalue = 10000", "[task13.samples]\nvalue = 1",
      r"design.toml:\d+: task13.samples: value = 1 is outside the sane range \[100, 200000\]"),
+    ("design", "[task13.gradient_fraction]\nvalue = 0.5", "[task13.gradient_fraction]\nvalue = 1",
+     r"design.toml:\d+: task13.gradient_fraction: value = 1: expected a finite number in "
+     r"\(0, 1\)$"),
     ("design", "[task13.seed]\nvalue = 20261213", "[task13.seed]\nvalue = 1.5",
      r"design.toml:\d+: task13.seed: .*whole number"),
     ("design", "[task03.k_p]\nvalue = 2.0", "[task03.k_p]\nvalue = 1e4",
