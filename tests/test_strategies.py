@@ -56,3 +56,16 @@ def test_a_stiffer_joint_gets_more_preload_from_the_same_angle(P, plan):
     stiff = dataclasses.replace(nominal, k_ax=1.1 * nominal.k_ax)
     a, b = S.tighten(P, nominal, plan["angle"]), S.tighten(P, stiff, plan["angle"])
     assert b.F[0] > a.F[0]
+
+
+def test_a_ramp_too_long_for_the_vectorised_runs_names_the_design_key(P):
+    # a valid design (its own rule: long against the drive's time constant, short against the
+    # run-down), but the nominal joint reaches its target while the clamping's reference still
+    # ramps up, which the batch route does not model: the error names the entry, not the class
+    from nutrunner_lib.params import variant
+
+    slow = variant(P, {"task07.t_acc": 1.0})
+    with pytest.raises(ParameterError, match=r"task 13: in 1 of 1 joints the stop comes .* "
+                       r"within task07.t_acc = 1 s of design.toml:\d+; .* expected a shorter "
+                       r"task07.t_acc$"):
+        S.strategies(slow)

@@ -49,7 +49,18 @@ from ..params import Parameters
 from .exact import HERMITE_SAFETY, REFINE, Settling, _hermite, augment, expm, hermite_peak
 
 __all__ = ["Strategy", "Batch", "Family", "clamp_family", "stack_families", "tool_fixed_family",
-           "held_family", "run_batch", "STEP", "COAST_STEP"]
+           "held_family", "run_batch", "StopWithinRamp", "STEP", "COAST_STEP"]
+
+class StopWithinRamp(ParameterError):
+    """Some samples would stop (or yield) while the reference still ramps up: not modelled.
+
+    ``count`` of ``total`` samples, with a ramp of ``t_acc`` [s].
+    """
+
+    def __init__(self, message: str, count: int, total: int, t_acc: float):
+        super().__init__(message)
+        self.count, self.total, self.t_acc = count, total, t_acc
+
 
 #: Sample step [s] of the drive stage (the solution is exact; this is the event watch).
 STEP = 1e-2
@@ -474,10 +485,11 @@ class _BatchRun:
             what = {"torque": f"the torque target ({st.T_target:g} N·m)",
                     "angle": "the angle after the snug torque",
                     "gradient": "the torque gradient's stop"}[st.kind]
-            raise ParameterError(f"run_batch: in {np.count_nonzero(early)} of {N} samples "
+            raise StopWithinRamp(f"run_batch: in {np.count_nonzero(early)} of {N} samples "
                                  f"{what} or the yield angle is reached within the reference "
                                  f"ramp (the first {fam.t_acc:g} s); raise it, shorten the "
-                                 f"ramp, or use exact.simulate_exact for such a run")
+                                 f"ramp, or use exact.simulate_exact for such a run",
+                                 int(np.count_nonzero(early)), N, fam.t_acc)
         d = self.d
         S.Y = Y[:, :d].copy()
         S.A = self._drive_A(S, 1, idx, S.plastic)[:, :d, :d]
