@@ -123,8 +123,6 @@ def test_bad_input(fam):
         batch.run_batch(fam, -0.1, 27.0, 1000.0, st)
     with pytest.raises(ParameterError, match="yield_angle"):
         batch.run_batch(fam, 0.1, 27.0, 1000.0, st, yield_angle=0.0)
-    with pytest.raises(ParameterError, match="1 of 1 samples .* within the reference ramp"):
-        batch.run_batch(fam, 0.1, 27.0, 1000.0, batch.Strategy("torque", T_target=1.0))
 
 
 def test_stacked_families_run_each_plant_as_its_own_batch(P):
@@ -169,3 +167,46 @@ def test_a_snug_torque_passed_within_the_ramp_is_located_there(P, fam, k15, T_sn
     assert b.angle_snug[0] == pytest.approx(phi, rel=1e-9, abs=1e-12)
     assert b.outcome[0] == "stopped"
     assert b.angle_stop[0] == pytest.approx(b.angle_snug[0] + 1.0, rel=1e-10)
+
+
+@pytest.mark.parametrize("T_target", [1.0, 3.0])
+def test_a_stop_within_the_ramp_is_located_there_and_coasts_from_it(P, fam, k15, T_target):
+    """A torque target the loop reaches while the reference still accelerates (a low target,
+    or a student's long task07.t_acc) stops there, located on the exact solution: the exact
+    route's stop time and state, and the overrun from that state (the solver route's)."""
+    g = P.clamp_final_gains
+    b = batch.run_batch(fam, [g.k_p, g.k_p], g.k_i, [k15, 40.0 * k15],
+                        batch.Strategy("torque", T_target=T_target))
+    for s, kn in enumerate((k15, 40.0 * k15)):
+        r = exact.simulate_exact(_loop(P, g.k_p, g.k_i, kn, T_target), 20.0)
+        assert r.stop.reached and r.stop.t < fam.t_acc           # the case: within the ramp
+        assert b.outcome[s] == "stopped"
+        assert b.t_stop[s] == pytest.approx(r.stop.t, rel=1e-9)
+        np.testing.assert_allclose(b.x_stop[s], r.stop.x, rtol=1e-8,
+                                   atol=1e-9 * np.max(np.abs(r.stop.x)))
+        assert b.T_stop[s] == pytest.approx(T_target, rel=1e-9)
+        # the drive's extremes up to the stop only: the exact route's
+        assert b.u_max[s] == pytest.approx(np.max(np.abs(r["u"])), rel=1e-6)
+        assert b.omega_nut_max[s] == pytest.approx(np.max(r["omega_nut"]), rel=1e-6)
+    # the overrun from the stop within the ramp: the solver route's, shorted winding
+    mu = 0.15
+    run = tg.clamp_run(P, g, mu=mu, T_target=T_target)
+    ov = tg.after_switch_off(P, run, mu)
+    assert b.angle_end[0] == pytest.approx(ov.angle_final, rel=1e-8)
+    assert b.t_end[0] - b.t_stop[0] == pytest.approx(ov.t_after, rel=1e-6)
+
+
+@pytest.mark.parametrize("T_target", [2.0, 6.0])
+def test_a_yield_within_the_ramp_switches_the_bolt_there(P, fam, k15, T_target):
+    """A bolt that yields while the reference still accelerates (a long ramp, a weak joint)
+    turns plastic at the located yield angle, within the ramp; the stop then follows, within
+    the ramp (2 N·m) or after it (6 N·m). Against an independent run: the solver with the kink
+    in its right-hand side, whose state at the batch's stop time is the batch's stop state."""
+    phi_y, alpha = 0.005, 0.05
+    b = batch.run_batch(fam, 0.1, 27.0, k15, batch.Strategy("torque", T_target=T_target),
+                        yield_angle=phi_y, alpha=alpha, coast=False)
+    assert b.outcome[0] == "stopped" and b.yielded[0]
+    assert (b.t_stop[0] < fam.t_acc) == (T_target == 2.0)
+    x, L = _bilinear_solver_state(P, k15, phi_y, alpha, b.t_stop[0])
+    assert x[1] > phi_y                                      # the solver's bolt yielded too
+    np.testing.assert_allclose(b.x_stop[0], x, rtol=1e-6, atol=1e-9 * np.max(np.abs(x)))

@@ -58,14 +58,16 @@ def test_a_stiffer_joint_gets_more_preload_from_the_same_angle(P, plan):
     assert b.F[0] > a.F[0]
 
 
-def test_a_ramp_too_long_for_the_vectorised_runs_names_the_design_key(P):
-    # a valid design (its own rule: long against the drive's time constant, short against the
-    # run-down), but the nominal joint reaches its target while the clamping's reference still
-    # ramps up, which the batch route does not model: the error names the entry, not the class
+def test_a_students_long_ramp_runs_task_13(P):
+    # task07.t_acc = 1 s is valid by its own rule (long against the drive's time constant,
+    # short against a run-down of seconds); the clamping's reference then still ramps up when
+    # the joints reach their stop, which the batch route locates within the ramp
     from nutrunner_lib.params import variant
 
     slow = variant(P, {"task07.t_acc": 1.0})
-    with pytest.raises(ParameterError, match=r"task 13: in 1 of 1 joints the stop comes .* "
-                       r"within task07.t_acc = 1 s of design.toml:\d+; .* expected a shorter "
-                       r"task07.t_acc$"):
-        S.strategies(slow)
+    plan = S.strategies(slow)
+    joints = S.sample_joints(slow, n=40)
+    out = S.tighten(slow, joints, plan["torque"])
+    assert np.all(out.run.outcome == "stopped") and np.all(out.run.t_stop < 1.0)
+    np.testing.assert_allclose(out.run.T_stop, slow.design.task10.T_target_reduced, rtol=1e-9)
+    assert S.tighten(slow, joints, plan["gradient"]).run.yielded.all()

@@ -30,8 +30,10 @@ yield angle. Strategies (:class:`Strategy`):
 * ``gradient`` — after the snug torque, stop when the torque gradient ``dT/dphi`` (measured as
   ``(dT/dt)/omega_nut``) falls below a fraction of the elastic one: the yield-point method.
 
-The reference ramp must be over before any event (the batch route checks it); the clamping
-runs here take seconds, the ramp 50 ms.
+The reference's ramp runs in lockstep for all samples; the snug torque, the stop and the yield
+angle may be passed within it (a long ``task07.t_acc``, a low target, a weak joint), and are
+located there on the exact solution as after it. A sample that stops within the ramp coasts
+from its stop after the ramp's lockstep.
 """
 from __future__ import annotations
 
@@ -52,7 +54,7 @@ __all__ = ["Strategy", "Batch", "Family", "clamp_family", "stack_families", "too
            "held_family", "run_batch", "StopWithinRamp", "STEP", "COAST_STEP"]
 
 class StopWithinRamp(ParameterError):
-    """Some samples would stop (or yield) while the reference still ramps up: not modelled.
+    """Some samples meet their stop at the ramp's end with no crossing located within it.
 
     ``count`` of ``total`` samples, with a ramp of ``t_acc`` [s].
     """
@@ -439,9 +441,11 @@ class _BatchRun:
         """Run all samples in lockstep through the reference's ramp, in the linear mode.
 
         The snug torque of the angle and gradient strategies may be passed within it (a long
-        ramp, or a snug torque below the free-running nut's damping torque): its crossing is
-        located on the exact solution and the angle there recorded, as after the ramp. No other
-        event may happen there (checked). Returns the working state for the stages after it.
+        ramp, or a snug torque below the free-running nut's damping torque), and so may the
+        yield angle and the stop: each crossing is located on the exact solution, as after the
+        ramp. Past its yield angle a sample's matrices turn plastic for the rest of the ramp;
+        a stopped one keeps its stop state and coasts from it afterwards, its extremes taken
+        up to the stop. Returns the working state for the stages after the ramp.
         """
         fam, N, st = self.fam, self.N, self.strategy
         idx = np.arange(N)
@@ -458,19 +462,43 @@ class _BatchRun:
         watch_snug = st.kind != "torque"
         snug_row = fam.T.copy()
         snug_row[fam.n + 1] -= st.T_snug if watch_snug else 0.0
-        for _ in range(m0):
+        # a stop within the ramp (a long ramp, a low target): located like the snug torque,
+        # its state kept, and the sample coasts from there after the ramp
+        stopped = np.zeros(N, bool)
+        t_stop, Y_stop = np.full(N, np.nan), np.full_like(Y, np.nan)
+        yield_row = np.zeros((N, Y.shape[1]))
+        yield_row[:, fam.phi_nut] = 1.0
+        yield_row[:, fam.n + 1] = -np.where(np.isfinite(self.phi_y), self.phi_y, 0.0)
+        yield_row[~np.isfinite(self.phi_y)] = self.never_full(Y.shape[1])
+        for k in range(m0):
             Y_prev, Y = Y, np.einsum("nij,nj->ni", Phi0, Y)
-            uc = np.einsum("ni,ni->n", u_row0, Y)
-            S.u_max = np.maximum(S.u_max, np.abs(uc))
-            S.i_max = np.maximum(S.i_max, np.abs(Y[:, :fam.n] @ fam.i_row[0][:fam.n]
-                                                 + fam.i_row[1] * uc))
-            S.w_max = np.maximum(S.w_max, Y[:, fam.w_nut])
-            S.e_max = np.maximum(S.e_max, np.abs(Y @ fam.track[0]))
+            running = ~stopped
             if watch_snug:
                 up = np.flatnonzero(np.isnan(S.snug) & (Y_prev @ snug_row < 0)
                                     & (Y @ snug_row >= 0))
                 if up.size:
                     self._snug_in_ramp(S, up, A0, Y_prev, Y, snug_row, h0)
+            # where this step's stop search starts: its beginning, or a yield within it
+            Y_from, t_from = Y_prev, np.zeros(N)
+            yu = np.flatnonzero(running & ~S.plastic & (np.einsum("ni,ni->n", yield_row, Y_prev)
+                                                         < 0)
+                                & (np.einsum("ni,ni->n", yield_row, Y) >= 0))
+            if yu.size:
+                yu, t_from, Y_from = self._yield_in_ramp(S, yu, A0, Phi0, Y_prev, Y,
+                                                         yield_row, h0)
+            rows = self._ramp_stop_rows(S, A0)
+            up = np.flatnonzero(running & (np.einsum("ni,ni->n", rows, Y_from) < 0)
+                                & (np.einsum("ni,ni->n", rows, Y) >= 0))
+            if up.size:
+                g0 = np.einsum("ni,ni->n", rows[up], Y_from[up])
+                g1 = np.einsum("ni,ni->n", rows[up], Y[up])
+                zero, rest = np.zeros(up.size), h0 - t_from[up]
+                tau, Ys, _ = _newton_on_exact(A0[up], Y_from[up], rows[up],
+                                              rest * g0 / (g0 - g1), zero, rest)
+                stopped[up], t_stop[up], Y_stop[up] = True, k * h0 + t_from[up] + tau, Ys
+            # the extremes up to each sample's stop (its state there in the step it stops)
+            self._ramp_extremes(S, running, u_row0, np.where(stopped[:, None], Y_stop, Y))
+        go = ~stopped
         if st.kind == "torque":
             first = Y @ fam.T >= st.T_target
         elif st.kind == "angle":
@@ -480,15 +508,14 @@ class _BatchRun:
             first = np.isfinite(S.snug) & (st.gradient_fraction * S.k_nut
                                            * Y[:, fam.w_nut] - TA >= 0)
         saturated = limits.voltage_reached(S.u_max, fam.U_max)
-        early = ~saturated & (first | (Y[:, fam.phi_nut] >= self.phi_y))
+        early = ~saturated & go & first
         if np.any(early):
             what = {"torque": f"the torque target ({st.T_target:g} N·m)",
                     "angle": "the angle after the snug torque",
                     "gradient": "the torque gradient's stop"}[st.kind]
             raise StopWithinRamp(f"run_batch: in {np.count_nonzero(early)} of {N} samples "
-                                 f"{what} or the yield angle is reached within the reference "
-                                 f"ramp (the first {fam.t_acc:g} s); raise it, shorten the "
-                                 f"ramp, or use exact.simulate_exact for such a run",
+                                 f"{what} holds at the end of the reference ramp (the first "
+                                 f"{fam.t_acc:g} s) without a crossing located within it",
                                  int(np.count_nonzero(early)), N, fam.t_acc)
         d = self.d
         S.Y = Y[:, :d].copy()
@@ -500,7 +527,76 @@ class _BatchRun:
         self.outcome[saturated] = "saturated"
         self._finish(S, np.flatnonzero(saturated))
         self._update_slopes(S, idx)
+        js = np.flatnonzero(stopped & ~saturated)
+        if js.size:                              # stopped within the ramp: coast from there
+            S.Y[js], S.t[js] = Y_stop[js, :d], t_stop[js]
+            self._apply(S, js, np.zeros(js.size, int))
         return S
+
+    def never_full(self, D: int) -> np.ndarray:
+        """An inactive event row on the ramp's state (of ``D`` entries): always -1."""
+        row = np.zeros(D)
+        row[self.fam.n + 1] = -1.0
+        return row
+
+    def _yield_in_ramp(self, S: _Samples, yu, A0, Phi0, Y_prev, Y, yield_row, h0):
+        """Locate the rows ``yu`` passing their yield angle within this ramp step; go plastic.
+
+        Each is switched to the plastic bolt (``A0``, ``Phi0`` in place) and moved to the
+        step's end on it. A row whose stop comes first in the step stays elastic (its stop is
+        found as before).
+        Returns those that yielded, and per sample the time into the step and state where the
+        step's stop search starts.
+        """
+        g0 = np.einsum("ni,ni->n", yield_row[yu], Y_prev[yu])
+        g1 = np.einsum("ni,ni->n", yield_row[yu], Y[yu])
+        zero = np.zeros(yu.size)
+        tau, Yy, _ = _newton_on_exact(A0[yu], Y_prev[yu], yield_row[yu], h0 * g0 / (g0 - g1),
+                                      zero, zero + h0)
+        first = np.einsum("ni,ni->n", self._ramp_stop_rows(S, A0)[yu], Yy) < 0
+        yu, tau, Yy = yu[first], tau[first], Yy[first]
+        t_from, Y_from = np.zeros(self.N), Y_prev.copy()
+        if not yu.size:
+            return yu, t_from, Y_from
+        S.plastic[yu] = True
+        A0[yu] = self._drive_A(S, 0, yu, S.plastic[yu])
+        Phi0[yu] = expm(A0[yu] * h0)
+        Y[yu] = np.einsum("nij,nj->ni", expm(A0[yu] * (h0 - tau)[:, None, None]), Yy)
+        t_from[yu], Y_from[yu] = tau, Yy
+        return yu, t_from, Y_from
+
+    def _ramp_extremes(self, S: _Samples, mask, u_row0, Y) -> None:
+        """The drive's extremes over the ramp's states ``Y`` of the rows in ``mask``."""
+        fam = self.fam
+        uc = np.einsum("ni,ni->n", u_row0, Y)
+        ii = np.abs(Y[:, :fam.n] @ fam.i_row[0][:fam.n] + fam.i_row[1] * uc)
+        np.maximum(S.u_max, np.where(mask, np.abs(uc), 0.0), out=S.u_max)
+        np.maximum(S.i_max, np.where(mask, ii, 0.0), out=S.i_max)
+        np.maximum(S.w_max, np.where(mask, Y[:, fam.w_nut], 0.0), out=S.w_max)
+        np.maximum(S.e_max, np.where(mask, np.abs(Y @ fam.track[0]), 0.0), out=S.e_max)
+
+    def _ramp_stop_rows(self, S: _Samples, A0) -> np.ndarray:
+        """Per sample, the strategy's stop as a row on the ramp's state (>= 0: stop).
+
+        Inactive (always below zero) before the snug torque of the angle and gradient
+        strategies.
+        """
+        fam, st, N = self.fam, self.strategy, self.N
+        D = fam.y0.size
+        never = np.broadcast_to(self.never_full(D), (N, D))
+        if st.kind == "torque":
+            rows = np.broadcast_to(fam.T, (N, D)).copy()
+            rows[:, fam.n + 1] -= st.T_target
+            return rows
+        snug = np.isfinite(S.snug)
+        if st.kind == "angle":
+            rows = np.zeros((N, D))
+            rows[:, fam.phi_nut] = 1.0
+            rows[:, fam.n + 1] = -np.where(snug, S.snug + st.angle, 0.0)
+        else:                                 # dT/dt <= fraction k_nut omega_nut
+            rows = -np.einsum("j,njk->nk", fam.T, A0)
+            rows[:, fam.w_nut] += st.gradient_fraction * S.k_nut
+        return np.where(snug[:, None], rows, never)
 
     def _snug_in_ramp(self, S: _Samples, up, A0, Y_prev, Y, row, h0) -> None:
         """Record the nut angle where the rows ``up`` pass the snug torque within a ramp step.

@@ -98,10 +98,9 @@ def _run(P: Parameters, *args, **kwargs) -> batch.Batch:
         return batch.run_batch(*args, **kwargs)
     except batch.StopWithinRamp as exc:
         raise ParameterError(
-            f"task 13: in {exc.count} of {exc.total} joints the stop comes (or the bolt yields) "
-            f"while the clamping's speed reference still ramps up, within task07.t_acc = "
-            f"{exc.t_acc:g} s of {P.entry('task07.t_acc').where}; the vectorised runs of the "
-            f"Monte Carlo need the ramp over first: expected a shorter task07.t_acc") from None
+            f"task 13: in {exc.count} of {exc.total} joints the stop could not be located within "
+            f"the clamping's speed ramp, task07.t_acc = {exc.t_acc:g} s of "
+            f"{P.entry('task07.t_acc').where}: expected a shorter task07.t_acc") from None
 
 
 def strategies(P: Parameters) -> dict:
