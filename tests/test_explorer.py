@@ -43,3 +43,15 @@ def test_rundown_energy_balances_the_dampers(P):
     losses = m.R * i ** 2 + m.b * w1 ** 2 + d.d_j * w2 ** 2 + (m.k_E - m.k_M) * i * w1
     assert p.E_rundown / p.t_rundown == pytest.approx(losses, rel=1e-9)
     assert p.omega_rundown == pytest.approx(w2)
+
+
+def test_a_long_acceleration_is_simulated_to_its_target(P):
+    # a student's task07.t_acc of 8 s: the clamping reference still ramps up at 2 s, the
+    # explorer's fixed horizon; it simulates HORIZON_RAMPS ramps instead, and the target is
+    # reached (task 15 found no ratio that reached it, and stopped on an empty list)
+    from nutrunner_lib.controllers.limits import HORIZON_RAMPS
+    from nutrunner_lib.params import variant
+
+    slow = variant(P, {"task07.t_acc": 8.0})
+    (point,) = explorer.explore(slow, [P.gear.n_stage])
+    assert point.reached and 2.0 < point.t_clamp < HORIZON_RAMPS * 8.0

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["REL_TOL", "OVERSHOOT_TOL_PCT", "SS_ERROR_TOL", "SWITCH_OFF_SPEED_FRACTION",
-           "ZETA_MIN", "SPEED_RESOLUTION", "RULE_REL_TOL", "as_zero", "overshoot_pct",
-           "overshoots", "voltage_exceeded", "voltage_reached", "current_exceeded",
+           "ZETA_MIN", "HORIZON_RAMPS", "SPEED_RESOLUTION", "RULE_REL_TOL", "as_zero",
+           "overshoot_pct", "overshoots", "voltage_exceeded", "voltage_reached", "current_exceeded",
            "steady_error_left", "speed_low_at_switch_off", "damped_enough",
            "GainRange", "GAIN_SANITY", "TUNING_RANGES", "tuning_range"]
 
@@ -42,6 +42,11 @@ SWITCH_OFF_SPEED_FRACTION = 0.9
 #: requirement of the automatic tuning (MATLAB's pidtune aims at a 60° phase margin, about
 #: zeta = 0.6 for a dominant pair).
 ZETA_MIN = 0.6
+
+#: A study's clamping runs (task 14's tuning, task 15's explorer) simulate for their fixed
+#: horizon, or this many times the reference's acceleration (``task07.t_acc``) if longer: a
+#: student's long ramp is not cut off before the target.
+HORIZON_RAMPS = 4.0
 
 
 #: How close [relative] a design value must be to the value of a notebook's rule to count as

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..checks import ParameterError
 from ..controllers import limits
-from ..controllers.limits import ZETA_MIN
+from ..controllers.limits import HORIZON_RAMPS, ZETA_MIN
 from ..models import bolt as boltm
 from ..params import Parameters
 from ..sim import batch
@@ -266,7 +266,8 @@ def tune_clamp(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=1e-3,
     stop = batch.Strategy("torque", T_target=P.design.task09.T_target)
 
     def evaluate(kp, ki):
-        b = batch.run_batch(fam, kp, ki, k_nut, stop, t_max=10.0, coast=False)
+        b = batch.run_batch(fam, kp, ki, k_nut, stop, t_max=max(10.0, HORIZON_RAMPS * fam.t_acc),
+                            coast=False)
         w_stop = np.where(b.outcome == "stopped", b.x_stop[:, fam.w_nut], 0.0)
         zeta = min_damping(fam, kp, ki, k_nut)
         ok = (b.outcome == "stopped") & ~limits.voltage_reached(b.u_max, P.U_max) & \

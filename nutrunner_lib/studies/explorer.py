@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..checks import ParameterError
+from ..controllers.limits import HORIZON_RAMPS
 from ..controllers.pi import pi_by_cancellation
 from ..models import drivetrain as dtm
 from ..models import energy, gearbox, motor
@@ -87,12 +88,15 @@ def explore(P: Parameters, n_stages) -> list[RatioPoint]:
     _, omega_free = motor.steady_state(P.motor, P.U_max)
     turns = (P.design.task13.turns_low + P.design.task13.turns_high) / 2
     out = []
+    # the clamping takes well under a second at its reference speed: 2 s, or a few times a
+    # student's long acceleration of the reference
+    horizon = max(2.0, HORIZON_RAMPS * P.design.task07.t_acc)
     for n_s in np.asarray(n_stages, float):
         Q = gear_variant(P, n_s)
         K = dtm.steady_speeds(Q.motor, Q.drivetrain, 1.0)[0]
         gains = pi_by_cancellation(K, tightening.rundown_time_constant(Q),
                                    P.design.task07.tau_cl)
-        run = tightening.held_clamp_run(Q, gains, t_max=2.0, energy=True)
+        run = tightening.held_clamp_run(Q, gains, t_max=horizon, energy=True)
         after = tightening.rebound(Q, run) if run.stop.reached else None
         led = run.ledger()
         theta = np.max(np.abs(run["theta"]))
