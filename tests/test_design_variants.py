@@ -35,9 +35,10 @@ VARIANTS = {
     "a student's design": {
         "gear.n_stage": 8.7,
         "task02.u_step": 12.0,          # the model verified at half the nominal voltage
-        # a longer acceleration, and a snug torque below the free nut's damping torque: both
-        # pass the snug torque within the reference's ramp (task 13's vectorised runs)
-        "task07.t_acc": 0.08, "task13.T_snug": 4.0,
+        # a longer acceleration (ten times the committed one), and a snug torque below the
+        # free nut's damping torque: task 13's vectorised runs pass the snug torque, and some
+        # joints their stop, within the clamping reference's ramp
+        "task07.t_acc": 0.5, "task13.T_snug": 4.0,
         # a quicker Monte Carlo of task 13 (a student's choice as well)
         "task13.samples": 2000,
         "bolt.mu": 0.2,                 # the top of the typical range, bolt.mu_high
