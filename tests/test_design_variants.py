@@ -144,6 +144,9 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
         text = _text(nb)
         if task in SHOWS_A_FAILED_CHECK[name]:
             assert "[FAILED]" in text, f"{nb_path.name}: the departure is not shown"
+        if name == "a student's design" and task == 13:
+            # the design joint at an end of the friction range: not explained by the mean
+            assert "for the design joint (its μ = 0.2, the joints' uniform over" in text
         if name == "a student's design" and task == 4:
             assert "open loop, 12 V step" in text, "task 4 does not say which step it shows"
         if name == "a student's design" and task in (10, 12):
