@@ -128,3 +128,22 @@ def test_overrun_ends_with_the_nut_at_rest(P, clamp_pi):
     assert opened.overrun > over.overrun        # no back-EMF braking: the nut runs on further
     with pytest.raises(ValueError, match="mode = 'brake'"):
         tg.after_switch_off(P, clamp_pi, 0.0, "brake")
+
+
+def test_a_reversal_is_the_nut_turning_backwards_beyond_round_off(P):
+    # the solver's error at a nut speed of 1e-11 rad/s (a start from rest under a student's
+    # 0.5 s ramp) is no reversal; a backward speed beyond SPEED_RESOLUTION is
+    from nutrunner_lib.controllers.limits import SPEED_RESOLUTION
+    from nutrunner_lib.controllers.pi import nut_reversal
+    from nutrunner_lib.params import variant
+
+    L = tg.clamp_run(P, P.clamp_pi_gains, mu=0.1).loop
+    x = np.zeros(len(L.loop_state_names))
+    for speed, backwards in ((0.0, False), (-1e-11, False), (-2 * SPEED_RESOLUTION, True)):
+        x[L.nut_speed_index] = speed
+        assert (nut_reversal(0.0, x, L) < 0) == backwards, speed
+    slow = variant(P, {"gear.n_stage": 8.7, "task07.t_acc": 0.5})      # the student's
+    for mu in (P.design.friction.low, P.design.friction.high):
+        run = tg.clamp_run(slow, slow.clamp_pi_gains, mu=mu)
+        assert not tg.clamp_report(slow, run, mu=mu).nut_reversed, mu
+        assert min(run.result["omega_2"]) >= 0.0

@@ -21,7 +21,7 @@ from ..models.drivetrain import DrivetrainParams
 from ..models.energy import EnergyModel
 from ..models.human import HoldParams
 from ..models.motor import MotorParams
-from .limits import GAIN_SANITY
+from .limits import GAIN_SANITY, SPEED_RESOLUTION
 
 __all__ = ["PIGains", "SmoothRamp", "LinearRamp", "SpeedLoop", "make_speed_loop",
            "make_held_speed_loop",
@@ -280,8 +280,13 @@ def torque_event(t, x, L: SpeedLoop):
 
 
 def nut_reversal(t, x, L: SpeedLoop):
-    """Zero when the nut speed changes sign (the one-directional friction model then fails)."""
-    return x[L.nut_speed_index]
+    """Zero when the nut turns backwards (the one-directional friction model then fails).
+
+    Backwards beyond the simulations' round-off (:data:`~.limits.SPEED_RESOLUTION`): a nut
+    starting from rest sits at a speed of 1e-11 rad/s for a while under a slow reference
+    ramp, where the solver's error changes its sign without any reversal.
+    """
+    return x[L.nut_speed_index] + SPEED_RESOLUTION
 
 
 def pi_by_cancellation(K: float, tau: float, tau_cl: float) -> PIGains:
