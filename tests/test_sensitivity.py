@@ -323,3 +323,16 @@ def test_relative_and_absolute_spreads_give_their_ranges(data_copy):
     assert (e.si_low, e.si_high) == pytest.approx((0.014, 0.018), rel=1e-12)
     k = load(facts, design).entry("operator.k")
     assert (k.low, k.high) == pytest.approx((0.7 * 2314.84, 1.3 * 2314.84), rel=1e-12)
+
+
+def test_a_held_stop_within_a_long_ramp_matches_the_scalar_routes(P):
+    # a student's 5 s ramp: the held run stops while the reference still accelerates, and the
+    # study's second pass ends its ramp there (it ran a negative drive stage and refused)
+    Q = sens.perturb(P, {"task07.t_acc": 5.0})
+    ev = sens.evaluate([Q])
+    ref = sens.headline(Q)
+    assert ev.route[0] == "vectorised" and ev.values["t_stop"][0] < 5.0
+    for r in sens.RESULTS:
+        # the energy: the second pass's quadrature over the 5 s ramp, to 1e-7
+        tol = 1e-4 if r.name == "tool_angle_max" else 1e-7
+        assert ev.values[r.name][0] == pytest.approx(ref["values"][r.name], rel=tol), r.name

@@ -423,10 +423,13 @@ def _held_second_pass(fam: batch.Family, res: batch.Batch, k_p, k_i, k_nut, desi
     i_th, i_w = human.STATES.index("theta"), human.STATES.index("omega_theta")
     theta_hi, theta_lo, E = np.zeros(N), np.zeros(N), np.zeros(N)
     x_stop = np.empty((N, n + 1))
-    # the ramp (phase 0, the exosystem's sine states included), then the drive to the stop
+    # the ramp (phase 0, the exosystem's sine states included), then the drive to the stop; a
+    # stop within the ramp (a long task07.t_acc) ends the ramp there, and the drive is empty
     Y = np.broadcast_to(fam.y0, (N, fam.y0.size)).copy()
-    for phase, (T, m) in enumerate(((np.full(N, fam.t_acc), STEPS["ramp"]),
-                                    (res.t_stop - fam.t_acc, STEPS["drive"]))):
+    in_ramp = res.t_stop < fam.t_acc
+    for phase, (T, m) in enumerate(((np.where(in_ramp, res.t_stop, fam.t_acc), STEPS["ramp"]),
+                                    (np.where(in_ramp, 1e-12, res.t_stop - fam.t_acc),
+                                     STEPS["drive"]))):
         A = fam.matrices(k_p, k_i, k_nut, phase)
         r0, rp, ri = fam.u_c[phase]
         u_row = r0 + k_p[:, None] * rp + k_i[:, None] * ri
