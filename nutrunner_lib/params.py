@@ -926,6 +926,12 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
                           v["rundown.turns_low"], v["rundown.turns_high"]),
         task16=Task16Spec(v["task16.samples"], v["task16.seed"], v["task16.tool_angle_bound"]),
         friction=friction)
+    if design_rules and v["task02.u_step"] > v["motor.U_N"]:
+        raise ParameterError(f"{at.get('task02.u_step', design_name)}: task02.u_step = "
+                             f"{v['task02.u_step']:g} V: expected at most the nominal voltage "
+                             f"motor.U_N = {v['motor.U_N']:g} V of "
+                             f"{at.get('motor.U_N', facts_name)} (the winding's rating, and the "
+                             f"supply the drive gives the motor)")
     for key, loop in DESIGN_GAIN_LOOPS.items():
         gain = tuning_range(loop, key.rpartition(".")[2])
         if design_rules and not gain.lo <= v[key] <= gain.hi:

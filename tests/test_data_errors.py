@@ -67,6 +67,10 @@ ATTACKS = [
      r"design.toml:\d+: task13.T_snug = 16 N·m: expected below the reduced torque target "
      r"task10.T_target_reduced = 15 N·m of design.toml:\d+ \(task 13's angle and gradient "
      r"strategies start from the snug torque, before the switch-off\)$"),
+    ("design", "[task02.u_step]\nvalue = 24", "[task02.u_step]\nvalue = 100",
+     r"design.toml:\d+: task02.u_step = 100 V: expected at most the nominal voltage motor.U_N "
+     r"= 24 V of parameters.toml:\d+ \(the winding's rating, and the supply the drive gives "
+     r"the motor\)$"),
     # a gain the loader's sane range allows but its tuner's slider cannot show
     ("design", "[task03.k_p]\nvalue = 2.0", "[task03.k_p]\nvalue = 1000",
      r"design.toml:\d+: task03.k_p = 1000 V·s/rad: expected a value in \[0.01, 20\] V·s/rad, "
