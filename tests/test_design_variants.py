@@ -25,7 +25,13 @@ from nutrunner_lib.controllers.pd import PDGains
 from nutrunner_lib.controllers.pi import PIGains
 from nutrunner_lib.display import answers
 from nutrunner_lib.display.checks import STRICT_ENV
-from nutrunner_lib.params import DESIGN_ENV, DESIGN_FILE, tasks_reading, write_design_values
+from nutrunner_lib.params import (
+    DESIGN_ENV,
+    DESIGN_FILE,
+    DESIGN_GAIN_LOOPS,
+    tasks_reading,
+    write_design_values,
+)
 from nutrunner_lib.studies import pd_loop, results, tightening
 from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, execute_all
 from nutrunner_lib.workbook.report import _stale
@@ -109,10 +115,8 @@ def test_the_variant_is_a_valid_design(variant):
     if name not in WITHIN_LIMITS:
         pytest.skip("this variant breaks a limit on purpose")
     for key, value in VARIANTS[name].items():
-        task, _, gain = key.rpartition(".")
-        if gain in ("k_p", "k_i", "k_d"):
-            rng = limits.tuning_range({"task09.p": "task09", "task09.pi": "task09",
-                                       "task10": "task11"}.get(task, task), gain)
+        if key in DESIGN_GAIN_LOOPS:
+            rng = limits.tuning_range(DESIGN_GAIN_LOOPS[key], key.rpartition(".")[2])
             assert rng.lo <= value <= rng.hi, key
     assert P.design.friction.low <= P.bolt.mu <= P.design.friction.high
     assert pd_loop.evaluate_pd(P.motor, P.pd_gains, P.omega_ref, P.U_max,

@@ -51,17 +51,7 @@ from ..params import Parameters
 from .exact import HERMITE_SAFETY, REFINE, Settling, _hermite, augment, expm, hermite_peak
 
 __all__ = ["Strategy", "Batch", "Family", "clamp_family", "stack_families", "tool_fixed_family",
-           "held_family", "run_batch", "StopWithinRamp", "STEP", "COAST_STEP"]
-
-class StopWithinRamp(ParameterError):
-    """Some samples meet their stop at the ramp's end with no crossing located within it.
-
-    ``count`` of ``total`` samples, with a ramp of ``t_acc`` [s].
-    """
-
-    def __init__(self, message: str, count: int, total: int, t_acc: float):
-        super().__init__(message)
-        self.count, self.total, self.t_acc = count, total, t_acc
+           "held_family", "run_batch", "STEP", "COAST_STEP"]
 
 
 #: Sample step [s] of the drive stage (the solution is exact; this is the event watch).
@@ -394,6 +384,8 @@ class _BatchRun:
         e_c = np.zeros(self.d)
         e_c[fam.n + 1] = 1.0
         self.e_c, self.never = e_c, -e_c         # an inactive slot: g = -1 always
+        self.never_ramp = np.zeros(fam.y0.size)  # the same on the ramp's state (exosystem too)
+        self.never_ramp[fam.n + 1] = -1.0
         self.e_phi, self.e_w = np.eye(self.d)[fam.phi_nut], np.eye(self.d)[fam.w_nut]
         self.steps = 0
         self.outcome = np.full(self.N, "not reached", dtype=object)
@@ -469,7 +461,7 @@ class _BatchRun:
         yield_row = np.zeros((N, Y.shape[1]))
         yield_row[:, fam.phi_nut] = 1.0
         yield_row[:, fam.n + 1] = -np.where(np.isfinite(self.phi_y), self.phi_y, 0.0)
-        yield_row[~np.isfinite(self.phi_y)] = self.never_full(Y.shape[1])
+        yield_row[~np.isfinite(self.phi_y)] = self.never_ramp
         for k in range(m0):
             Y_prev, Y = Y, np.einsum("nij,nj->ni", Phi0, Y)
             running = ~stopped
@@ -484,8 +476,7 @@ class _BatchRun:
                                                          < 0)
                                 & (np.einsum("ni,ni->n", yield_row, Y) >= 0))
             if yu.size:
-                yu, t_from, Y_from = self._yield_in_ramp(S, yu, A0, Phi0, Y_prev, Y,
-                                                         yield_row, h0)
+                t_from, Y_from = self._yield_in_ramp(S, yu, A0, Phi0, Y_prev, Y, yield_row, h0)
             rows = self._ramp_stop_rows(S, A0)
             up = np.flatnonzero(running & (np.einsum("ni,ni->n", rows, Y_from) < 0)
                                 & (np.einsum("ni,ni->n", rows, Y) >= 0))
@@ -498,25 +489,17 @@ class _BatchRun:
                 stopped[up], t_stop[up], Y_stop[up] = True, k * h0 + t_from[up] + tau, Ys
             # the extremes up to each sample's stop (its state there in the step it stops)
             self._ramp_extremes(S, running, u_row0, np.where(stopped[:, None], Y_stop, Y))
-        go = ~stopped
-        if st.kind == "torque":
-            first = Y @ fam.T >= st.T_target
-        elif st.kind == "angle":
-            first = np.isfinite(S.snug) & (Y[:, fam.phi_nut] >= S.snug + st.angle)
-        else:
-            TA = np.einsum("j,njk,nk->n", fam.T, A0, Y)   # dT/dt
-            first = np.isfinite(S.snug) & (st.gradient_fraction * S.k_nut
-                                           * Y[:, fam.w_nut] - TA >= 0)
         saturated = limits.voltage_reached(S.u_max, fam.U_max)
-        early = ~saturated & go & first
+        # a stop that holds at the ramp's end without its crossing found (a safeguard)
+        early = ~saturated & ~stopped & \
+            (np.einsum("ni,ni->n", self._ramp_stop_rows(S, A0), Y) >= 0)
         if np.any(early):
             what = {"torque": f"the torque target ({st.T_target:g} N·m)",
                     "angle": "the angle after the snug torque",
                     "gradient": "the torque gradient's stop"}[st.kind]
-            raise StopWithinRamp(f"run_batch: in {np.count_nonzero(early)} of {N} samples "
+            raise ParameterError(f"run_batch: in {np.count_nonzero(early)} of {N} samples "
                                  f"{what} holds at the end of the reference ramp (the first "
-                                 f"{fam.t_acc:g} s) without a crossing located within it",
-                                 int(np.count_nonzero(early)), N, fam.t_acc)
+                                 f"{fam.t_acc:g} s) without a crossing located within it")
         d = self.d
         S.Y = Y[:, :d].copy()
         S.A = self._drive_A(S, 1, idx, S.plastic)[:, :d, :d]
@@ -533,20 +516,14 @@ class _BatchRun:
             self._apply(S, js, np.zeros(js.size, int))
         return S
 
-    def never_full(self, D: int) -> np.ndarray:
-        """An inactive event row on the ramp's state (of ``D`` entries): always -1."""
-        row = np.zeros(D)
-        row[self.fam.n + 1] = -1.0
-        return row
-
     def _yield_in_ramp(self, S: _Samples, yu, A0, Phi0, Y_prev, Y, yield_row, h0):
         """Locate the rows ``yu`` passing their yield angle within this ramp step; go plastic.
 
         Each is switched to the plastic bolt (``A0``, ``Phi0`` in place) and moved to the
         step's end on it. A row whose stop comes first in the step stays elastic (its stop is
         found as before).
-        Returns those that yielded, and per sample the time into the step and state where the
-        step's stop search starts.
+        Returns, per sample, the time into the step and the state where the step's stop search
+        starts.
         """
         g0 = np.einsum("ni,ni->n", yield_row[yu], Y_prev[yu])
         g1 = np.einsum("ni,ni->n", yield_row[yu], Y[yu])
@@ -557,13 +534,13 @@ class _BatchRun:
         yu, tau, Yy = yu[first], tau[first], Yy[first]
         t_from, Y_from = np.zeros(self.N), Y_prev.copy()
         if not yu.size:
-            return yu, t_from, Y_from
+            return t_from, Y_from
         S.plastic[yu] = True
         A0[yu] = self._drive_A(S, 0, yu, S.plastic[yu])
         Phi0[yu] = expm(A0[yu] * h0)
         Y[yu] = np.einsum("nij,nj->ni", expm(A0[yu] * (h0 - tau)[:, None, None]), Yy)
         t_from[yu], Y_from[yu] = tau, Yy
-        return yu, t_from, Y_from
+        return t_from, Y_from
 
     def _ramp_extremes(self, S: _Samples, mask, u_row0, Y) -> None:
         """The drive's extremes over the ramp's states ``Y`` of the rows in ``mask``."""
@@ -583,7 +560,7 @@ class _BatchRun:
         """
         fam, st, N = self.fam, self.strategy, self.N
         D = fam.y0.size
-        never = np.broadcast_to(self.never_full(D), (N, D))
+        never = np.broadcast_to(self.never_ramp, (N, D))
         if st.kind == "torque":
             rows = np.broadcast_to(fam.T, (N, D)).copy()
             rows[:, fam.n + 1] -= st.T_target

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import ParameterError, require
+from ..checks import require
 from ..models import bolt as boltm
 from ..params import Parameters
 from ..sim import batch
@@ -92,17 +92,6 @@ def _joint_physics(P: Parameters, j: Joints):
     return k_nut, force_per_rad, F_y, F_y / force_per_rad, per_newton
 
 
-def _run(P: Parameters, *args, **kwargs) -> batch.Batch:
-    """:func:`~nutrunner_lib.sim.batch.run_batch`, its ramp limit told in the design's terms."""
-    try:
-        return batch.run_batch(*args, **kwargs)
-    except batch.StopWithinRamp as exc:
-        raise ParameterError(
-            f"task 13: in {exc.count} of {exc.total} joints the stop could not be located within "
-            f"the clamping's speed ramp, task07.t_acc = {exc.t_acc:g} s of "
-            f"{P.entry('task07.t_acc').where}: expected a shorter task07.t_acc") from None
-
-
 def strategies(P: Parameters) -> dict:
     """The three strategies with their settings from ``data/design.toml``.
 
@@ -114,10 +103,10 @@ def strategies(P: Parameters) -> dict:
     g = P.clamp_final_gains
     fam = batch.tool_fixed_family(P)
     k_nut, *_ = _joint_physics(P, nominal_joint(P))
-    a = _run(P, fam, g.k_p, g.k_i, k_nut, batch.Strategy("torque", T_target=T_target),
-             coast=False)
-    s = _run(P, fam, g.k_p, g.k_i, k_nut, batch.Strategy("angle", T_snug=T_snug, angle=1.0),
-             coast=False)
+    a = batch.run_batch(fam, g.k_p, g.k_i, k_nut, batch.Strategy("torque", T_target=T_target),
+                        coast=False)
+    s = batch.run_batch(fam, g.k_p, g.k_i, k_nut, batch.Strategy("angle", T_snug=T_snug,
+                                                                 angle=1.0), coast=False)
     angle = float(a.angle_stop[0] - s.angle_snug[0])
     return {"torque": batch.Strategy("torque", T_target=T_target),
             "angle": batch.Strategy("angle", T_snug=T_snug, angle=angle),
@@ -145,8 +134,8 @@ def tighten(P: Parameters, joints: Joints, strategy: batch.Strategy, family=None
     g = P.clamp_final_gains
     fam = family or batch.tool_fixed_family(P)
     k_nut, per_rad, F_y, phi_y, per_newton = _joint_physics(P, joints)
-    run = _run(P, fam, g.k_p, g.k_i, k_nut, strategy, t_max=20.0, yield_angle=phi_y,
-               alpha=P.design.task13.plastic_ratio)
+    run = batch.run_batch(fam, g.k_p, g.k_i, k_nut, strategy, t_max=20.0, yield_angle=phi_y,
+                          alpha=P.design.task13.plastic_ratio)
     if not np.all(run.outcome == "stopped"):
         bad = {str(k): int(v) for k, v in zip(*np.unique(run.outcome.astype(str),
                                                           return_counts=True), strict=True)}
