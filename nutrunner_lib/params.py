@@ -428,7 +428,7 @@ REQUIRED_FIELDS = {"facts": ("value", "unit", "symbol", "description", "source")
 #: (in the entry's unit); always with ``range_reasoning``.
 RANGE_FIELDS = ("spread_rel", "spread_abs", "low", "high", "range_reasoning")
 OPTIONAL_FIELDS = {"facts": ("reasoning",) + RANGE_FIELDS,
-                   "design": ("source", "previous", "history")}
+                   "design": ("source", "previous", "history", "reasoning_for")}
 #: The word that labels a published value standing in for one the assignment asks for (the
 #: operator's hand-arm data): an estimate like an assumption, so it carries a plausible range.
 SUBSTITUTE_LABEL = "SUBSTITUTE"
@@ -455,6 +455,9 @@ class Entry:
     si_high: float | None = None
     range_reasoning: str = ""
     line: int | None = None           # the line of its table header in the file
+    #: A design choice's value (as printed) its reasoning was written for, where a design write
+    #: changed the value since (``reasoning_for`` in the file); None where not recorded.
+    reasoning_for: float | None = None
 
     @property
     def where(self) -> str:
@@ -486,6 +489,16 @@ class Entry:
     def has_range(self) -> bool:
         """Whether the entry states a plausible range."""
         return self.si_low is not None
+
+    @property
+    def reasoning_is_stale(self) -> bool:
+        """Whether the reasoning was written for another value than the one in use.
+
+        A design write (a tuner's Keep) that changes a value records the value the reasoning
+        explains as ``reasoning_for``; the student who writes the reasons for the new value
+        deletes that line.
+        """
+        return self.reasoning_for is not None and self.reasoning_for != self.value
 
 
 @dataclass(frozen=True)
@@ -589,7 +602,7 @@ def _unknown_key_message(key, known):
 
 
 _FIELD_NAMES = ("value", "unit", "symbol", "description", "source", "reasoning", "previous",
-                "history") + RANGE_FIELDS
+                "history", "reasoning_for") + RANGE_FIELDS
 
 
 def is_substitute_source(source: str) -> bool:
@@ -754,10 +767,16 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
         estimate = kind == "facts" and (source.strip().lower() == "assumption"
                                         or is_substitute_source(source))
         span = _range_of(key, item, value, si_unit, estimate, where)
+        reasoned = item.get("reasoning_for")
+        if reasoned is not None and not _is_number(reasoned):
+            raise ParameterError(f"{where}: reasoning_for = {shown(reasoned)}: expected the "
+                                 f"finite number (in the unit {item['unit']!r}) the reasoning "
+                                 f"was written for")
         entries.append(Entry(key, float(value), str(item["unit"]), si_value, si_unit or "1",
                              str(item["symbol"]), str(item["description"]), source,
                              " ".join(reasoning.split()), where_file, kind, *span,
-                             line=lines.get(key)))
+                             line=lines.get(key),
+                             reasoning_for=None if reasoned is None else float(reasoned)))
     seen = [e.key for e in entries]
     missing = [k for k in expected_keys if k not in seen]
     if missing:
@@ -1121,6 +1140,10 @@ def _updated_text(text: str, updates: dict, name: str) -> tuple[str, list[str]]:
             del table["previous"]
         history.append(old)
         table["history"] = history
+        if "reasoning_for" not in table:
+            # the reasoning beside the value explains the old one: say so, until its author
+            # writes the reasons for the new value and deletes this line
+            table["reasoning_for"] = old
         earlier = ", ".join(with_unit(v, str(table["unit"])) for v in history[::-1])
         report.append(f"{key} = {with_unit(value, str(table['unit']))} (earlier, newest "
                       f"first: {earlier})")
@@ -1139,7 +1162,9 @@ def write_design_values(updates: dict, path: str | Path | None = None) -> list[s
       whole number where the entry holds one); rounding is the caller's job. A value equal to
       the file's is not written; when none changes, the file is not touched.
     * The old value is appended to the entry's ``history`` (oldest first), so every earlier
-      value stays reachable.
+      value stays reachable. The first change also records ``reasoning_for``, the value the
+      entry's reasoning was written for: the tables then say the reasoning is not that of the
+      new value, until its author rewrites it and deletes the line.
     * The rest of the file stays byte for byte as it was: comments (also on a ``value`` line),
       reasoning text, line endings, file mode (a style-preserving TOML library, tomlkit).
     * The new values are checked against the same conditions as :func:`load`, and the new file

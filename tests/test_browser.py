@@ -514,6 +514,7 @@ def _keep_and_rerun(lab, page, notebook, gain, value, key):
     _run_all(page, lab, notebook)                              # with the kept design
     row = _table_row_text(page, key)
     assert row and re.search(rf"\b{re.escape(value)}\b", row), row
+    assert "changed design choice" in row, row      # its reasoning is the earlier value's
     assert _readout(_tuner(page), gain).input_value() == value  # the tuner opens at it
     page.screenshot(path=str(ARTIFACTS / f"{notebook[:6]}-3-rerun.png"))
 

@@ -46,11 +46,44 @@ def test_the_rest_of_the_file_is_kept_byte_for_byte(data_copy):
     assert "value = 1.5  # an inline comment" in after
     assert "[task03.k_p]  # a header comment" in after
     assert "value = 7 is not a value\nprevious = 3 neither" in after
-    # only the value line changed, and the history was added
+    # only the value line changed; the history and the value the reasoning is for were added
     removed = set(before.splitlines()) - set(after.splitlines())
     added = set(after.splitlines()) - set(before.splitlines())
     assert removed == {"value = 2.0  # an inline comment"}
-    assert added == {"value = 1.5  # an inline comment", "history = [2.0]"}
+    assert added == {"value = 1.5  # an inline comment", "history = [2.0]",
+                     "reasoning_for = 2.0"}
+
+
+def test_a_changed_value_says_its_reasoning_is_another_values(data_copy):
+    """The first write records the value the reasoning explains; later writes keep it; the
+    value written back makes the reasoning current again; a student who rewrote the reasoning
+    (and deleted the line) has it recorded for their value at the next write."""
+    facts, design, edit = data_copy
+    assert load(facts, design).entry("task03.k_p").reasoning_for is None
+    write_design_values({"task03.k_p": 1.5}, design)
+    write_design_values({"task03.k_p": 1.2}, design)
+    e = load(facts, design).entry("task03.k_p")
+    assert (e.value, e.reasoning_for, e.reasoning_is_stale) == (1.2, 2.0, True)
+    assert _entry(design, "task03.k_p")["reasoning_for"] == 2.0
+    assert not load(facts, design).entry("task03.k_d").reasoning_is_stale   # not written
+    write_design_values({"task03.k_p": 2.0}, design)
+    assert not load(facts, design).entry("task03.k_p").reasoning_is_stale
+    write_design_values({"task03.k_p": 1.2}, design)
+    edit("design", 'reasoning = """The largest gain', 'reasoning = """My own reasons. The')
+    edit("design", "reasoning_for = 2.0\n", "")
+    assert not load(facts, design).entry("task03.k_p").reasoning_is_stale
+    write_design_values({"task03.k_p": 1.4}, design)
+    assert load(facts, design).entry("task03.k_p").reasoning_for == 1.2
+
+
+@pytest.mark.parametrize("bad", ['"2.0"', "nan", "true"])
+def test_a_reasoning_for_that_is_not_a_number_is_refused_by_name(data_copy, bad):
+    facts, design, edit = data_copy
+    edit("design", "[task03.k_p]\nvalue = 2.0", f"[task03.k_p]\nreasoning_for = {bad}\n"
+                                                "value = 2.0")
+    with pytest.raises(ParameterError, match=r"design\.toml:\d+: task03\.k_p: reasoning_for "
+                                             r"= .*expected the finite number"):
+        load(facts, design)
 
 
 def test_crlf_bom_and_file_mode_are_kept(data_copy):

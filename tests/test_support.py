@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from nbformat.v4 import new_code_cell, new_notebook
 
-from nutrunner_lib import ParameterError
+from nutrunner_lib import ParameterError, load
 from nutrunner_lib.checks import check_kwargs, require
 from nutrunner_lib.display.plotting import Trace, overlay, plot_signals
 from nutrunner_lib.display.tables import Table, parameter_table
@@ -31,6 +31,27 @@ def test_parameter_table_is_generated_from_data(P):
     assert "design choice" in text and "ASSUMPTION" in text
     assert "<table>" in table._repr_html_()
     assert len(table.rows) == 3
+
+
+def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_copy):
+    """After a Keep, the notebooks' tables and the report's front page say that the reasoning
+    in design.toml is the earlier value's; the committed design shows no such label."""
+    from nutrunner_lib.params import write_design_values
+    from nutrunner_lib.workbook.report import _parameter_html
+
+    facts, design, _ = data_copy
+    write_design_values({"task03.k_p": 1.8}, design)
+    kept = load(facts, design)
+    text = repr(parameter_table(kept, keys=["task03.k_p", "task03.k_d"]))
+    assert "changed design choice [1]" in text and "| design choice [2]" not in text
+    assert ("task03.k_p: changed to 1.8 V·s/rad; the reasoning in design.toml is still the "
+            "one for 2 V·s/rad") in text
+    assert "design choice [2]" in text and "[2] task03.k_d: The critical value" in text
+    front = _parameter_html(kept)
+    assert "changed choice C1" in front and front.count("class='changed'") == 1
+    assert "<b>task03.k_p</b>: 1.8 V·s/rad, changed from 2 V·s/rad, the value its" in front
+    assert "changed" not in _parameter_html(P) and "changed" not in repr(
+        parameter_table(P, keys=["task03.k_p"]))
 
 
 def test_table_writes_truth_values_as_yes_and_no():

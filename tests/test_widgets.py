@@ -230,10 +230,15 @@ def test_keep_writes_rounded_values_with_a_history_and_the_command(P, data_copy,
     msg = tuner.message.value
     assert "notebooks/task03_pd_speed_control.ipynb" in msg and "refresh" in msg
     assert "notebooks/task14_constrained_tuning.ipynb" in msg
+    # the reasoning beside the kept value is the committed value's: the message says so
+    assert "reasoning of task03.k_p in design.toml is for the value" in msg
     tuner.set(k_p=1.5)
     tuner.keep()
     assert _design_value(design, "task03.k_p")["history"] == [2.0, 1.235]   # all reachable
     assert load(facts, design).pd_gains.k_p == 1.5
+    tuner.set(k_p=2.0)                       # back at the value the reasoning is written for
+    tuner.keep()
+    assert "wrote to" in tuner.message.value and "reasoning of" not in tuner.message.value
 
 
 def test_keep_writes_nothing_when_unchanged(P, data_copy, close):

@@ -77,6 +77,11 @@ class Table:
         return "\n".join(out + [line(r) for r in self.rows] + notes)
 
 
+def _as_given(value: float, unit: str) -> str:
+    """A value of ``data/`` with the unit it is written in (none for a pure number)."""
+    return f"{fmt(value)} {unit}" if unit.strip() not in ("", "1") else fmt(value)
+
+
 def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
                     title="Parameters (from data/)") -> Table:
     """A table of entries of ``data/``: symbol, value as given, SI value and source.
@@ -84,7 +89,8 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
     The entries are those named in ``keys`` (in that order), or those whose key starts with one
     of ``prefixes``; each row gives the symbol, the value and unit as printed in the source, the
     SI value used, and the source. Assumptions and design choices carry their reasoning as
-    numbered notes.
+    numbered notes; a design choice changed since its reasoning was written (a tuner's Keep
+    records ``reasoning_for``) is labelled so, its note naming the value the reasoning is for.
     """
     if keys is not None:
         chosen = [P.entry(k) for k in keys]
@@ -92,7 +98,13 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
         chosen = [e for e in P.entries if e.key.startswith(tuple(prefixes))]
     rows, notes = [], []
     for e in chosen:
-        if e.kind == "design":
+        if e.kind == "design" and e.reasoning_is_stale:
+            was, now = _as_given(e.reasoning_for, e.unit), _as_given(e.value, e.unit)
+            notes.append(f"{e.key}: changed to {now}; the reasoning in {e.file} is still the "
+                         f"one for {was}: \"{e.reasoning}\" The reasons for {now} are yet to "
+                         f"be written there (then delete the entry's reasoning_for line).")
+            source = f"changed design choice [{len(notes)}]"
+        elif e.kind == "design":
             notes.append(f"{e.key}: {e.reasoning}")
             source = f"design choice [{len(notes)}]"
         elif e.is_assumption:
@@ -100,7 +112,7 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
             source = f"ASSUMPTION [{len(notes)}]"
         else:
             source = e.source
-        printed = f"{fmt(e.value)} {e.unit}" if e.unit.strip() not in ("", "1") else fmt(e.value)
+        printed = _as_given(e.value, e.unit)
         si = f"{fmt(e.si_value)} {pretty_unit(e.si_unit)}" if pretty_unit(e.si_unit) != "-" \
             else fmt(e.si_value)
         rows.append([e.key, e.symbol, e.description, printed, si, source])

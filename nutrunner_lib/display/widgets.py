@@ -40,7 +40,14 @@ from ..controllers import limits
 from ..controllers.limits import GainRange, tuning_range
 from ..controllers.pd import PDGains, settling_estimate
 from ..controllers.pi import PIGains
-from ..params import DATA_DIR, Parameters, design_file, tasks_reading, write_design_values
+from ..params import (
+    DATA_DIR,
+    Parameters,
+    design_file,
+    load,
+    tasks_reading,
+    write_design_values,
+)
 from ..sim.loop import simulate_pd
 from ..sim.solver import time_grid
 from ..studies import autotune
@@ -347,7 +354,8 @@ class GainTuner:
                                                         for line in written)])
         cmd = "python -m nutrunner_lib refresh " + " ".join(notebook_paths(tasks))
         self._say(f"wrote to {path.name}: " + "; ".join(written) + f". Read by task "
-                  f"notebook(s) {', '.join(map(str, tasks))}; re-execute them with: {cmd}")
+                  f"notebook(s) {', '.join(map(str, tasks))}; re-execute them with: {cmd}"
+                  + _stale_reasoning(path, list(values)))
         return written
 
     def _say(self, text: str, bad: bool = False) -> None:
@@ -591,3 +599,16 @@ class ClampTuning:
                        ("torque at switch-off", f"{r.T_sensed:.4g} N·m"),
                        ("nut angle at switch-off", f"{np.degrees(r.angle_stop):.4g}°"),
                        ("nut speed at switch-off", f"{r.omega_nut:.3g} rad/s")] + peaks
+
+
+def _stale_reasoning(path: Path, keys) -> str:
+    """The sentence for Keep's message naming the kept keys whose reasoning is another value's.
+
+    Empty where each kept value is the one its entry's reasoning was written for.
+    """
+    stale = [e.key for e in load(design=path).entries
+             if e.key in keys and e.reasoning_is_stale]
+    if not stale:
+        return ""
+    return (f". The reasoning of {', '.join(stale)} in {path.name} is for the value its "
+            f"reasoning_for line names: write the reasons for yours there, then delete that line")

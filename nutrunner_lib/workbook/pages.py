@@ -62,6 +62,7 @@ math[display="block"] { margin: 0.4em 0; overflow-wrap: normal; }
 .note { color: #555; }
 .failed { color: #b00020; font-weight: bold; }
 tr.estimate td { background: #fff4e0; }
+tr.changed td { background: #e8f0fe; }
 tr.group th { background: #eef2f6; border-bottom: 1px solid #999; padding-top: 4px; }
 td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-nums; }
 .part { font-size: 12pt; text-transform: uppercase; letter-spacing: 0.08em; color: #555;

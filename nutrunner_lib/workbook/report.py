@@ -272,13 +272,14 @@ def _parameter_html(P) -> str:
 
     Each row: description, symbol, value as given (4 significant digits), unit and source;
     estimates shaded and numbered with their reasoning below the table, sources numbered
-    below it too.
+    below it too; design choices changed since their reasoning was written (``reasoning_for``)
+    shaded and listed with the value that reasoning is for.
     """
     groups: dict = {}
     for e in P.entries:
         if e.key not in _IDENTIFIERS:
             groups.setdefault(e.key.split(".")[0], []).append(e)
-    bodies, notes, sources = [], [], {}
+    bodies, notes, sources, changed = [], [], {}, []
     for head in sorted(groups, key=_group_order):
         label = f"Task {int(head[4:])}" if _group_order(head)[0] else head   # not "task02"
         rows = [f"<tr class='group'><th colspan='5'>{html.escape(label)}</th></tr>"]
@@ -288,6 +289,13 @@ def _parameter_html(P) -> str:
             if e.is_assumption:
                 notes.append(f"<li><b>{html.escape(e.key)}</b>: {html.escape(e.reasoning)}</li>")
                 source, cls = f"estimate E{len(notes)}", " class='estimate'"
+            elif e.kind == "design" and e.reasoning_is_stale:
+                unit_ = f" {html.escape(unit)}" if unit else ""
+                changed.append(f"<li><b>{html.escape(e.key)}</b>: {eng(e.value)}{unit_}, "
+                               f"changed from {eng(e.reasoning_for)}{unit_}, the value its "
+                               f"reasoning in <code>{html.escape(e.file)}</code> was written "
+                               f"for</li>")
+                source, cls = f"changed choice C{len(changed)}", " class='changed'"
             elif e.kind == "design":
                 source = "design choice"
             else:          # "<data sheet>, row 12" -> the data sheet's number and the row
@@ -311,6 +319,10 @@ def _parameter_html(P) -> str:
             + "".join(bodies) + "</table>"
             + (f"<div class='notes'><p class='note'>Estimates (shaded), where no source gives "
                f"the value:</p><ol class='notes'>{''.join(notes)}</ol></div>" if notes else "")
+            + (f"<div class='notes'><p class='note'>Design choices changed since their "
+               f"reasoning was written (the reasons for the new values are the report's "
+               f"to give):</p><ol class='notes changed'>{''.join(changed)}</ol></div>"
+               if changed else "")
             + f"<div class='notes'><p class='note'>Sources:</p><ol class='notes'>{listed}</ol>"
             + (f"<p class='note'>Random draws are seeded ({html.escape(seeds)}, "
                f"<code>data/design.toml</code>).</p>" if seeds else "") + "</div>")
