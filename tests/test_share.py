@@ -80,3 +80,43 @@ def test_shared_sets_and_removes_its_folder(tmp_path, monkeypatch):
     with share.shared(tmp_path / "other") as f:
         assert f == tmp_path
     assert os.environ[share.SHARE_ENV] == str(tmp_path) and not (tmp_path / "other").exists()
+
+
+def test_a_whole_study_is_computed_once_per_design_and_run(P, folder, monkeypatch):
+    """The studies a notebook shows whole (task 13's Monte Carlo, task 16's study) are kept
+    in the run's share: the next process reads them back equal, a changed design or a
+    damaged file computes, and without a share folder nothing is kept."""
+    import numpy as np
+
+    from nutrunner_lib.studies import sensitivity, strategies
+
+    calls = []
+
+    def make():
+        calls.append(1)
+        return {"F": np.array([0.1 + 0.2, -1.5e-300])}
+
+    first = share.once_object("demo", P, make)
+    path = folder / f"demo-{share.fingerprint(P)}.pickle"
+    assert path.is_file() and calls == [1]
+    again = share.once_object("demo", P, lambda: pytest.fail("computed again"))
+    assert np.array_equal(again["F"], first["F"])
+    Q = variant(P, {"task09.T_target": P.design.task09.T_target * 0.9})
+    share.once_object("demo", Q, make)
+    path.write_bytes(b"not a pickle")
+    share.once_object("demo", P, make)
+    assert calls == [1, 1, 1]
+    # the library's two studies go through it: a planted study is what a process gets
+    for name, call in (("task16-study", sensitivity.study_of),
+                       ("task13-monte-carlo", strategies.monte_carlo)):
+        (folder / f"{name}-{share.fingerprint(P)}.pickle").write_bytes(
+            __import__("pickle").dumps("planted"))
+        call.cache_clear()
+        try:
+            assert call(P) == "planted"
+        finally:
+            call.cache_clear()
+    monkeypatch.delenv(share.SHARE_ENV)
+    before = sorted(folder.iterdir())
+    share.once_object("demo", P, make)
+    assert calls == [1, 1, 1, 1] and sorted(folder.iterdir()) == before

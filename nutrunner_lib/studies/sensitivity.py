@@ -54,6 +54,7 @@ from ..sim.exact import expm, hermite_peak
 from ..sim.metrics import time_to_fraction
 from ..sim.solver import time_grid
 from . import tightening
+from .share import once_object
 
 __all__ = ["Result", "RESULTS", "RUNS", "Conclusion", "CONCLUSIONS", "Input", "inputs",
            "plausible_range", "perturb", "Evaluation", "evaluate", "headline", "OneAtATime",
@@ -828,9 +829,9 @@ def study_of(P: Parameters) -> Study:
     """:func:`study` of ``P`` with the data's sample size and seed, once per process.
 
     The study is deterministic and takes seconds: the notebook and the key-results table
-    share it.
+    share it, and the processes of one run too (:func:`.share.once_object`).
     """
-    return study(P)
+    return once_object("task16-study", P, lambda: study(P))
 
 
 def study(P: Parameters, samples: int | None = None, seed: int | None = None) -> Study:

@@ -13,6 +13,7 @@ import contextlib
 import hashlib
 import json
 import os
+import pickle
 import shutil
 import tempfile
 from collections import OrderedDict
@@ -22,7 +23,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from ..params import Parameters
 
-__all__ = ["SHARE_ENV", "MEMO_SIZE", "fingerprint", "shared", "once"]
+__all__ = ["SHARE_ENV", "MEMO_SIZE", "fingerprint", "shared", "once", "once_object"]
 
 #: Names the folder in which the processes of one run keep the key results' parts.
 SHARE_ENV = "NUTRUNNER_RESULTS_SHARE"
@@ -56,11 +57,12 @@ def shared(folder: str | Path):
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def _write_share(path: Path, text: str) -> None:
+def _write_share(path: Path, text: str | bytes) -> None:
     """Write a shared part whole or not at all (a reader never sees half a file)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
+        with os.fdopen(fd, "wb" if isinstance(text, bytes) else "w",
+                       encoding=None if isinstance(text, bytes) else "utf-8") as f:
             f.write(text)
         os.replace(tmp, path)
     except OSError:
@@ -91,3 +93,23 @@ def once(name: str, P: Parameters, make) -> dict:
         while len(_MEMO) > MEMO_SIZE:
             _MEMO.popitem(last=False)
     return json.loads(text)
+
+
+def once_object(name: str, P: Parameters, make):
+    """A study's whole result for ``P`` (``make()``): computed once per design and run.
+
+    For the studies a notebook shows whole (task 13's Monte Carlo, task 16's sensitivity
+    study: seconds each) and the key results read in part. Where :data:`SHARE_ENV` names a
+    folder, the first process to compute it keeps it there (pickled: the folder is this run's
+    own, made by :func:`shared`), under the design's :func:`fingerprint`; later processes of
+    the run read it back. Without the folder it is ``make()``: callers cache in-process.
+    """
+    folder = os.environ.get(SHARE_ENV)
+    path = Path(folder) / f"{name}-{fingerprint(P)}.pickle" if folder else None
+    if path is not None and path.is_file():
+        with contextlib.suppress(OSError, EOFError, pickle.UnpicklingError, AttributeError):
+            return pickle.loads(path.read_bytes())
+    value = make()
+    if path is not None and path.parent.is_dir():
+        _write_share(path, pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
+    return value

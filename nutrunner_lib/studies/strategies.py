@@ -28,6 +28,7 @@ from ..checks import require
 from ..models import bolt as boltm
 from ..params import Parameters
 from ..sim import batch
+from .share import once_object
 
 __all__ = ["Joints", "sample_joints", "nominal_joint", "strategies", "Outcome", "tighten",
            "monte_carlo", "summary", "STRATEGIES"]
@@ -153,10 +154,14 @@ def monte_carlo(P: Parameters) -> dict:
     """Every strategy tightening the data's sample of joints: ``{name: Outcome}``.
 
     :func:`sample_joints` with the data's size and seed, so deterministic; computed once per
-    process (it takes seconds): the notebook of task 13 and the key-results table share it.
+    process (it takes seconds): the notebook of task 13 and the key-results table share it,
+    and the processes of one run too (:func:`.share.once_object`).
     """
-    joints = sample_joints(P)
-    return {name: tighten(P, joints, plan) for name, plan in strategies(P).items()}
+    def make():
+        joints = sample_joints(P)
+        return {name: tighten(P, joints, plan) for name, plan in strategies(P).items()}
+
+    return once_object("task13-monte-carlo", P, make)
 
 
 def summary(P: Parameters, out: Outcome) -> dict:
