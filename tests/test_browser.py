@@ -58,7 +58,7 @@ PAGE_LOAD_MS = 90_000      # JupyterLab's page and the notebook panel
 KERNEL_READY_S = 90        # kernel started and idle
 RUN_ALL_S = 180            # every code cell executed
 UPDATE_S = 30              # tuner updated after the slider moved
-POLL_S = 0.25              # polling interval of the explicit waits
+POLL_S = 0.1               # polling interval of the explicit waits
 
 pytestmark = pytest.mark.skipif(
     CHROMIUM is None,
@@ -573,8 +573,13 @@ def _measure(page, case: str) -> None:
         page.keyboard.press("ControlOrMeta+a")
         page.keyboard.type(value)
         page.keyboard.press("Enter")
-        times.append(_poll(lambda: page.evaluate("() => window.__nr_latency"), UPDATE_S,
-                           f"the {case} tuner's image after {gain} = {value}", page))
+        # the browser's own wait (each animation frame): no polling interval added per move
+        try:
+            times.append(page.wait_for_function("() => window.__nr_latency", timeout=UPDATE_S
+                                                * 1000).json_value())
+        except sync_api.TimeoutError:
+            raise AssertionError(f"timed out after {UPDATE_S} s waiting for the {case} tuner's "
+                                 f"image after {gain} = {value}") from None
     _type_gain(page, tuner, gain, f"{start:.4g}")         # back where it started
     MEASURED[case] = {"moves": MOVES, "median_ms": float(sorted(times)[MOVES // 2]),
                       "max_ms": float(max(times)), "times_ms": times}
