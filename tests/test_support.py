@@ -33,10 +33,11 @@ def test_parameter_table_is_generated_from_data(P):
     assert len(table.rows) == 3
 
 
-def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_copy):
+def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_copy,
+                                                                      monkeypatch):
     """After a Keep, the notebooks' tables and the report's front page say that the reasoning
     in design.toml is the earlier value's; the committed design shows no such label."""
-    from nutrunner_lib.params import write_design_values
+    from nutrunner_lib.params import DESIGN_ENV, write_design_values
     from nutrunner_lib.workbook.report import _parameter_html
 
     facts, design, _ = data_copy
@@ -52,6 +53,12 @@ def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_co
     assert "<b>task03.k_p</b>: 1.8 V·s/rad, changed from 2 V·s/rad, the value its" in front
     assert "changed" not in _parameter_html(P) and "changed" not in repr(
         parameter_table(P, keys=["task03.k_p"]))
+    # the seeds' note names the design file in use: the workbook's, or the student's copy
+    assert "<code>data/design.toml</code>).</p>" in _parameter_html(P)
+    mine = design.with_name("mine.toml")
+    design.rename(mine)
+    monkeypatch.setenv(DESIGN_ENV, str(mine))
+    assert "<code>mine.toml</code>).</p>" in _parameter_html(load(facts, mine))
 
 
 def test_table_writes_truth_values_as_yes_and_no():

@@ -276,6 +276,24 @@ def test_keep_shows_a_write_error_instead_of_raising(P, data_copy, close, monkey
     assert "not kept" in tuner.message.value and "Permission denied" in tuner.message.value
 
 
+def test_keep_says_it_wrote_when_the_file_is_changed_right_after(P, data_copy, close,
+                                                                monkeypatch):
+    """Another program breaking the file between the write and the message's reading of it:
+    the write is reported, without the reasoning's sentence, and nothing raises."""
+    facts, design, _ = data_copy
+    tuner = pd_tuner(P, design_path=design)
+    close(tuner)
+
+    def broken(*a, **k):
+        from nutrunner_lib import ParameterError
+        raise ParameterError(f"{design}: not valid TOML")
+    monkeypatch.setattr(widgets, "load", broken)
+    tuner.set(k_p=1.5)
+    assert tuner.keep()
+    assert "wrote to design.toml" in tuner.message.value
+    assert "reasoning of" not in tuner.message.value
+
+
 def test_the_held_tuner_keeps_task_10_keys(P, data_copy, close):
     facts, design, _ = data_copy
     tuner = held_tuner(P, design_path=design)

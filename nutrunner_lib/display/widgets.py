@@ -606,8 +606,11 @@ def _stale_reasoning(path: Path, keys) -> str:
 
     Empty where each kept value is the one its entry's reasoning was written for.
     """
-    stale = [e.key for e in load(design=path).entries
-             if e.key in keys and e.reasoning_is_stale]
+    try:
+        entries = load(design=path).entries
+    except ParameterError:          # changed by another program since the write: say nothing
+        return ""
+    stale = [e.key for e in entries if e.key in keys and e.reasoning_is_stale]
     if not stale:
         return ""
     return (f". The reasoning of {', '.join(stale)} in {path.name} is for the value its "

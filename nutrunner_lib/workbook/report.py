@@ -325,7 +325,18 @@ def _parameter_html(P) -> str:
                if changed else "")
             + f"<div class='notes'><p class='note'>Sources:</p><ol class='notes'>{listed}</ol>"
             + (f"<p class='note'>Random draws are seeded ({html.escape(seeds)}, "
-               f"<code>data/design.toml</code>).</p>" if seeds else "") + "</div>")
+               f"<code>{html.escape(_seeds_file(P))}</code>).</p>" if seeds else "") + "</div>")
+
+
+def _seeds_file(P) -> str:
+    """The design file the seeds are in, as the front page names it.
+
+    ``data/design.toml`` for the workbook's own; a design named by its environment variable
+    (a student's copy) by its file name, as the notebooks' tables name it.
+    """
+    name = next(e.file for e in P.entries if e.key in _IDENTIFIERS)
+    own = Path(design_file()).resolve() == (pages_root() / "data" / "design.toml").resolve()
+    return f"data/{name}" if own else name
 
 
 # --- the front matter ------------------------------------------------------------------------
