@@ -739,8 +739,14 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
                                  f"{list(REQUIRED_FIELDS[kind])}")
         extra = sorted(set(item) - set(REQUIRED_FIELDS[kind]) - set(OPTIONAL_FIELDS[kind]))
         if extra:
-            close = {e: difflib.get_close_matches(e, _FIELD_NAMES, n=1) for e in extra}
-            hints = "".join(f"; did you mean {c[0]!r} for {e!r}?" for e, c in close.items() if c)
+            allowed = set(REQUIRED_FIELDS[kind]) | set(OPTIONAL_FIELDS[kind])
+            close = {e: difflib.get_close_matches(e, sorted(allowed), n=1) for e in extra}
+            other = "design" if kind == "facts" else "facts"
+            elsewhere = set(OPTIONAL_FIELDS[other]) - allowed
+            hints = "".join(f"; {e!r} is a field of "
+                            f"{'design choices' if other == 'design' else 'facts'} only"
+                            if e in elsewhere else f"; did you mean {c[0]!r} for {e!r}?"
+                            for e, c in close.items() if c or e in elsewhere)
             raise ParameterError(f"{where}: unknown field(s) {extra}{hints}; expected "
                                  f"{list(REQUIRED_FIELDS[kind] + OPTIONAL_FIELDS[kind])}")
         value = item["value"]

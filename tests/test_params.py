@@ -113,6 +113,10 @@ def _load(facts, design):
      r"motor.R: unknown field\(s\) \['colour'\]"),
     ("facts", 'source = "assumption"\nreasoning', 'source = "assumption"\nnotes',
      r"gear.n_stage_max: unknown field"),
+    # a design write's field in the facts file: where it belongs, not a hint at itself
+    ("facts", 'symbol = "R"\n', 'symbol = "R"\nreasoning_for = 1.5\n',
+     r"motor.R: unknown field\(s\) \['reasoning_for'\]; 'reasoning_for' is a field of design "
+     r"choices only; expected"),
     ("design", "[gear.n_stage]", "[motor.R]", r"design.toml:\d+: motor.R: this key is a fact"),
     ("design", 'value = 9\n', 'value = 1\n', r"gear.n_stage: value = 1: expected a finite "
                                              r"number > 1"),
