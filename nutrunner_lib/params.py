@@ -455,8 +455,10 @@ class Entry:
     si_high: float | None = None
     range_reasoning: str = ""
     line: int | None = None           # the line of its table header in the file
-    #: A design choice's value (as printed) its reasoning was written for, where a design write
-    #: changed the value since (``reasoning_for`` in the file); None where not recorded.
+    #: The value (as printed) a design choice's reasoning explains: the file's
+    #: ``reasoning_for``, which a design write records when it changes the value; for an entry
+    #: changed before that was recorded, the oldest value of its ``history``. None for a value
+    #: never changed by a design write.
     reasoning_for: float | None = None
 
     @property
@@ -496,7 +498,7 @@ class Entry:
 
         A design write (a tuner's Keep) that changes a value records the value the reasoning
         explains as ``reasoning_for``; the student who writes the reasons for the new value
-        deletes that line.
+        sets it to that value.
         """
         return self.reasoning_for is not None and self.reasoning_for != self.value
 
@@ -778,6 +780,9 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
             raise ParameterError(f"{where}: reasoning_for = {shown(reasoned)}: expected the "
                                  f"finite number (in the unit {item['unit']!r}) the reasoning "
                                  f"was written for")
+        if reasoned is None and kind == "design":
+            # kept before reasoning_for was recorded: the reasoning predates the first change
+            reasoned = _oldest_kept(item)
         entries.append(Entry(key, float(value), str(item["unit"]), si_value, si_unit or "1",
                              str(item["symbol"]), str(item["description"]), source,
                              " ".join(reasoning.split()), where_file, kind, *span,
@@ -788,6 +793,19 @@ def load_entries(path: Path, kind: str) -> list[Entry]:
     if missing:
         raise ParameterError(f"{where_file}: missing entries {missing}")
     return entries
+
+
+def _oldest_kept(item: dict):
+    """The value before a design entry's first recorded change, or None where none is.
+
+    The oldest of its ``history``, or the legacy ``previous``.
+    """
+    history = item.get("history")
+    if isinstance(history, list) and history:
+        first = history[0]
+    else:
+        first = item.get("previous")
+    return first if _is_number(first) else None
 
 
 def _is_number(value) -> bool:
@@ -1081,7 +1099,11 @@ def variant(P: Parameters, changes: dict, *, design_rules: bool = True,
         value = si_value / _unit_factor(e.unit, SCHEMA[key][0], where)
         check_entry(key, value, e.unit, si_value, where)
         v[key] = si_value
-        entries[key] = dataclasses.replace(e, value=value, si_value=si_value)
+        # a design choice's reasoning explains the value it had, not the variant's
+        reasoned = (e.value if e.reasoning_for is None else e.reasoning_for) \
+            if e.kind == "design" else None
+        entries[key] = dataclasses.replace(e, value=value, si_value=si_value,
+                                           reasoning_for=reasoned)
     facts_name = next((e.file for e in P.entries if e.kind == "facts"), "facts")
     design_name = next((e.file for e in P.entries if e.kind == "design"), "design")
     return _build(v, facts_name, design_name, tuple(entries.values()), design_rules)
@@ -1147,9 +1169,10 @@ def _updated_text(text: str, updates: dict, name: str) -> tuple[str, list[str]]:
         history.append(old)
         table["history"] = history
         if "reasoning_for" not in table:
-            # the reasoning beside the value explains the old one: say so, until its author
-            # writes the reasons for the new value and deletes this line
-            table["reasoning_for"] = old
+            # the reasoning beside the value explains the value before the first change (an
+            # entry kept before this was recorded has a history already): say so, until its
+            # author writes the reasons for the new value and sets this to it
+            table["reasoning_for"] = history[0]
         earlier = ", ".join(with_unit(v, str(table["unit"])) for v in history[::-1])
         report.append(f"{key} = {with_unit(value, str(table['unit']))} (earlier, newest "
                       f"first: {earlier})")
@@ -1168,9 +1191,10 @@ def write_design_values(updates: dict, path: str | Path | None = None) -> list[s
       whole number where the entry holds one); rounding is the caller's job. A value equal to
       the file's is not written; when none changes, the file is not touched.
     * The old value is appended to the entry's ``history`` (oldest first), so every earlier
-      value stays reachable. The first change also records ``reasoning_for``, the value the
-      entry's reasoning was written for: the tables then say the reasoning is not that of the
-      new value, until its author rewrites it and deletes the line.
+      value stays reachable. A change of an entry without ``reasoning_for`` also records it:
+      the value the entry's reasoning was written for (the oldest of its history). The tables
+      then say the reasoning is not that of the new value, until its author rewrites the
+      reasoning and sets ``reasoning_for`` to the value it now explains.
     * The rest of the file stays byte for byte as it was: comments (also on a ``value`` line),
       reasoning text, line endings, file mode (a style-preserving TOML library, tomlkit).
     * The new values are checked against the same conditions as :func:`load`, and the new file

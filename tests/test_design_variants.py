@@ -153,8 +153,8 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
             assert "for the design joint (its μ = 0.2, the joints' uniform over" in text
         if name == "a student's design" and task == 3:
             # the kept gain's reasoning in design.toml is the committed value's: said so
-            assert ("task03.k_p: changed to 1.6 V·s/rad; the reasoning in design.toml is still "
-                    "the one for 2 V·s/rad") in text, "task 3 passes off the old reasoning"
+            assert ("task03.k_p: changed to 1.6 V·s/rad; the reasoning in design.toml was "
+                    "written for 2 V·s/rad") in text, "task 3 passes off the old reasoning"
         if name == "a student's design" and task == 4:
             assert "open loop, 12 V step" in text, "task 4 does not say which step it shows"
         if name == "a student's design" and task in (10, 12):

@@ -57,7 +57,7 @@ def test_the_rest_of_the_file_is_kept_byte_for_byte(data_copy):
 def test_a_changed_value_says_its_reasoning_is_another_values(data_copy):
     """The first write records the value the reasoning explains; later writes keep it; the
     value written back makes the reasoning current again; a student who rewrote the reasoning
-    (and deleted the line) has it recorded for their value at the next write."""
+    sets reasoning_for to their value, and the next write keeps that."""
     facts, design, edit = data_copy
     assert load(facts, design).entry("task03.k_p").reasoning_for is None
     write_design_values({"task03.k_p": 1.5}, design)
@@ -70,10 +70,31 @@ def test_a_changed_value_says_its_reasoning_is_another_values(data_copy):
     assert not load(facts, design).entry("task03.k_p").reasoning_is_stale
     write_design_values({"task03.k_p": 1.2}, design)
     edit("design", 'reasoning = """The largest gain', 'reasoning = """My own reasons. The')
-    edit("design", "reasoning_for = 2.0\n", "")
+    edit("design", "reasoning_for = 2.0\n", "reasoning_for = 1.2\n")
     assert not load(facts, design).entry("task03.k_p").reasoning_is_stale
     write_design_values({"task03.k_p": 1.4}, design)
     assert load(facts, design).entry("task03.k_p").reasoning_for == 1.2
+
+
+@pytest.mark.parametrize("kept", ["history = [2.0, 1.5]", "previous = 2.0"])
+def test_a_value_kept_before_reasoning_for_was_recorded_is_labelled_too(data_copy, kept):
+    """An entry a design write changed before reasoning_for existed (a history, or the older
+    writer's previous): its reasoning is the oldest value's, and the next write records so."""
+    facts, design, edit = data_copy
+    edit("design", "[task03.k_p]\nvalue = 2.0", f"[task03.k_p]\nvalue = 1.7\n{kept}")
+    e = load(facts, design).entry("task03.k_p")
+    assert (e.reasoning_for, e.reasoning_is_stale) == (2.0, True)
+    write_design_values({"task03.k_p": 1.6}, design)
+    assert _entry(design, "task03.k_p")["reasoning_for"] == 2.0
+    assert _entry(design, "task03.k_p")["history"][0] == 2.0
+
+
+def test_a_variant_of_a_design_choice_is_not_what_its_reasoning_explains(P):
+    from nutrunner_lib.params import variant
+    e = variant(P, {"task03.k_p": 1.2}).entry("task03.k_p")
+    assert (e.value, e.reasoning_for, e.reasoning_is_stale) == (1.2, 2.0, True)
+    assert not variant(P, {"task03.k_p": 2.0}).entry("task03.k_p").reasoning_is_stale
+    assert variant(P, {"motor.R": 1.5}).entry("motor.R").reasoning_for is None   # a fact
 
 
 @pytest.mark.parametrize("bad", ['"2.0"', "nan", "true"])

@@ -43,13 +43,16 @@ def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_co
     facts, design, _ = data_copy
     write_design_values({"task03.k_p": 1.8}, design)
     kept = load(facts, design)
-    text = repr(parameter_table(kept, keys=["task03.k_p", "task03.k_d"]))
-    assert "changed design choice [1]" in text and "| design choice [2]" not in text
-    assert ("task03.k_p: changed to 1.8 V·s/rad; the reasoning in design.toml is still the "
-            "one for 2 V·s/rad") in text
-    assert "design choice [2]" in text and "[2] task03.k_d: The critical value" in text
+    table = parameter_table(kept, keys=["task03.k_p", "task03.k_d"])
+    assert [r[-1] for r in table.rows] == ["changed design choice [1]", "design choice [2]"]
+    text = repr(table)
+    assert ("[1] task03.k_p: changed to 1.8 V·s/rad; the reasoning in design.toml was written "
+            "for 2 V·s/rad and reads: The largest gain") in text
+    assert "The reasons for 1.8 V·s/rad are yet to be written in it (then set its " \
+        "reasoning_for to 1.8)." in text
+    assert "[2] task03.k_d: The critical value" in text
     front = _parameter_html(kept)
-    assert "changed choice C1" in front and front.count("class='changed'") == 1
+    assert "changed design choice C1" in front and front.count("class='changed'") == 1
     assert "<b>task03.k_p</b>: 1.8 V·s/rad, changed from 2 V·s/rad, the value its" in front
     assert "changed" not in _parameter_html(P) and "changed" not in repr(
         parameter_table(P, keys=["task03.k_p"]))

@@ -231,7 +231,8 @@ def test_keep_writes_rounded_values_with_a_history_and_the_command(P, data_copy,
     assert "notebooks/task03_pd_speed_control.ipynb" in msg and "refresh" in msg
     assert "notebooks/task14_constrained_tuning.ipynb" in msg
     # the reasoning beside the kept value is the committed value's: the message says so
-    assert "reasoning of task03.k_p in design.toml is for the value" in msg
+    assert ("The reasoning of task03.k_p in design.toml was written for 2 V·s/rad: write your "
+            "reasons for 1.235 V·s/rad there and set its reasoning_for to 1.235. Read by") in msg
     tuner.set(k_p=1.5)
     tuner.keep()
     assert _design_value(design, "task03.k_p")["history"] == [2.0, 1.235]   # all reachable

@@ -11,8 +11,9 @@ import numpy as np
 from ..params import Parameters
 from ..studies import results, sensitivity
 
-__all__ = ["Table", "parameter_table", "key_table", "fmt", "pretty_unit", "estimates_table",
-           "elasticity_table", "spread_table", "conclusions_table", "check_table"]
+__all__ = ["Table", "parameter_table", "key_table", "fmt", "as_given", "exactly",
+           "pretty_unit", "estimates_table", "elasticity_table", "spread_table",
+           "conclusions_table", "check_table"]
 
 
 def fmt(value, digits=4) -> str:
@@ -77,7 +78,12 @@ class Table:
         return "\n".join(out + [line(r) for r in self.rows] + notes)
 
 
-def _as_given(value: float, unit: str) -> str:
+def exactly(value: float) -> str:
+    """A value as it must be typed into the data file to equal it: every digit kept."""
+    return str(int(value)) if float(value).is_integer() else repr(float(value))
+
+
+def as_given(value: float, unit: str) -> str:
     """A value of ``data/`` with the unit it is written in (none for a pure number)."""
     return f"{fmt(value)} {unit}" if unit.strip() not in ("", "1") else fmt(value)
 
@@ -99,10 +105,10 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
     rows, notes = [], []
     for e in chosen:
         if e.kind == "design" and e.reasoning_is_stale:
-            was, now = _as_given(e.reasoning_for, e.unit), _as_given(e.value, e.unit)
-            notes.append(f"{e.key}: changed to {now}; the reasoning in {e.file} is still the "
-                         f"one for {was}: \"{e.reasoning}\" The reasons for {now} are yet to "
-                         f"be written there (then delete the entry's reasoning_for line).")
+            was, now = as_given(e.reasoning_for, e.unit), as_given(e.value, e.unit)
+            notes.append(f"{e.key}: changed to {now}; the reasoning in {e.file} was written for "
+                         f"{was} and reads: {e.reasoning} The reasons for {now} are yet to be "
+                         f"written in it (then set its reasoning_for to {exactly(e.value)}).")
             source = f"changed design choice [{len(notes)}]"
         elif e.kind == "design":
             notes.append(f"{e.key}: {e.reasoning}")
@@ -112,7 +118,7 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
             source = f"ASSUMPTION [{len(notes)}]"
         else:
             source = e.source
-        printed = _as_given(e.value, e.unit)
+        printed = as_given(e.value, e.unit)
         si = f"{fmt(e.si_value)} {pretty_unit(e.si_unit)}" if pretty_unit(e.si_unit) != "-" \
             else fmt(e.si_value)
         rows.append([e.key, e.symbol, e.description, printed, si, source])

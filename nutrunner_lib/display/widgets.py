@@ -63,6 +63,7 @@ from ..studies.tightening import (
     stop_violations,
 )
 from .plotting import TIME_UNITS, Trace, check_figure, figure_check, plot_signals
+from .tables import as_given, exactly
 
 __all__ = ["GainSlider", "GainTuner", "pd_tuner", "rundown_tuner", "clamp_tuner", "held_tuner",
            "ClampTuning", "STEP_RATIO", "DIGITS", "rounded", "PIXEL_RATIO", "NOTE"]
@@ -353,9 +354,9 @@ class GainTuner:
         tasks = tasks_reading([k for k in values if any(line.startswith(k + " ")
                                                         for line in written)])
         cmd = "python -m nutrunner_lib refresh " + " ".join(notebook_paths(tasks))
-        self._say(f"wrote to {path.name}: " + "; ".join(written) + f". Read by task "
-                  f"notebook(s) {', '.join(map(str, tasks))}; re-execute them with: {cmd}"
-                  + _stale_reasoning(path, list(values)))
+        self._say(f"wrote to {path.name}: " + "; ".join(written) + ". "
+                  + _stale_reasoning(path, list(values)) + f"Read by task notebook(s) "
+                  f"{', '.join(map(str, tasks))}; re-execute them with: {cmd}")
         return written
 
     def _say(self, text: str, bad: bool = False) -> None:
@@ -602,7 +603,7 @@ class ClampTuning:
 
 
 def _stale_reasoning(path: Path, keys) -> str:
-    """The sentence for Keep's message naming the kept keys whose reasoning is another value's.
+    """Keep's sentences, one per kept key whose reasoning is another value's.
 
     Empty where each kept value is the one its entry's reasoning was written for.
     """
@@ -610,8 +611,8 @@ def _stale_reasoning(path: Path, keys) -> str:
         entries = load(design=path).entries
     except ParameterError:          # changed by another program since the write: say nothing
         return ""
-    stale = [e.key for e in entries if e.key in keys and e.reasoning_is_stale]
-    if not stale:
-        return ""
-    return (f". The reasoning of {', '.join(stale)} in {path.name} is for the value its "
-            f"reasoning_for line names: write the reasons for yours there, then delete that line")
+    stale = [e for e in entries if e.key in keys and e.reasoning_is_stale]
+    return "".join(f"The reasoning of {e.key} in {path.name} was written for "
+                   f"{as_given(e.reasoning_for, e.unit)}: write your reasons for "
+                   f"{as_given(e.value, e.unit)} there and set its reasoning_for to "
+                   f"{exactly(e.value)}. " for e in stale)

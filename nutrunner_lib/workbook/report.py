@@ -295,7 +295,7 @@ def _parameter_html(P) -> str:
                                f"changed from {eng(e.reasoning_for)}{unit_}, the value its "
                                f"reasoning in <code>{html.escape(e.file)}</code> was written "
                                f"for</li>")
-                source, cls = f"changed choice C{len(changed)}", " class='changed'"
+                source, cls = f"changed design choice C{len(changed)}", " class='changed'"
             elif e.kind == "design":
                 source = "design choice"
             else:          # "<data sheet>, row 12" -> the data sheet's number and the row
@@ -320,8 +320,8 @@ def _parameter_html(P) -> str:
             + (f"<div class='notes'><p class='note'>Estimates (shaded), where no source gives "
                f"the value:</p><ol class='notes'>{''.join(notes)}</ol></div>" if notes else "")
             + (f"<div class='notes'><p class='note'>Design choices changed since their "
-               f"reasoning was written (the reasons for the new values are the report's "
-               f"to give):</p><ol class='notes changed'>{''.join(changed)}</ol></div>"
+               f"reasoning was written (the report must give the reasons for the new "
+               f"values):</p><ol class='notes changed'>{''.join(changed)}</ol></div>"
                if changed else "")
             + f"<div class='notes'><p class='note'>Sources:</p><ol class='notes'>{listed}</ol>"
             + (f"<p class='note'>Random draws are seeded ({html.escape(seeds)}, "
