@@ -53,7 +53,8 @@ def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_co
     assert "[2] task03.k_d: The critical value" in text
     front = _parameter_html(kept)
     assert "changed design choice C1" in front and front.count("class='changed'") == 1
-    assert "<b>task03.k_p</b>: 1.8 V·s/rad, changed from 2 V·s/rad, the value its" in front
+    assert "<b>task03.k_p</b>: 1.8 V·s/rad, its reasoning written for 2 V·s/rad</li>" in front
+    assert "whose reasoning in <code>design.toml</code> is the earlier value's" in front
     assert "changed" not in _parameter_html(P) and "changed" not in repr(
         parameter_table(P, keys=["task03.k_p"]))
     # the seeds' note names the design file in use: the workbook's, or the student's copy

@@ -279,7 +279,7 @@ def _parameter_html(P) -> str:
     for e in P.entries:
         if e.key not in _IDENTIFIERS:
             groups.setdefault(e.key.split(".")[0], []).append(e)
-    bodies, notes, sources, changed = [], [], {}, []
+    bodies, notes, sources, changed, changed_file = [], [], {}, [], ""
     for head in sorted(groups, key=_group_order):
         label = f"Task {int(head[4:])}" if _group_order(head)[0] else head   # not "task02"
         rows = [f"<tr class='group'><th colspan='5'>{html.escape(label)}</th></tr>"]
@@ -290,11 +290,10 @@ def _parameter_html(P) -> str:
                 notes.append(f"<li><b>{html.escape(e.key)}</b>: {html.escape(e.reasoning)}</li>")
                 source, cls = f"estimate E{len(notes)}", " class='estimate'"
             elif e.kind == "design" and e.reasoning_is_stale:
+                changed_file = e.file
                 unit_ = f" {html.escape(unit)}" if unit else ""
-                changed.append(f"<li><b>{html.escape(e.key)}</b>: {eng(e.value)}{unit_}, "
-                               f"changed from {eng(e.reasoning_for)}{unit_}, the value its "
-                               f"reasoning in <code>{html.escape(e.file)}</code> was written "
-                               f"for</li>")
+                changed.append(f"<li><b>{html.escape(e.key)}</b>: {eng(e.value)}{unit_}, its "
+                               f"reasoning written for {eng(e.reasoning_for)}{unit_}</li>")
                 source, cls = f"changed design choice C{len(changed)}", " class='changed'"
             elif e.kind == "design":
                 source = "design choice"
@@ -319,9 +318,10 @@ def _parameter_html(P) -> str:
             + "".join(bodies) + "</table>"
             + (f"<div class='notes'><p class='note'>Estimates (shaded), where no source gives "
                f"the value:</p><ol class='notes'>{''.join(notes)}</ol></div>" if notes else "")
-            + (f"<div class='notes'><p class='note'>Design choices changed since their "
-               f"reasoning was written (the report must give the reasons for the new "
-               f"values):</p><ol class='notes changed'>{''.join(changed)}</ol></div>"
+            + (f"<div class='notes'><p class='note'>Changed design choices, whose reasoning "
+               f"in <code>{html.escape(changed_file)}</code> is the earlier value's (the report "
+               f"must give the new reasons):</p><ol class='notes changed'>{''.join(changed)}"
+               f"</ol></div>"
                if changed else "")
             + f"<div class='notes'><p class='note'>Sources:</p><ol class='notes'>{listed}</ol>"
             + (f"<p class='note'>Random draws are seeded ({html.escape(seeds)}, "
