@@ -13,10 +13,12 @@ other is a current limit no gains can meet. Only the notebooks that read a chang
 raise, and the checks a variant breaks (a rule it departs from, a limit it cannot meet) show
 as failed lines.
 """
+import io
 import os
 import shutil
 from pathlib import Path
 
+import nbformat
 import pytest
 
 from nutrunner_lib import load
@@ -34,7 +36,7 @@ from nutrunner_lib.params import (
 )
 from nutrunner_lib.studies import pd_loop, results, tightening
 from nutrunner_lib.workbook.notebooks import NOTEBOOK_DIR, execute_all
-from nutrunner_lib.workbook.report import _stale
+from nutrunner_lib.workbook.report import PART_ID, _destinations, _stale, build_report
 
 #: The variants: name -> design keys changed (SI values).
 VARIANTS = {
@@ -153,8 +155,9 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
             assert "for the design joint (its μ = 0.2, the joints' uniform over" in text
         if name == "a student's design" and task == 3:
             # the kept gain's reasoning in design.toml is the committed value's: said so
-            assert ("task03.k_p: changed to 1.6 V·s/rad; the reasoning in design.toml was "
-                    "written for 2 V·s/rad") in text, "task 3 passes off the old reasoning"
+            assert ("task03.k_p: changed to 1.6 V·s/rad from 2 V·s/rad, the value its "
+                    "reasoning in design.toml explains") in text, \
+                "task 3 passes off the old reasoning"
         if name == "a student's design" and task == 4:
             assert "open loop, 12 V step" in text, "task 4 does not say which step it shows"
         if name == "a student's design" and task in (10, 12):
@@ -190,3 +193,45 @@ def test_each_answer_quoting_a_key_result_is_the_variants_key_result(variant, mo
     assert sum(1 for _, f in found for a in f["answers"] if a["key"]) >= len(ran)
     differ = [f"{nb_path.name}: {stale}" for nb_path, f in found if (stale := _stale(f, quoted))]
     assert not differ, "\n".join(differ)
+
+
+#: Tasks 1-12 and the front matter of the appendix, at most (as for the committed design).
+FRONT_AND_EXERCISE_PAGES = 70
+
+
+def test_the_students_appendix_names_its_changes_and_keeps_its_bound(variant, tmp_path,
+                                                                     monkeypatch):
+    """What a student hands in: the appendix of their own design, ``report --as-saved`` over
+    the notebooks the test above ran for it and, as committed, those that read none of its
+    changes. Nothing is stale or failed, every changed design choice is marked on the front
+    page as one whose reasoning is the earlier value's, and tasks 1-12 with the front matter
+    stay within their pages."""
+    name, path = variant
+    if name not in WITHIN_LIMITS:
+        pytest.skip("a design a student hands in respects the limits")
+    ran = RAN.get(name)
+    if not ran:
+        pytest.skip("the notebooks of this variant did not run")
+    folder = tmp_path / "notebooks"
+    folder.mkdir()
+    executed = {nb_path.name: nb for nb_path, nb in ran}
+    for nb_path in sorted(NOTEBOOK_DIR.glob("task*.ipynb")):
+        if nb_path.name in executed:
+            nbformat.write(executed[nb_path.name], folder / nb_path.name)
+        else:
+            shutil.copy(nb_path, folder / nb_path.name)
+    monkeypatch.setenv(DESIGN_ENV, str(path))
+    out = tmp_path / "report"
+    res = build_report(out, as_saved=True, notebooks=sorted(folder.glob("task*.ipynb")),
+                       stream=io.StringIO())
+    assert res.failures == []
+    front = (out / "index.html").read_text(encoding="utf-8")
+    seeds = ("task13.seed", "task16.seed")          # listed beside the table, not in it
+    for key in VARIANTS[name]:
+        if key not in seeds:
+            assert f"<tr class='changed' data-key='{key}'>" in front, key
+    assert "<code>design.toml</code>" in front       # the variant's file, named
+    if res.pdf is None:
+        pytest.skip(res.pdf_note or "no PDF")
+    part = _destinations(res.pdf)[PART_ID]
+    assert part - 1 <= FRONT_AND_EXERCISE_PAGES, f"tasks 1-12 end on p. {part - 1}"

@@ -46,15 +46,15 @@ def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_co
     table = parameter_table(kept, keys=["task03.k_p", "task03.k_d"])
     assert [r[-1] for r in table.rows] == ["changed design choice [1]", "design choice [2]"]
     text = repr(table)
-    assert ("[1] task03.k_p: changed to 1.8 V·s/rad; the reasoning in design.toml was written "
-            "for 2 V·s/rad and reads: The largest gain") in text
-    assert "The reasons for 1.8 V·s/rad are yet to be written in it (then set its " \
-        "reasoning_for to 1.8)." in text
+    assert ("[1] task03.k_p: changed to 1.8 V·s/rad from 2 V·s/rad, the value its reasoning in "
+            "design.toml explains; the reasons for 1.8 V·s/rad are yet to be written there "
+            "(then set its reasoning_for to 1.8).") in text
+    assert "The largest gain" not in text               # the earlier value's, not quoted
     assert "[2] task03.k_d: The critical value" in text
     front = _parameter_html(kept)
-    assert "changed design choice C1" in front and front.count("class='changed'") == 1
-    assert "<b>task03.k_p</b>: 1.8 V·s/rad, its reasoning written for 2 V·s/rad</li>" in front
-    assert "whose reasoning in <code>design.toml</code> is the earlier value's" in front
+    assert "changed C1" in front and front.count("class='changed'") == 1
+    assert "C1 <b>task03.k_p</b> = 1.8 V·s/rad (reasoned for 2 V·s/rad)." in front
+    assert "whose reasoning in <code>design.toml</code> is that of an earlier value" in front
     assert "changed" not in _parameter_html(P) and "changed" not in repr(
         parameter_table(P, keys=["task03.k_p"]))
     # the seeds' note names the design file in use: the workbook's, or the student's copy

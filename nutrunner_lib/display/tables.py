@@ -96,7 +96,8 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
     of ``prefixes``; each row gives the symbol, the value and unit as printed in the source, the
     SI value used, and the source. Assumptions and design choices carry their reasoning as
     numbered notes; a design choice changed since its reasoning was written (a tuner's Keep
-    records ``reasoning_for``) is labelled so, its note naming the value the reasoning is for.
+    records ``reasoning_for``) is labelled so, its note naming the value that reasoning
+    explains instead of quoting it.
     """
     if keys is not None:
         chosen = [P.entry(k) for k in keys]
@@ -105,10 +106,11 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
     rows, notes = [], []
     for e in chosen:
         if e.kind == "design" and e.reasoning_is_stale:
+            # the reasoning in the file explains the earlier value: not quoted for this one
             was, now = as_given(e.reasoning_for, e.unit), as_given(e.value, e.unit)
-            notes.append(f"{e.key}: changed to {now}; the reasoning in {e.file} was written for "
-                         f"{was} and reads: {e.reasoning} The reasons for {now} are yet to be "
-                         f"written in it (then set its reasoning_for to {exactly(e.value)}).")
+            notes.append(f"{e.key}: changed to {now} from {was}, the value its reasoning in "
+                         f"{e.file} explains; the reasons for {now} are yet to be written there "
+                         f"(then set its reasoning_for to {exactly(e.value)}).")
             source = f"changed design choice [{len(notes)}]"
         elif e.kind == "design":
             notes.append(f"{e.key}: {e.reasoning}")

@@ -292,9 +292,10 @@ def _parameter_html(P) -> str:
             elif e.kind == "design" and e.reasoning_is_stale:
                 changed_file = e.file
                 unit_ = f" {html.escape(unit)}" if unit else ""
-                changed.append(f"<li><b>{html.escape(e.key)}</b>: {eng(e.value)}{unit_}, its "
-                               f"reasoning written for {eng(e.reasoning_for)}{unit_}</li>")
-                source, cls = f"changed design choice C{len(changed)}", " class='changed'"
+                changed.append(f"C{len(changed) + 1} <b>{html.escape(e.key)}</b> = "
+                               f"{eng(e.value)}{unit_} (reasoned for {eng(e.reasoning_for)}"
+                               f"{unit_})")
+                source, cls = f"changed C{len(changed)}", " class='changed'"
             elif e.kind == "design":
                 source = "design choice"
             else:          # "<data sheet>, row 12" -> the data sheet's number and the row
@@ -318,10 +319,9 @@ def _parameter_html(P) -> str:
             + "".join(bodies) + "</table>"
             + (f"<div class='notes'><p class='note'>Estimates (shaded), where no source gives "
                f"the value:</p><ol class='notes'>{''.join(notes)}</ol></div>" if notes else "")
-            + (f"<div class='notes'><p class='note'>Changed design choices, whose reasoning "
-               f"in <code>{html.escape(changed_file)}</code> is the earlier value's (the report "
-               f"must give the new reasons):</p><ol class='notes changed'>{''.join(changed)}"
-               f"</ol></div>"
+            + (f"<div class='notes'><p class='note'>Changed design choices (shaded), whose "
+               f"reasoning in <code>{html.escape(changed_file)}</code> is that of an earlier "
+               f"value; the report must give the new reasons: {'; '.join(changed)}.</p></div>"
                if changed else "")
             + f"<div class='notes'><p class='note'>Sources:</p><ol class='notes'>{listed}</ol>"
             + (f"<p class='note'>Random draws are seeded ({html.escape(seeds)}, "
