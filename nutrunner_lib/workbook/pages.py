@@ -19,7 +19,7 @@ import struct
 from .notebooks import optional
 
 __all__ = ["CSP", "CSS", "page", "render_notebook", "markdown_html", "mathml", "sanitise",
-           "notebook_title", "strip_markers", "slug"]
+           "notebook_title", "strip_markers", "slug", "split_wide_tables", "breakable_heads"]
 
 #: No scripts, no fetches: only the page's own inline styles and embedded (data:) images.
 CSP = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; font-src data:; "
@@ -81,8 +81,9 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
   p:has(+ ul, + ol, + table) { break-after: avoid; }
   div.lead-in, div.lead-in > :last-child { break-after: avoid; }
   tr.group { break-after: avoid; }
-  /* a column's head may break inside a long identifier; its numbers never do */
-  th { overflow-wrap: anywhere; }
+  /* a column's head breaks a long identifier at its parts (breakable_heads), not inside a
+     word; its numbers never break */
+  th { overflow-wrap: break-word; }
   img { width: var(--print-width, auto); max-height: 120mm; break-inside: avoid; }
   tr, math[display="block"] { break-inside: avoid; }
   pre { break-inside: auto; }
@@ -443,6 +444,26 @@ def _split_table(table: str) -> str:
                    + "".join(row(r) for r in head) + "</thead><tbody>"
                    + "".join(row(r) for r in body) + "</tbody></table>")
     return "".join(out)
+
+
+_HEAD_CELL = re.compile(r"(<th\b[^>]*>)(.*?)(</th>)", re.S)
+#: Where a column head's identifier may break in print ("task16.elasticity", "E_rundown",
+#: "k_p [V·s/rad]"): after these, and nowhere inside a word.
+_HEAD_BREAKS = re.compile(r"(?<=[._/·])(?=\w)")
+
+
+def breakable_heads(fragment: str) -> str:
+    """``fragment`` with breaks (``<wbr>``) in its column heads after ``.``, ``_``, ``/``, ``·``.
+
+    For the PDF: a narrow column breaks a long identifier at its parts instead of inside a word
+    ("deviatio|n"); text inside tags and entities is left as it is.
+    """
+    def head(m):
+        parts = re.split(r"(<[^>]*>|&[#\w]+;)", m.group(2))
+        inner = "".join(p if p.startswith(("<", "&")) and p.endswith((">", ";")) and len(p) > 1
+                        else _HEAD_BREAKS.sub("<wbr>", p) for p in parts)
+        return m.group(1) + inner + m.group(3)
+    return _HEAD_CELL.sub(head, fragment)
 
 
 def split_wide_tables(fragment: str) -> str:

@@ -619,8 +619,12 @@ def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer,
 # --- the build -------------------------------------------------------------------------------
 
 def _printed(nb, mode: str) -> str:
-    """A notebook's body for the PDF: its wide tables in parts the text width holds."""
-    return pages.split_wide_tables(pages.render_notebook(nb, mode))
+    """A notebook's body for the PDF.
+
+    Its wide tables in parts the text width holds, their column heads breakable at an
+    identifier's parts.
+    """
+    return pages.breakable_heads(pages.split_wide_tables(pages.render_notebook(nb, mode)))
 
 
 def _order(paths, out: Path) -> list[Path]:
