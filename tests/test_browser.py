@@ -510,7 +510,8 @@ def _keep_and_rerun(lab, page, notebook, gain, value, key):
     _poll(lambda: "wrote to design.toml" in _message(tuner), UPDATE_S, "Keep's message", page)
     assert "refresh" in _message(tuner) and notebook in _message(tuner)
     assert _design_value(lab, key) == float(value)
-    page.screenshot(path=str(ARTIFACTS / f"{notebook[:6]}-2-kept.png"))
+    # the whole tuner: its message (what was written, what to re-run) sits below its figure
+    tuner.screenshot(path=str(ARTIFACTS / f"{notebook[:6]}-2-kept.png"))
     _run_all(page, lab, notebook)                              # with the kept design
     row = _table_row_text(page, key)
     assert row and re.search(rf"\b{re.escape(value)}\b", row), row

@@ -263,15 +263,20 @@ def test_keep_refuses_a_design_that_violates_a_limit(P, data_copy, close):
     assert "not kept" in tuner.message.value and "voltage" in tuner.message.value
 
 
+def _refusing(message: str):
+    """A stand-in that raises the ParameterError ``message``, whatever it is called with."""
+    def refuse(*a, **k):
+        from nutrunner_lib import ParameterError
+        raise ParameterError(message)
+    return refuse
+
+
 def test_keep_shows_a_write_error_instead_of_raising(P, data_copy, close, monkeypatch):
     facts, design, _ = data_copy
     tuner = pd_tuner(P, design_path=design)
     close(tuner)
-
-    def refuse(*a, **k):
-        from nutrunner_lib import ParameterError
-        raise ParameterError(f"{design}: cannot write the design file (Permission denied)")
-    monkeypatch.setattr(widgets, "write_design_values", refuse)
+    monkeypatch.setattr(widgets, "write_design_values", _refusing(
+        f"{design}: cannot write the design file (Permission denied)"))
     tuner.set(k_p=1.5)
     assert tuner.keep() == []
     assert "not kept" in tuner.message.value and "Permission denied" in tuner.message.value
@@ -284,11 +289,7 @@ def test_keep_says_it_wrote_when_the_file_is_changed_right_after(P, data_copy, c
     facts, design, _ = data_copy
     tuner = pd_tuner(P, design_path=design)
     close(tuner)
-
-    def broken(*a, **k):
-        from nutrunner_lib import ParameterError
-        raise ParameterError(f"{design}: not valid TOML")
-    monkeypatch.setattr(widgets, "load", broken)
+    monkeypatch.setattr(widgets, "load", _refusing(f"{design}: not valid TOML"))
     tuner.set(k_p=1.5)
     assert tuner.keep()
     assert "wrote to design.toml" in tuner.message.value

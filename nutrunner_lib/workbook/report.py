@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from ..display import answers
-from ..params import DESIGN_ENV, FACTS_ENV, design_file, facts_file, load, user_cache
+from ..params import DESIGN_ENV, DESIGN_FILE, FACTS_ENV, design_file, facts_file, load, user_cache
 from ..studies import results as keyres
 from . import pages
 from .browser import BrowserNotFound, Printer, find_browser
@@ -335,7 +335,7 @@ def _seeds_file(P) -> str:
     (a student's copy) by its file name, as the notebooks' tables name it.
     """
     name = next(e.file for e in P.entries if e.key in _IDENTIFIERS)
-    own = Path(design_file()).resolve() == (pages_root() / "data" / "design.toml").resolve()
+    own = Path(design_file()).resolve() == Path(DESIGN_FILE).resolve()
     return f"data/{name}" if own else name
 
 
