@@ -48,20 +48,34 @@ def make_notebook(path, *cells, title=None):
     return path
 
 
-def _our_kernels(marker):
-    """Kernel processes that carry ``marker`` in their environment (ours, not a colleague's)."""
-    found = []
+def _our_processes(marker):
+    """Kernel processes that carry ``marker`` in their environment (ours, not a colleague's).
+
+    ``{pid: (its parent's pid, its command line)}``: kernels started the usual way, and the
+    kernel parent, its forked kernels and their stand-ins (:mod:`nutrunner_lib.workbook.kernels`;
+    a forked kernel has its parent's environment and command line).
+    """
+    found = {}
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
             continue
         try:
             env = (proc / "environ").read_bytes()
             cmd = (proc / "cmdline").read_bytes()
-        except OSError:
+            ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
             continue
-        if marker.encode() in env and b"ipykernel" in cmd:
-            found.append(int(proc.name))
+        if marker.encode() in env and any(word in cmd for word in (
+                b"ipykernel", b"workbook.kernels", b"_forked_kernel")):
+            found[int(proc.name)] = (ppid, cmd)
     return found
+
+
+def _our_kernels(marker):
+    """The kernels among :func:`_our_processes`: started the usual way, or forked."""
+    procs = _our_processes(marker)
+    return [pid for pid, (ppid, cmd) in procs.items()
+            if b"ipykernel" in cmd or (ppid in procs and b"workbook.kernels" in cmd)]
 
 
 # --- failures and reproducibility ------------------------------------------------------------
@@ -256,7 +270,7 @@ def test_signal_stops_report_kills_kernels_and_keeps_the_old_report(tmp_path, si
     assert proc.returncode == code, stderr
     assert "interrupted" in stderr
     time.sleep(0.5)
-    assert _our_kernels(marker) == []
+    assert _our_processes(marker) == {}
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".report.")] == []
 

@@ -284,7 +284,7 @@ def loaded_modules(paths=None, jobs: int | None = None) -> dict:
             probe = Path(tmp) / path.name
             nbformat.write(nb, probe)
             probes.append(probe)
-        outcomes = execute_all(probes, jobs)
+        outcomes = execute_all(probes, jobs, forked=False)   # what a fresh kernel loads
     out = {}
     for path, outcome in zip(paths, outcomes, strict=True):
         if not outcome.ok:
@@ -329,7 +329,7 @@ def kernel_floor(jobs: int | None = None, paths=None, modules: dict | None = Non
             nbformat.write(nb, stub)
             stubs.append(stub)
         t0 = time.perf_counter()
-        outcomes = execute_all(stubs, jobs)
+        outcomes = execute_all(stubs, jobs, forked=False)
         dt = time.perf_counter() - t0
     failed = [o.path.name for o in outcomes if not o.ok]
     if failed:

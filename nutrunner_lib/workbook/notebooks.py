@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..studies.share import shared
+from . import kernels
 
 __all__ = ["NOTEBOOK_DIR", "Interrupted", "Outcome", "optional", "notebook_client",
            "execute_notebook", "execute_all", "write_atomic", "notebook_text", "default_jobs",
@@ -89,13 +90,16 @@ def task_notebooks() -> list[Path]:
     return sorted(NOTEBOOK_DIR.glob("task*.ipynb"))
 
 
-def notebook_client(nb, path: Path, timeout: int = CELL_TIMEOUT):
+def notebook_client(nb, path: Path, timeout: int = CELL_TIMEOUT,
+                    parent: kernels.KernelParent | None = None):
     """A client that runs ``nb`` top to bottom in a fresh kernel, in the notebook's folder.
 
-    It records no timing metadata, so that the same inputs give the same file.
+    The kernel is forked from the kernel parent ``parent`` if given (:mod:`.kernels`). The
+    client records no timing metadata, so that the same inputs give the same file.
     """
+    more = {"kernel_manager_class": kernels.manager_class(parent)} if parent else {}
     return optional("nbclient").NotebookClient(
-        nb, timeout=timeout, kernel_name="python3",
+        nb, timeout=timeout, kernel_name="python3", **more,
         resources={"metadata": {"path": str(Path(path).parent)}},
         record_timing=False, store_widget_state=True, shutdown_kernel="immediate")
 
@@ -184,8 +188,9 @@ class _Run:
     signals and stops the loop through :meth:`stop`.
     """
 
-    def __init__(self, paths, jobs, timeout, log_dir, on_done):
+    def __init__(self, paths, jobs, timeout, log_dir, on_done, parent=None):
         self.paths, self.jobs, self.timeout = list(paths), jobs, timeout
+        self.parent = parent
         self.log_dir, self.on_done = Path(log_dir), on_done
         self.outcomes: dict[Path, Outcome] = {}
         self.kernels: list = []             # Popen objects of every kernel started
@@ -203,7 +208,7 @@ class _Run:
             log = open(self.log_dir / f"{path.stem}.kernel.log", "wb")   # noqa: SIM115
             try:
                 nb = nbformat.read(path, as_version=4)
-                client = notebook_client(nb, path, self.timeout)
+                client = notebook_client(nb, path, self.timeout, self.parent)
                 self.clients.append(client)
 
                 def started(**_):
@@ -308,7 +313,7 @@ def handle_signals():
 
 def execute_all(paths, jobs: int | None = None, timeout: int = CELL_TIMEOUT,
                 on_done: Callable[[Outcome], None] | None = None,
-                log_dir: Path | None = None) -> list[Outcome]:
+                log_dir: Path | None = None, forked: bool = True) -> list[Outcome]:
     """Execute notebooks, each in a fresh kernel, up to ``jobs`` at once.
 
     Parameters
@@ -324,6 +329,9 @@ def execute_all(paths, jobs: int | None = None, timeout: int = CELL_TIMEOUT,
     log_dir : path, optional
         Where the kernels' output goes (``<notebook>.kernel.log``); a temporary folder if not
         given.
+    forked : bool
+        Fork the kernels from a kernel parent that has imported the libraries once, where
+        that is available (:mod:`.kernels`); False: start each the usual way, importing all.
 
     Returns
     -------
@@ -342,7 +350,9 @@ def execute_all(paths, jobs: int | None = None, timeout: int = CELL_TIMEOUT,
     with contextlib.ExitStack() as stack:
         if log_dir is None:
             log_dir = stack.enter_context(tempfile.TemporaryDirectory(prefix="nutrunner-logs-"))
-        run = _Run(paths, jobs, timeout, log_dir, on_done or (lambda outcome: None))
+        parent = stack.enter_context(kernels.kernel_parent(
+            Path(log_dir) / "kernel-parent.kernel.log")) if forked else None
+        run = _Run(paths, jobs, timeout, log_dir, on_done or (lambda outcome: None), parent)
         worker = threading.Thread(target=run._thread, name="notebooks", daemon=True)
         _stop_hooks.append(run.stop)
         try:
