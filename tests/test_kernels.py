@@ -138,10 +138,20 @@ def test_a_forked_kernel_ends_with_its_stand_in_and_falls_back_without_a_parent(
         assert "ipykernel_launcher" in nb.cells[0].outputs[0]["text"]
 
 
-def test_forked_kernels_can_be_switched_off(monkeypatch):
+def test_forked_kernels_can_be_switched_off_and_fall_back(monkeypatch, tmp_path):
     monkeypatch.setenv(kernels.ENV, "0")
     assert not kernels.available()
     with kernels.kernel_parent() as parent:
         assert parent is None
     monkeypatch.setenv(kernels.ENV, "1")
     assert kernels.available() == sys.platform.startswith("linux")
+    # a temporary folder whose socket path is too long for AF_UNIX (108 bytes): no parent,
+    # and the run goes on with kernels started the usual way
+    deep = tmp_path / ("d" * 120)
+    deep.mkdir()
+    monkeypatch.setattr("tempfile.tempdir", str(deep))
+    with kernels.kernel_parent() as parent:
+        assert parent is None
+    path = _notebook(deep / "usual.ipynb", HOW)
+    (outcome,) = notebooks.execute_all([path], 1)
+    assert outcome.ok and "ipykernel_launcher" in outcome.notebook.cells[0].outputs[0]["text"]

@@ -173,6 +173,20 @@ class KernelParent:
         return self.process.poll() is None
 
 
+def _start_parent(path: str, log: Path | None) -> subprocess.Popen:
+    """Start the kernel parent on a socket at ``path`` that listens before it has started."""
+    with contextlib.ExitStack() as stack:
+        listener = stack.enter_context(socket.socket(socket.AF_UNIX, socket.SOCK_STREAM))
+        listener.bind(path)
+        listener.listen(64)
+        out = stack.enter_context(open(log, "ab")) if log else subprocess.DEVNULL
+        code = f"from {__name__} import _serve; _serve({listener.fileno()})"
+        return subprocess.Popen(
+            [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=out, stderr=out,
+            pass_fds=[listener.fileno()],
+            start_new_session=True)          # Ctrl-C is the run's to handle, not the parent's
+
+
 @contextlib.contextmanager
 def kernel_parent(log: Path | None = None):
     """A :class:`KernelParent` for the runs inside (None where not :func:`available`).
@@ -186,20 +200,13 @@ def kernel_parent(log: Path | None = None):
         return
     with tempfile.TemporaryDirectory(prefix="nutrunner-kernels-") as tmp:
         path = str(Path(tmp) / "parent.sock")
-        listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        listener.bind(path)
-        listener.listen(64)
-        out = open(log, "ab") if log else subprocess.DEVNULL   # noqa: SIM115
         try:
-            code = f"from {__name__} import _serve; _serve({listener.fileno()})"
-            proc = subprocess.Popen(
-                [sys.executable, "-c", code],
-                stdin=subprocess.PIPE, stdout=out, stderr=out, pass_fds=[listener.fileno()],
-                start_new_session=True)      # Ctrl-C is the run's to handle, not the parent's
-        finally:
-            listener.close()
-            if log:
-                out.close()
+            proc = _start_parent(path, log)
+        except OSError:             # no socket here (a path too long, ...): the usual kernels
+            proc = None
+        if proc is None:
+            yield None
+            return
         try:
             yield KernelParent(path, proc)
         finally:
