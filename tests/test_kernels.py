@@ -5,6 +5,7 @@ and compares what a notebook can see; and it checks the processes: an interrupt 
 forked kernel, the kernel ends with its stand-in, the parent with the run.
 """
 import asyncio
+import contextlib
 import os
 import signal
 import sys
@@ -22,18 +23,22 @@ pytestmark = pytest.mark.skipif(not kernels.available(), reason="kernels are for
 #: What a notebook sees of its kernel; the same for a forked kernel as for a usual one.
 PROBE = [
     "import os, sys\nprint(os.getcwd())\nprint(os.environ.get('NUTRUNNER_PROBE'))\n"
-    "print(sys.path[0], '' in sys.path)\nprint(os.path.basename(sys.argv[0]), sys.argv[1])",
+    "print(os.environ.get('NUTRUNNER_LATE'))\n"
+    "print(sys.path[0], '' in sys.path)\nprint(os.path.basename(sys.argv[0]), sys.argv[1:2])\n"
+    "print(len(sys.argv))",
     "import matplotlib\nprint(matplotlib.get_backend())\nimport matplotlib.pyplot as plt\n"
     "plt.plot([0, 1], [1, 0])\nplt.show()",
     "import ipywidgets as W\nW.IntSlider(value=3)",
     "from ipykernel.kernelapp import IPKernelApp\n"
     "print(IPKernelApp.instance().parent_handle == int(os.environ['JPY_PARENT_PID']))\n"
     "print(type(get_ipython()).__name__)",
+    "import threading\nprint(sorted(t.name for t in threading.enumerate()))",
     "import numpy as np\nprint(np.arange(3) @ np.arange(3))",
 ]
 #: Not the same: how the kernel was started, and the seeds drawn at its start.
 HOW = "print(open('/proc/self/cmdline', 'rb').read().split(b'\\0')[1:3])"
-SEEDS = "import random, numpy\nprint(random.random(), numpy.random.random())"
+SEEDS = ("import random, numpy, sympy.core.random as sr\n"
+         "print(random.random(), numpy.random.random(), sr.rng.random())")
 
 
 def _notebook(path: Path, *cells) -> Path:
@@ -50,45 +55,68 @@ def _seen(nb) -> list:
               o.get("data", {}).get("text/plain")) for o in cell.outputs] for cell in nb.cells]
 
 
-def test_a_forked_kernel_sees_what_a_fresh_kernel_sees(tmp_path, monkeypatch):
-    folder = tmp_path / "notebooks"
-    folder.mkdir()
-    paths = [_notebook(folder / f"probe{k}.ipynb", *PROBE, HOW, SEEDS) for k in range(2)]
-    with kernels.kernel_parent() as parent:
-        assert parent is not None and parent.alive()
-        monkeypatch.setenv("NUTRUNNER_PROBE", "set after the parent started")
-        forked = notebooks.execute_all(paths, 2)
-    usual = notebooks.execute_all(paths[:1], 1, forked=False)
-    assert all(o.ok for o in forked + usual), [o.error for o in forked + usual]
-    a, b, cold = (o.notebook for o in (*forked, *usual))
-    n = len(PROBE)
-    assert _seen(a)[:n] == _seen(cold)[:n] == _seen(b)[:n]
-    text = "".join(o.get("text", "") for cell in a.cells[:n] for o in cell.outputs)
-    assert str(folder) in text and "set after the parent started" in text
-    assert "module://matplotlib_inline.backend_inline" in text
-    assert any("image/png" in o.get("data", {}) for o in a.cells[1].outputs)
-    assert "application/vnd.jupyter.widget-view+json" in a.cells[2].outputs[0]["data"]
-    assert a.cells[3].outputs[0]["text"] == "True\nZMQInteractiveShell\n"
-    # the forked ones were forked, the other not
-    assert "workbook.kernels" in a.cells[n].outputs[0]["text"]
-    assert "ipykernel_launcher" in cold.cells[n].outputs[0]["text"]
-    # each kernel drew its own seeds, as fresh kernels do
-    assert a.cells[n + 1].outputs[0]["text"] != b.cells[n + 1].outputs[0]["text"]
-    assert parent.process.poll() is not None, "the parent ends with its run"
-
-
-def test_an_interrupt_reaches_a_forked_kernel(tmp_path):
-    path = _notebook(tmp_path / "slow.ipynb",
-                     "import time\ntry:\n    time.sleep(60)\nexcept KeyboardInterrupt:\n"
-                     "    print('interrupted')", "print('after')")
+def _run(path, parent=None, **kw):
     nb = nbformat.read(path, as_version=4)
-    with kernels.kernel_parent() as parent:
-        client = notebooks.notebook_client(nb, path, timeout=3, parent=parent)
-        client.interrupt_on_timeout = True
+    client = notebooks.notebook_client(nb, path, parent=parent)
+    for key, value in kw.items():
+        setattr(client, key, value)
+    client.execute()
+    return nb
+
+
+def _text(cell) -> str:
+    return "".join(o.get("text", "") for o in cell.outputs)
+
+
+def test_a_forked_kernel_sees_what_a_fresh_kernel_sees(tmp_path, monkeypatch):
+    folder, elsewhere = tmp_path / "notebooks", tmp_path / "elsewhere"
+    folder.mkdir()
+    elsewhere.mkdir()
+    a, b, late = (_notebook(folder / f"{name}.ipynb", *PROBE, HOW, SEEDS)
+                  for name in ("a", "b", "late"))
+    other = _notebook(elsewhere / "other.ipynb", HOW)
+    monkeypatch.setenv("NUTRUNNER_PROBE", "the run's environment")
+    with kernels.kernel_parent(cwd=folder) as parent:
+        assert parent is not None and parent.alive()
+        forked = [_run(p, parent) for p in (a, b)]
+        # another folder (its matplotlibrc), another environment: started the usual way
+        monkeypatch.setenv("NUTRUNNER_LATE", "set after the parent started")
+        late_nb, other_nb = _run(late, parent), _run(other, parent)
+    assert parent.process.poll() is not None, "the parent ends with its block"
+    monkeypatch.delenv("NUTRUNNER_LATE")
+    (cold,) = notebooks.execute_all([a], 1, forked=False)
+    assert cold.ok, cold.error
+    cold = cold.notebook
+    n = len(PROBE)
+    assert _seen(forked[0])[:n] == _seen(cold)[:n] == _seen(forked[1])[:n]
+    text = "".join(_text(cell) for cell in forked[0].cells[:n])
+    assert str(folder) in text and "the run's environment" in text
+    assert "module://matplotlib_inline.backend_inline" in text
+    assert any("image/png" in o.get("data", {}) for o in forked[0].cells[1].outputs)
+    assert "application/vnd.jupyter.widget-view+json" in forked[0].cells[2].outputs[0]["data"]
+    assert _text(forked[0].cells[3]) == "True\nZMQInteractiveShell\n"
+    # forked where asked, the usual way where the folder or the environment is another
+    assert all("workbook.kernels" in _text(nb.cells[n]) for nb in forked)
+    assert "ipykernel_launcher" in _text(cold.cells[n])
+    assert "ipykernel_launcher" in _text(late_nb.cells[n])
+    assert "set after the parent started" in _text(late_nb.cells[0])
+    assert "ipykernel_launcher" in _text(other_nb.cells[0])
+    # each kernel drew its own seeds, as fresh kernels do (random, numpy, sympy)
+    seeds = [_text(nb.cells[n + 1]).split() for nb in forked]
+    assert all(x != y for x, y in zip(*seeds, strict=True)), seeds
+
+
+def test_an_interrupt_reaches_a_forked_kernel_and_its_children(tmp_path):
+    path = _notebook(tmp_path / "slow.ipynb", "import os\nprint(os.system('sleep 20'))",
+                     "print('after')", HOW)
+    with kernels.kernel_parent(cwd=tmp_path) as parent:
         t0 = time.monotonic()
-        client.execute()
-    assert time.monotonic() - t0 < 30
-    assert [o.get("text") for c in nb.cells for o in c.outputs] == ["interrupted\n", "after\n"]
+        nb = _run(path, parent, timeout=3, interrupt_on_timeout=True)
+        took = time.monotonic() - t0
+    # the shell got the interrupt too (its status: killed by SIGINT), as a usual kernel's does
+    assert [_text(c) for c in nb.cells[:2]] == ["2\n", "after\n"]
+    assert "workbook.kernels" in _text(nb.cells[2])
+    assert took < 15
 
 
 def _alive(pid: int) -> bool:
@@ -99,43 +127,78 @@ def _alive(pid: int) -> bool:
     return True
 
 
-async def _kernel_pid(km) -> int:
-    await km.start_kernel()
+async def _start(km, code: str, cwd) -> dict:
+    """Start ``km``'s kernel, run ``code`` and return the values of ``pid`` and ``child``."""
+    await km.start_kernel(cwd=str(cwd))
     kc = km.client()
     kc.start_channels()
     try:
         await kc.wait_for_ready(timeout=60)
-        reply = await kc.execute_interactive("import os", user_expressions={"pid": "os.getpid()"},
-                                             timeout=60)
-        return int(reply["content"]["user_expressions"]["pid"]["data"]["text/plain"])
+        reply = await kc.execute_interactive(
+            code, user_expressions={"pid": "os.getpid()", "child": "child.pid"}, timeout=60)
+        kc.execute("sum(range(10**11))")           # C code that keeps the GIL for minutes
+        await asyncio.sleep(0.5)
+        return {k: int(v["data"]["text/plain"])
+                for k, v in reply["content"]["user_expressions"].items()}
     finally:
         kc.stop_channels()
 
 
-def test_a_forked_kernel_ends_with_its_stand_in_and_falls_back_without_a_parent(tmp_path):
-    with kernels.kernel_parent() as parent:
+def _gone(pids, within=10.0) -> bool:
+    deadline = time.monotonic() + within
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return not any(_alive(p) for p in pids)
+
+
+def test_a_killed_stand_in_ends_the_kernel_and_its_children_at_once(tmp_path):
+    with kernels.kernel_parent(cwd=tmp_path) as parent:
         km = kernels.manager_class(parent)(kernel_name="python3")
-        pid = asyncio.run(_kernel_pid(km))
-        stand_in = km.provisioner.process
-        assert pid != stand_in.pid and _alive(pid)
-        os.kill(stand_in.pid, signal.SIGKILL)          # no signal to pass on: the kernel sees
-        deadline = time.monotonic() + 10               # its connection close
-        while _alive(pid) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert not _alive(pid), "the kernel should end when its stand-in is killed"
-        stand_in.wait(5)
-        asyncio.run(km.cleanup_resources())
-        # a parent that is gone: kernels start the usual way, and the notebook still runs
-        parent.process.kill()
+        pids = {}
+        try:
+            pids = asyncio.run(_start(km, "import os, subprocess\n"
+                                          "child = subprocess.Popen(['sleep', '301'])", tmp_path))
+            stand_in = km.provisioner.process
+            assert stand_in.pid not in pids.values() and all(map(_alive, pids.values()))
+            t0 = time.monotonic()
+            os.kill(stand_in.pid, signal.SIGKILL)      # as nbclient's immediate shutdown does
+            assert _gone(pids.values()), "the kernel and its child should end with the stand-in"
+            assert time.monotonic() - t0 < 3
+            stand_in.wait(5)
+        finally:                                       # nothing left running, whatever failed
+            for pid in (*pids.values(), getattr(km.provisioner, "pid", None)):
+                with contextlib.suppress(OSError, TypeError):
+                    os.kill(pid, signal.SIGKILL)
+            asyncio.run(km.cleanup_resources())
+
+
+def test_a_dead_kernel_is_a_dead_kernel_even_with_a_forked_child(tmp_path):
+    path = _notebook(tmp_path / "dying.ipynb",
+                     "import os, time\nif os.fork() == 0:\n    time.sleep(30)\n    os._exit(0)",
+                     "os._exit(3)")
+    t0 = time.monotonic()
+    (outcome,) = notebooks.execute_all([path], 1)
+    assert outcome.kernel_died and "the kernel died" in outcome.error
+    assert time.monotonic() - t0 < 20
+
+
+def test_only_this_interpreters_own_kernel_is_forked(tmp_path):
+    usual = [sys.executable, "-m", "ipykernel_launcher", "-f", "c.json"]
+    assert kernels.forkable(usual, {})
+    assert not kernels.forkable(usual, {"OMP_NUM_THREADS": "1"})   # a spec's own environment
+    other = tmp_path / "venv" / "bin" / "python"                   # another venv's python,
+    other.parent.mkdir(parents=True)                               # the same file resolved
+    other.symlink_to(sys.executable)
+    assert not kernels.forkable([str(other), *usual[1:]], {})
+    assert not kernels.forkable([sys.executable, "-m", "other_kernel", "-f", "c.json"], {})
+    with kernels.kernel_parent(cwd=tmp_path) as parent:
+        parent.process.kill()                      # a parent that is gone: the usual way
         parent.process.wait(5)
         assert not parent.alive()
-        cmd = kernels.manager_class(parent)(kernel_name="python3")
-        cmd.kernel_spec                                # noqa: B018 - loads it
-        assert cmd.format_kernel_cmd()[1:3] == ["-m", "ipykernel_launcher"]
-        path = _notebook(tmp_path / "after.ipynb", HOW)
-        nb = nbformat.read(path, as_version=4)
-        notebooks.notebook_client(nb, path, parent=parent).execute()
-        assert "ipykernel_launcher" in nb.cells[0].outputs[0]["text"]
+        km = kernels.manager_class(parent)(kernel_name="python3")
+        assert km.format_kernel_cmd()[1:3] == ["-m", "ipykernel_launcher"]
+        nb = _run(_notebook(tmp_path / "after.ipynb", HOW), parent)
+        assert "ipykernel_launcher" in _text(nb.cells[0])
 
 
 def test_forked_kernels_can_be_switched_off_and_fall_back(monkeypatch, tmp_path):

@@ -3,9 +3,11 @@
 Run as ``python -I -S _forked_kernel.py SOCKET -f CONNECTION_FILE`` (the standard library only,
 so that it starts in a few milliseconds). It sends the kernel parent (:mod:`.kernels`) its
 arguments, folder and environment, and its standard streams; the parent forks a kernel that
-uses them. This process then passes on every signal its manager sends (an interrupt is SIGINT)
-and ends when the kernel ends. The kernel ends when this process does, even killed: it watches
-the connection this process holds.
+uses them. This process then passes every signal its manager sends (an interrupt is SIGINT) on
+to the kernel's process group, and ends with the kernel's exit status when the parent says the
+kernel ended. Killed, it ends the kernel: the parent sees its connection close and kills the
+kernel's group. Where the parent declines (another folder or environment) or cannot be
+reached, this process becomes a kernel started the usual way (``python -m ipykernel_launcher``).
 """
 import json
 import os
@@ -15,40 +17,53 @@ import struct
 import sys
 
 
+def _usual(args) -> None:
+    """Become a kernel started the usual way (never returns)."""
+    os.execv(sys.executable, [sys.executable, "-m", "ipykernel_launcher", *args])
+
+
+def _line(conn) -> str:
+    data = b""
+    while not data.endswith(b"\n"):
+        try:
+            chunk = conn.recv(64)
+        except InterruptedError:
+            continue
+        if not chunk:
+            return ""
+        data += chunk
+    return data.decode().strip()
+
+
 def main(argv) -> int:
     path, args = argv[0], argv[1:]
     conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     try:
         conn.connect(path)
-    except OSError as exc:
-        print(f"forked kernel: no kernel parent at {path}: {exc}", file=sys.stderr)
-        return 1
-    request = json.dumps({"argv": args, "cwd": os.getcwd(), "env": dict(os.environ)}).encode()
-    socket.send_fds(conn, [struct.pack("!I", len(request)) + request], [0, 1, 2])
-    reply = b""
-    while not reply.endswith(b"\n"):
-        chunk = conn.recv(64)
-        if not chunk:
-            print("forked kernel: the kernel parent closed before starting a kernel",
-                  file=sys.stderr)
-            return 1
-        reply += chunk
-    pid = int(reply)
+        request = json.dumps({"argv": args, "cwd": os.getcwd(),
+                              "env": dict(os.environ)}).encode()
+        socket.send_fds(conn, [struct.pack("!I", len(request)) + request], [0, 1, 2])
+        reply = _line(conn)
+    except OSError:
+        reply = ""
+    if not reply.startswith("pid "):     # declined, or no parent to ask: the usual kernel
+        conn.close()
+        _usual(args)
+    pid = int(reply.split()[1])
 
     def forward(signum, _frame):
         try:
-            os.kill(pid, signum)
-        except ProcessLookupError:
+            os.killpg(pid, signum)     # the kernel leads its own group, as a usual kernel's
+        except OSError:
             pass
 
     for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2"):
         signal.signal(getattr(signal, name), forward)
-    while True:                     # the kernel's end closes its copy of the connection
-        try:
-            if not conn.recv(64):
-                return 0
-        except InterruptedError:
-            continue
+    ended = _line(conn)               # "exit CODE" when the kernel ends
+    if ended.startswith("exit "):
+        code = int(ended.split()[1])
+        return code if code >= 0 else 128 - code
+    return 1
 
 
 if __name__ == "__main__":

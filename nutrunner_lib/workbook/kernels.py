@@ -30,11 +30,10 @@ import struct
 import subprocess
 import sys
 import tempfile
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["PRELOAD", "KernelParent", "available", "kernel_parent", "manager_class"]
+__all__ = ["PRELOAD", "KernelParent", "available", "forkable", "kernel_parent", "manager_class"]
 
 #: Modules the kernel parent imports before it forks: all that the notebooks load and that
 #: behave the same imported before the kernel exists.
@@ -65,6 +64,17 @@ def available() -> bool:
 
 # --- the kernel parent (a process of its own) ----------------------------------------------
 
+#: Environment variables read when a process starts or a module is imported (the interpreter's
+#: PYTHON*, locale and time zone, the BLAS and OpenMP thread counts, matplotlib's, sympy's,
+#: IPython's and Jupyter's folders, the library's own): a kernel whose manager gives it other
+#: values than the parent started with is started the usual way. The others (a terminal's
+#: COLUMNS, ...) are the kernel's as its manager gives them.
+AT_START = ("PYTHON", "LC_", "LANG", "TZ", "OMP_", "OPENBLAS_", "MKL_", "NUMEXPR_", "VECLIB_",
+            "MPL", "SYMPY", "IPYTHON", "JUPYTER", "XDG_", "HOME", "TMPDIR", "NUTRUNNER_")
+#: How long the parent waits for a stand-in's request [s].
+REQUEST_TIMEOUT = 5.0
+
+
 def _recv_exactly(conn: socket.socket, n: int, data: bytes = b"") -> bytes:
     while len(data) < n:
         chunk = conn.recv(n - len(data))
@@ -74,13 +84,34 @@ def _recv_exactly(conn: socket.socket, n: int, data: bytes = b"") -> bytes:
     return data
 
 
-def _kernel(conn: socket.socket, listener: socket.socket, request: dict, fds) -> None:
+def _differs(env: dict, start_env: dict) -> list[str]:
+    """The :data:`AT_START` variables whose values differ from the parent's at its start."""
+    keys = set(env) | set(start_env)
+    return sorted(k for k in keys if k.startswith(AT_START) and env.get(k) != start_env.get(k))
+
+
+def _die_with_parent(parent: int) -> None:
+    """Linux: the kernel is killed when the kernel parent ends (so with the run)."""
+    import ctypes
+
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+    if os.getppid() != parent:                   # the parent ended before that took hold
+        os._exit(1)
+
+
+def _kernel(request: dict, fds, inherited) -> None:
     """In the forked child: become the kernel the request asks for; never return."""
     code = 1
     try:
-        listener.close()
-        os.setsid()
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGCHLD, signal.SIGHUP):
+        parent = os.getppid()
+        for fd in inherited:                     # the parent's sockets and pipes
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        signal.set_wakeup_fd(-1)
+        os.setsid()                              # its own group: killed with its children
+        _die_with_parent(parent)
+        for sig in (signal.SIGTERM, signal.SIGCHLD, signal.SIGHUP):
             signal.signal(sig, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         for target, fd in enumerate(fds):
@@ -90,30 +121,21 @@ def _kernel(conn: socket.socket, listener: socket.socket, request: dict, fds) ->
         os.environ.clear()
         os.environ.update(request["env"])
         os.environ.setdefault("MPLBACKEND", INLINE_BACKEND)
-
-        parent = os.getppid()
-
-        def watch():        # the stand-in gone (even killed), or the kernel parent: end at once
-            with contextlib.suppress(OSError):
-                while os.getppid() == parent:
-                    if select.select([conn], [], [], 1.0)[0] and not conn.recv(64):
-                        break
-            os._exit(1)
-
-        threading.Thread(target=watch, name="stand-in watch", daemon=True).start()
-        argv = list(request["argv"])
-        if request["env"].get("JPY_PARENT_PID"):    # read at import by a fresh kernel
-            argv.append(f"--IPKernelApp.parent_handle={request['env']['JPY_PARENT_PID']}")
         # as ``python -m ipykernel_launcher`` in the notebook's folder would have them
-        sys.argv = [importlib.util.find_spec("ipykernel_launcher").origin, *argv]
-        if "numpy.random" in sys.modules:       # its own seed, as a fresh import would draw
-            sys.modules["numpy.random"].seed()  # (the random module reseeds itself on fork)
+        sys.argv = [importlib.util.find_spec("ipykernel_launcher").origin, *request["argv"]]
+        if "numpy.random" in sys.modules:        # their own seeds, as a fresh import would
+            sys.modules["numpy.random"].seed()   # draw (the random module reseeds on fork)
+        if "sympy.core.random" in sys.modules:
+            sys.modules["sympy.core.random"].rng.seed()
         from ipykernel import kernelapp
-        kernelapp.launch_new_instance(argv=argv)
+
+        # ipykernel reads JPY_PARENT_PID when imported, as the parent did: given here
+        handle = int(request["env"].get("JPY_PARENT_PID") or 0)
+        kernelapp.launch_new_instance(argv=request["argv"], parent_handle=handle)
         code = 0
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
-    except BaseException:                       # noqa: BLE001 - said on the kernel's stderr
+    except BaseException:                        # noqa: BLE001 - said on the kernel's stderr
         import traceback
         traceback.print_exc()
     finally:
@@ -123,40 +145,111 @@ def _kernel(conn: socket.socket, listener: socket.socket, request: dict, fds) ->
         os._exit(code)
 
 
+class _Parent:
+    """The kernel parent's state: its sockets, and each forked kernel's stand-in."""
+
+    def __init__(self, fd: int):
+        self.listener = socket.socket(fileno=fd)   # bound and listening: requests wait
+        self.start_env = dict(os.environ)
+        self.cwd = os.getcwd()
+        self.kernels: dict[int, socket.socket | None] = {}   # pid -> its stand-in's connection
+        self.wake_r, self.wake_w = os.pipe()
+        os.set_blocking(self.wake_w, False)
+        signal.signal(signal.SIGCHLD, lambda *_: None)
+        signal.set_wakeup_fd(self.wake_w)
+
+    def inherited(self) -> list[int]:
+        conns = [c.fileno() for c in self.kernels.values() if c is not None]
+        return [self.listener.fileno(), self.wake_r, self.wake_w, *conns]
+
+    def reap(self) -> None:
+        """Tell each ended kernel's stand-in how it ended (its exit status), and close."""
+        while True:
+            try:
+                pid, status = os.waitpid(-1, os.WNOHANG)
+            except ChildProcessError:
+                return
+            if pid == 0:
+                return
+            conn = self.kernels.pop(pid, None)
+            if conn is not None:
+                with contextlib.suppress(OSError):
+                    conn.sendall(f"exit {os.waitstatus_to_exitcode(status)}\n".encode())
+                conn.close()
+
+    def stand_in_gone(self, pid: int) -> None:
+        """Its stand-in ended (killed, as at a shutdown): kill the kernel and its children."""
+        conn = self.kernels[pid]
+        self.kernels[pid] = None
+        conn.close()
+        with contextlib.suppress(OSError):
+            os.killpg(pid, signal.SIGKILL)
+
+    def accept(self) -> None:
+        """Read one stand-in's request; fork its kernel, or tell it to start the usual way."""
+        conn, _ = self.listener.accept()
+        fds: list[int] = []
+        kept = False
+        try:
+            conn.settimeout(REQUEST_TIMEOUT)
+            head, fds, _, _ = socket.recv_fds(conn, 65536, 3)
+            size = struct.unpack("!I", _recv_exactly(conn, 4, head[:4]))[0]
+            request = json.loads(_recv_exactly(conn, 4 + size, head)[4:])
+            differs = _differs(request["env"], self.start_env)
+            if request["cwd"] != self.cwd or differs or len(fds) != 3:
+                print(f"kernel parent: a usual kernel for {request['cwd']} (its folder is not "
+                      f"{self.cwd}, or it differs in {differs})", file=sys.stderr, flush=True)
+                conn.sendall(b"usual\n")
+                return
+            pid = os.fork()
+            if pid == 0:
+                _kernel(request, fds, [*self.inherited(), conn.fileno()])
+            conn.settimeout(None)
+            conn.sendall(f"pid {pid}\n".encode())
+            self.kernels[pid] = conn
+            kept = True
+        except (OSError, ValueError, KeyError, ConnectionError) as exc:
+            print(f"kernel parent: a request failed: {exc}", file=sys.stderr, flush=True)
+        finally:
+            for fd in fds:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+            if not kept:
+                conn.close()
+
+    def serve(self) -> None:
+        while True:
+            conns = {c: pid for pid, c in self.kernels.items() if c is not None}
+            readable, _, _ = select.select([self.listener, sys.stdin, self.wake_r, *conns],
+                                           [], [])
+            if sys.stdin in readable and not sys.stdin.buffer.read1(64):
+                os._exit(0)                      # the run is over (or its process died)
+            if self.wake_r in readable:
+                with contextlib.suppress(BlockingIOError):
+                    os.read(self.wake_r, 512)
+            self.reap()
+            for conn, pid in conns.items():
+                if conn in readable and self.kernels.get(pid) is conn:
+                    with contextlib.suppress(OSError):
+                        if conn.recv(64):
+                            continue
+                    self.stand_in_gone(pid)
+            if self.listener in readable:
+                self.accept()
+
+
 def _serve(fd: int) -> None:
     """The kernel parent: import, then fork a kernel per request until its stdin closes.
 
-    It then ends at once: tearing its modules down would only cost time (about 0.7 s).
+    It then ends at once: tearing its modules down would only cost time (about 0.7 s); the
+    kernels it forked end with it.
     """
-    listener = socket.socket(fileno=fd)         # bound and listening: requests wait for us
-    if sys.path and sys.path[0] == "":          # as ipykernel_launcher: no folder of ours on
-        del sys.path[0]                         # the path (the kernel adds its own, '')
+    state = _Parent(fd)                          # the environment as the run gave it
     os.environ.setdefault("MPLBACKEND", INLINE_BACKEND)
     for name in PRELOAD:
-        with contextlib.suppress(Exception):    # a kernel imports what is missing itself
+        with contextlib.suppress(Exception):     # a kernel imports what is missing itself
             importlib.import_module(name)
-    signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # the kernels are reaped by the system
-    while True:
-        readable, _, _ = select.select([listener, sys.stdin], [], [])
-        if sys.stdin in readable and not sys.stdin.buffer.read1(64):
-            os._exit(0)                         # the run is over (or its process died)
-        if listener not in readable:
-            continue
-        conn, _ = listener.accept()
-        try:
-            head, fds, _, _ = socket.recv_fds(conn, 4096, 3)
-            size = struct.unpack("!I", _recv_exactly(conn, 4, head[:4]))[0]
-            request = json.loads(_recv_exactly(conn, 4 + size, head)[4:])
-            pid = os.fork()
-            if pid == 0:
-                _kernel(conn, listener, request, fds)
-            for fd in fds:
-                os.close(fd)
-            conn.sendall(f"{pid}\n".encode())
-        except (OSError, ValueError, ConnectionError) as exc:
-            print(f"kernel parent: a request failed: {exc}", file=sys.stderr, flush=True)
-        finally:
-            conn.close()
+    state.serve()
 
 
 # --- in the run ---------------------------------------------------------------------------
@@ -173,27 +266,31 @@ class KernelParent:
         return self.process.poll() is None
 
 
-def _start_parent(path: str, log: Path | None) -> subprocess.Popen:
+def _start_parent(path: str, log: Path | None, cwd: Path | None) -> subprocess.Popen:
     """Start the kernel parent on a socket at ``path`` that listens before it has started."""
     with contextlib.ExitStack() as stack:
         listener = stack.enter_context(socket.socket(socket.AF_UNIX, socket.SOCK_STREAM))
         listener.bind(path)
         listener.listen(64)
         out = stack.enter_context(open(log, "ab")) if log else subprocess.DEVNULL
-        code = f"from {__name__} import _serve; _serve({listener.fileno()})"
+        # as ipykernel_launcher: no folder of the caller's on the path before importing
+        code = (f"import sys; del sys.path[0]; from {__name__} import _serve; "
+                f"_serve({listener.fileno()})")
         return subprocess.Popen(
             [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=out, stderr=out,
-            pass_fds=[listener.fileno()],
+            pass_fds=[listener.fileno()], cwd=cwd,
             start_new_session=True)          # Ctrl-C is the run's to handle, not the parent's
 
 
 @contextlib.contextmanager
-def kernel_parent(log: Path | None = None):
+def kernel_parent(log: Path | None = None, cwd: Path | None = None):
     """A :class:`KernelParent` for the runs inside (None where not :func:`available`).
 
-    The parent starts importing at once; a kernel asked for meanwhile waits only for the rest
-    of the imports (the socket is listening from the start). The parent ends with the block
-    (its stdin closes), or with this process.
+    It forks kernels for notebooks in ``cwd`` (default: this process's folder), where a
+    usual kernel would import matplotlib (which reads a ``matplotlibrc`` there); a kernel for
+    another folder, or with another environment, is started the usual way. The parent starts
+    importing at once; a kernel asked for meanwhile waits only for the rest of the imports (the
+    socket listens from the start). The parent, and any kernel it forked, end with the block.
     """
     if not available():
         yield None
@@ -201,7 +298,7 @@ def kernel_parent(log: Path | None = None):
     with tempfile.TemporaryDirectory(prefix="nutrunner-kernels-") as tmp:
         path = str(Path(tmp) / "parent.sock")
         try:
-            proc = _start_parent(path, log)
+            proc = _start_parent(path, log, cwd)
         except OSError:             # no socket here (a path too long, ...): the usual kernels
             proc = None
         if proc is None:
@@ -209,21 +306,28 @@ def kernel_parent(log: Path | None = None):
             return
         try:
             yield KernelParent(path, proc)
-        finally:
+        finally:                    # nothing of it to keep: no need to wait for its imports
+            proc.kill()
+            proc.wait()
             with contextlib.suppress(OSError):
                 proc.stdin.close()
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+
+
+def forkable(cmd: list[str], spec_env: dict | None) -> bool:
+    """Whether a kernel command is this interpreter's ipykernel, with no environment of its own.
+
+    The path as written: another virtual environment's python may resolve to the same file.
+    """
+    return (len(cmd) >= 3 and cmd[0] == sys.executable
+            and cmd[1:3] == ["-m", "ipykernel_launcher"] and not spec_env)
 
 
 def manager_class(parent: KernelParent):
     """The kernel manager class (for nbclient) whose kernels are forked from ``parent``.
 
     A kernel other than this interpreter's ipykernel, or one asked for when the parent is no
-    longer running, is started the usual way.
+    longer running, is started the usual way (the stand-in also starts it so when the parent
+    declines or cannot be reached).
     """
     from jupyter_client.manager import AsyncKernelManager
 
@@ -232,8 +336,7 @@ def manager_class(parent: KernelParent):
 
         def format_kernel_cmd(self, extra_arguments=None):
             cmd = super().format_kernel_cmd(extra_arguments)
-            if Path(cmd[0]).resolve() != Path(sys.executable).resolve() or \
-                    cmd[1:3] != ["-m", "ipykernel_launcher"] or not parent.alive():
+            if not forkable(cmd, self.kernel_spec.env) or not parent.alive():
                 return cmd
             return [sys.executable, "-I", "-S", str(LAUNCHER), parent.path, *cmd[3:]]
 
