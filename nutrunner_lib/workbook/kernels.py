@@ -105,10 +105,11 @@ def _kernel(request: dict, fds, inherited) -> None:
     code = 1
     try:
         parent = os.getppid()
+        signal.set_wakeup_fd(-1)                 # before its pipe closes
+        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
         for fd in inherited:                     # the parent's sockets and pipes
             with contextlib.suppress(OSError):
                 os.close(fd)
-        signal.set_wakeup_fd(-1)
         os.setsid()                              # its own group: killed with its children
         _die_with_parent(parent)
         for sig in (signal.SIGTERM, signal.SIGCHLD, signal.SIGHUP):
