@@ -6,8 +6,11 @@ forked kernel, the kernel ends with its stand-in, the parent with the run.
 """
 import asyncio
 import contextlib
+import json
 import os
 import signal
+import socket
+import struct
 import sys
 import time
 from pathlib import Path
@@ -170,6 +173,33 @@ def test_a_killed_stand_in_ends_the_kernel_and_its_children_at_once(tmp_path):
                 with contextlib.suppress(OSError, TypeError):
                     os.kill(pid, signal.SIGKILL)
             asyncio.run(km.cleanup_resources())
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for proc in Path("/proc").iterdir():
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            if proc.name.isdigit() and int(
+                    (proc / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(proc.name))
+    return out
+
+
+def test_a_stand_in_gone_before_its_reply_leaves_no_kernel(tmp_path):
+    log = tmp_path / "parent.log"
+    with kernels.kernel_parent(log, cwd=tmp_path) as parent:
+        conn = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        conn.connect(parent.path)
+        request = json.dumps({"argv": ["-f", str(tmp_path / "kernel.json")],
+                              "cwd": str(tmp_path), "env": dict(os.environ)}).encode()
+        socket.send_fds(conn, [struct.pack("!I", len(request)) + request], [0, 1, 2])
+        conn.close()                             # gone before the parent (still importing) forks
+        deadline = time.monotonic() + 30
+        while "a request failed" not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert "BrokenPipeError" in log.read_text()
+        assert _gone(_children(parent.process.pid), within=3), "the forked kernel is killed"
+        assert parent.alive()
 
 
 def test_a_dead_kernel_is_a_dead_kernel_even_with_a_forked_child(tmp_path):

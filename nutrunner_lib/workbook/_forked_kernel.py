@@ -22,17 +22,12 @@ def _usual(args) -> None:
     os.execv(sys.executable, [sys.executable, "-m", "ipykernel_launcher", *args])
 
 
-def _line(conn) -> str:
-    data = b""
-    while not data.endswith(b"\n"):
-        try:
-            chunk = conn.recv(64)
-        except InterruptedError:
-            continue
-        if not chunk:
-            return ""
-        data += chunk
-    return data.decode().strip()
+def _line(stream) -> str:
+    """One line from the parent (buffered: two may come in one packet); "" once it closed."""
+    try:
+        return stream.readline().decode().strip()
+    except OSError:
+        return ""
 
 
 def main(argv) -> int:
@@ -43,7 +38,8 @@ def main(argv) -> int:
         request = json.dumps({"argv": args, "cwd": os.getcwd(),
                               "env": dict(os.environ)}).encode()
         socket.send_fds(conn, [struct.pack("!I", len(request)) + request], [0, 1, 2])
-        reply = _line(conn)
+        stream = conn.makefile("rb")
+        reply = _line(stream)
     except OSError:
         reply = ""
     if not reply.startswith("pid "):     # declined, or no parent to ask: the usual kernel
@@ -54,12 +50,15 @@ def main(argv) -> int:
     def forward(signum, _frame):
         try:
             os.killpg(pid, signum)     # the kernel leads its own group, as a usual kernel's
-        except OSError:
-            pass
+        except OSError:                # (not yet, in its first instant): the kernel alone
+            try:
+                os.kill(pid, signum)
+            except OSError:
+                pass
 
     for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT", "SIGUSR1", "SIGUSR2"):
         signal.signal(getattr(signal, name), forward)
-    ended = _line(conn)               # "exit CODE" when the kernel ends
+    ended = _line(stream)             # "exit CODE" when the kernel ends
     if ended.startswith("exit "):
         code = int(ended.split()[1])
         return code if code >= 0 else 128 - code

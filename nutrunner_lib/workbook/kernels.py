@@ -178,20 +178,32 @@ class _Parent:
                     conn.sendall(f"exit {os.waitstatus_to_exitcode(status)}\n".encode())
                 conn.close()
 
+    def kill(self, pid: int) -> None:
+        """Kill a kernel and its process group.
+
+        The group is its own once it has called setsid; until then the kernel alone is killed
+        (a pid not yet reaped is never another process's).
+        """
+        for kill in (os.killpg, os.kill):
+            with contextlib.suppress(OSError):
+                kill(pid, signal.SIGKILL)
+
     def stand_in_gone(self, pid: int) -> None:
         """Its stand-in ended (killed, as at a shutdown): kill the kernel and its children."""
         conn = self.kernels[pid]
         self.kernels[pid] = None
         conn.close()
-        with contextlib.suppress(OSError):
-            os.killpg(pid, signal.SIGKILL)
+        self.kill(pid)
 
     def accept(self) -> None:
-        """Read one stand-in's request; fork its kernel, or tell it to start the usual way."""
-        conn, _ = self.listener.accept()
-        fds: list[int] = []
-        kept = False
+        """Read one stand-in's request; fork its kernel, or tell it to start the usual way.
+
+        Whatever goes wrong with one request is said on the parent's log and ends neither the
+        parent nor the other kernels.
+        """
+        conn, fds, pid = None, [], None
         try:
+            conn, _ = self.listener.accept()
             conn.settimeout(REQUEST_TIMEOUT)
             head, fds, _, _ = socket.recv_fds(conn, 65536, 3)
             size = struct.unpack("!I", _recv_exactly(conn, 4, head[:4]))[0]
@@ -205,17 +217,19 @@ class _Parent:
             pid = os.fork()
             if pid == 0:
                 _kernel(request, fds, [*self.inherited(), conn.fileno()])
+            self.kernels[pid] = None             # reaped whatever happens next
             conn.settimeout(None)
             conn.sendall(f"pid {pid}\n".encode())
-            self.kernels[pid] = conn
-            kept = True
-        except (OSError, ValueError, KeyError, ConnectionError) as exc:
-            print(f"kernel parent: a request failed: {exc}", file=sys.stderr, flush=True)
+            self.kernels[pid], conn = conn, None
+        except Exception as exc:                 # noqa: BLE001 - one request, not the parent
+            print(f"kernel parent: a request failed: {exc!r}", file=sys.stderr, flush=True)
+            if pid:                              # its stand-in is gone: so is the kernel
+                self.kill(pid)
         finally:
             for fd in fds:
                 with contextlib.suppress(OSError):
                     os.close(fd)
-            if not kept:
+            if conn is not None:
                 conn.close()
 
     def serve(self) -> None:
@@ -224,7 +238,9 @@ class _Parent:
             readable, _, _ = select.select([self.listener, sys.stdin, self.wake_r, *conns],
                                            [], [])
             if sys.stdin in readable and not sys.stdin.buffer.read1(64):
-                os._exit(0)                      # the run is over (or its process died)
+                for pid in self.kernels:         # the run is over (or its process died):
+                    self.kill(pid)               # no kernel, nor a child of one, outlives it
+                os._exit(0)
             if self.wake_r in readable:
                 with contextlib.suppress(BlockingIOError):
                     os.read(self.wake_r, 512)
@@ -307,11 +323,14 @@ def kernel_parent(log: Path | None = None, cwd: Path | None = None):
             return
         try:
             yield KernelParent(path, proc)
-        finally:                    # nothing of it to keep: no need to wait for its imports
-            proc.kill()
-            proc.wait()
-            with contextlib.suppress(OSError):
+        finally:                    # it kills what is left of its kernels, then ends; while
+            with contextlib.suppress(OSError):      # still importing, it is killed
                 proc.stdin.close()
+            try:
+                proc.wait(timeout=0.5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 def forkable(cmd: list[str], spec_env: dict | None) -> bool:
