@@ -86,6 +86,8 @@ def test_a_whole_study_is_computed_once_per_design_and_run(P, folder, monkeypatc
     """The studies a notebook shows whole (task 13's Monte Carlo, task 16's study) are kept
     in the run's share: the next process reads them back equal, a changed design or a
     damaged file computes, and without a share folder nothing is kept."""
+    import pickle
+
     import numpy as np
 
     from nutrunner_lib.studies import sensitivity, strategies
@@ -110,7 +112,7 @@ def test_a_whole_study_is_computed_once_per_design_and_run(P, folder, monkeypatc
     for name, call in (("task16-study", sensitivity.study_of),
                        ("task13-monte-carlo", strategies.monte_carlo)):
         (folder / f"{name}-{share.fingerprint(P)}.pickle").write_bytes(
-            __import__("pickle").dumps("planted"))
+            pickle.dumps("planted"))
         call.cache_clear()
         try:
             assert call(P) == "planted"

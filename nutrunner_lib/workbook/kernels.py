@@ -36,7 +36,8 @@ from pathlib import Path
 __all__ = ["PRELOAD", "KernelParent", "available", "forkable", "kernel_parent", "manager_class"]
 
 #: Modules the kernel parent imports before it forks: all that the notebooks load and that
-#: behave the same imported before the kernel exists.
+#: behave the same imported before the kernel exists (not ipywidgets, matplotlib_inline or
+#: the library's widgets, which look for a running kernel when imported).
 PRELOAD = (
     "numpy", "scipy.integrate", "scipy.linalg", "scipy.optimize", "scipy.signal", "sympy",
     "control", "matplotlib", "matplotlib.pyplot", "pint",
@@ -47,8 +48,6 @@ PRELOAD = (
     "nutrunner_lib.display.checks", "nutrunner_lib.display.answers",
     "nutrunner_lib.display.diagrams",
 )
-#: What a fresh kernel imports itself: importing it looks for a running kernel.
-NOT_PRELOADED = ("ipywidgets", "matplotlib_inline", "nutrunner_lib.display.widgets")
 #: The backend a kernel gives matplotlib (ipykernel sets it unless one is set): matplotlib
 #: reads it when imported, so the parent sets it first.
 INLINE_BACKEND = "module://matplotlib_inline.backend_inline"
@@ -112,7 +111,7 @@ def _kernel(request: dict, fds, inherited) -> None:
                 os.close(fd)
         os.setsid()                              # its own group: killed with its children
         _die_with_parent(parent)
-        for sig in (signal.SIGTERM, signal.SIGCHLD, signal.SIGHUP):
+        for sig in (signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, signal.SIG_DFL)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         for target, fd in enumerate(fds):
