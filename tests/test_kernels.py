@@ -35,8 +35,12 @@ PROBE = [
     "from ipykernel.kernelapp import IPKernelApp\n"
     "print(IPKernelApp.instance().parent_handle == int(os.environ['JPY_PARENT_PID']))\n"
     "print(type(get_ipython()).__name__)",
-    "import threading\nprint(sorted(t.name for t in threading.enumerate()))",
+    "import threading\nprint(sorted(t.name for t in threading.enumerate()))\n"
+    "print(threading.Thread().name)",            # as numbered as in a usual kernel
     "import numpy as np\nprint(np.arange(3) @ np.arange(3))",
+    # what the kernel's own start did: the environment's names (the debugger sets one), hooks
+    "print(sorted(os.environ))\nprint(os.environ.get('PYDEVD_USE_FRAME_EVAL'))\n"
+    "print(sys.breakpointhook.__module__, sys.breakpointhook.__name__)",
 ]
 #: Not the same: how the kernel was started, and the seeds drawn at its start.
 HOW = "print(open('/proc/self/cmdline', 'rb').read().split(b'\\0')[1:3])"
@@ -248,3 +252,91 @@ def test_forked_kernels_can_be_switched_off_and_fall_back(monkeypatch, tmp_path)
     path = _notebook(deep / "usual.ipynb", HOW)
     (outcome,) = notebooks.execute_all([path], 1)
     assert outcome.ok and "ipykernel_launcher" in outcome.notebook.cells[0].outputs[0]["text"]
+
+
+class _ScriptedKernel:
+    """A kernel as the ready wait sees it: replies to kernel_info on shell, statuses on IOPub.
+
+    IOPub connects (saying so with "iopub_welcome") when first read, after ``lost`` requests
+    were handled: their statuses are lost, as a kernel's are before its IOPub subscriber is
+    connected. ``alive`` False: the kernel is gone; ``iopub`` False: IOPub never connects.
+    """
+
+    def __init__(self, lost=0, alive=True, iopub=True):
+        self.asked, self.shell, self.events, self.lost = [], [], [], lost
+        self.connected, self.alive, self.iopub, self.waited = False, alive, iopub, 0.0
+
+    def client(self):
+        from queue import Empty
+
+        kernel = self
+        ready_client = kernels._quick_classes()[0]
+
+        class Scripted(ready_client):
+            def kernel_info(self):
+                msg_id = f"k{len(kernel.asked) + 1}"
+                kernel.asked.append(msg_id)
+                kernel.shell.append({"msg_type": "kernel_info_reply",
+                                     "parent_header": {"msg_id": msg_id},
+                                     "content": {"protocol_version": "5.3"}})
+                if kernel.connected:
+                    kernel.events += [_status(msg_id, "busy"), _status(msg_id, "idle")]
+                return msg_id
+
+            async def get_shell_msg(self, timeout=None):
+                if not kernel.alive or len(kernel.asked) <= kernel.lost and not kernel.shell:
+                    raise Empty
+                return kernel.shell.pop(0)
+
+            async def get_iopub_msg(self, timeout=None):
+                if not kernel.connected and kernel.iopub:
+                    kernel.connected = True
+                    return {"msg_type": "iopub_welcome", "parent_header": {},
+                            "content": {"subscription": ""}}
+                if not kernel.events:
+                    kernel.waited += timeout or 0.0     # as long as a real wait would last
+                    raise Empty
+                return kernel.events.pop(0)
+
+            async def is_alive(self):
+                return kernel.alive
+
+        return Scripted()
+
+
+def _status(msg_id, state):
+    return {"msg_type": "status", "parent_header": {"msg_id": msg_id},
+            "content": {"execution_state": state}}
+
+
+def test_the_ready_wait_ends_at_a_replied_requests_idle_even_with_statuses_lost():
+    # three requests handled before IOPub connected (a kernel that came up late): their
+    # statuses never come; the wait asks once more when IOPub says it is connected
+    kernel = _ScriptedKernel(lost=3)
+    client = kernel.client()
+    asyncio.run(asyncio.wait_for(client.wait_for_ready(timeout=5), 5))
+    assert len(kernel.asked) <= 5 and kernel.connected
+    assert kernel.waited == 0.0, "no wait for a status that was lost"
+    assert not kernel.events, "it read IOPub up to the last request's idle, no further"
+    # one that never hears from IOPub does not call the kernel ready; a dead one says so
+    for kernel, said in ((_ScriptedKernel(iopub=False), "didn't respond"),
+                         (_ScriptedKernel(alive=False), "died before replying")):
+        with pytest.raises(RuntimeError, match=said):
+            asyncio.run(kernel.client().wait_for_ready(timeout=0.3))
+
+
+def test_a_killed_kernel_is_seen_ended_without_the_tenth_of_a_second_poll():
+    manager = kernels.manager_class()(kernel_name="python3")
+    polls = []
+
+    async def watch():
+        async def is_alive():
+            polls.append(time.monotonic())
+            return len(polls) < 3
+        manager._async_is_alive = is_alive
+        await manager._async_wait()
+
+    t0 = time.monotonic()
+    asyncio.run(watch())
+    # jupyter_client's own wait sleeps 0.1 s after each look: 0.2 s here
+    assert len(polls) == 3 and time.monotonic() - t0 < 0.1

@@ -19,8 +19,10 @@ starts kernels from it.
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
 import importlib.util
+import itertools
 import json
 import os
 import select
@@ -30,6 +32,8 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,6 +52,10 @@ PRELOAD = (
     "nutrunner_lib.display.checks", "nutrunner_lib.display.answers",
     "nutrunner_lib.display.diagrams",
 )
+#: What a kernel imports as it starts (its debugger, as its kernel object is made; its history,
+#: ...): 0.15-0.25 s of each kernel's start, which the parent does once.
+KERNEL_START = ("ipykernel.debugger", "sqlite3", "psutil", "pdb", "cProfile", "faulthandler",
+                "pstats")
 #: The backend a kernel gives matplotlib (ipykernel sets it unless one is set): matplotlib
 #: reads it when imported, so the parent sets it first.
 INLINE_BACKEND = "module://matplotlib_inline.backend_inline"
@@ -65,11 +73,12 @@ def available() -> bool:
 
 #: Environment variables read when a process starts or a module is imported (the interpreter's
 #: PYTHON*, locale and time zone, the BLAS and OpenMP thread counts, matplotlib's, sympy's,
-#: IPython's and Jupyter's folders, the library's own): a kernel whose manager gives it other
-#: values than the parent started with is started the usual way. The others (a terminal's
-#: COLUMNS, ...) are the kernel's as its manager gives them.
+#: IPython's and Jupyter's folders, the library's own, the debugger's): a kernel whose manager
+#: gives it other values than the parent started with is started the usual way. The others (a
+#: terminal's COLUMNS, ...) are the kernel's as its manager gives them.
 AT_START = ("PYTHON", "LC_", "LANG", "TZ", "OMP_", "OPENBLAS_", "MKL_", "NUMEXPR_", "VECLIB_",
-            "MPL", "SYMPY", "IPYTHON", "JUPYTER", "XDG_", "HOME", "TMPDIR", "NUTRUNNER_")
+            "MPL", "SYMPY", "IPYTHON", "JUPYTER", "XDG_", "HOME", "TMPDIR", "NUTRUNNER_",
+            "PYDEVD", "DEBUGPY")
 #: How long the parent waits for a stand-in's request [s].
 REQUEST_TIMEOUT = 5.0
 
@@ -99,8 +108,48 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def _kernel(request: dict, fds, inherited) -> None:
-    """In the forked child: become the kernel the request asks for; never return."""
+def _env_changes(before: dict) -> dict:
+    """What importing did to the environment since ``before``: name -> value (None: removed)."""
+    changed = {k: v for k, v in os.environ.items() if before.get(k) != v}
+    return changed | {k: None for k in before if k not in os.environ}
+
+
+def _next_thread_number(reset_to: int | None = None) -> int:
+    """The number the next unnamed thread would get ("Thread-N"); ``reset_to``: set it first."""
+    counter = getattr(threading, "_counter", None)
+    if counter is None:                          # not CPython's threading: not kept
+        return 0
+    n = counter() if reset_to is None else reset_to
+    threading._counter = itertools.count(n).__next__
+    return n
+
+
+def _draw_once() -> None:
+    """Draw one small figure off-screen, not through pyplot (no figure of pyplot's is made).
+
+    A process's first figure loads the fonts and builds the mathematics parser (0.1 s more
+    than its later ones); these are caches, which no output depends on.
+    """
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(3, 2), layout="constrained")
+    ax = fig.add_subplot()
+    ax.plot([0, 1], [1, 0], label=r"$\omega_1$ in rad/s")
+    ax.set(xlabel="time t [s]", ylabel="torque [N·m]", title="T")
+    ax.legend()
+    FigureCanvasAgg(fig).print_png(io.BytesIO())
+
+
+def _kernel(request: dict, fds, inherited, imported: dict, thread_names: int) -> None:
+    """In the forked child: become the kernel the request asks for; never return.
+
+    ``imported`` is what the parent's imports did to the environment (:func:`_env_changes`);
+    ``thread_names`` how many numbers of unnamed threads its imports of :data:`KERNEL_START`
+    took. Both as those imports would have done them in a kernel started the usual way.
+    """
     code = 1
     try:
         parent = os.getppid()
@@ -120,6 +169,11 @@ def _kernel(request: dict, fds, inherited) -> None:
         os.chdir(request["cwd"])
         os.environ.clear()
         os.environ.update(request["env"])
+        for key, value in imported.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
         os.environ.setdefault("MPLBACKEND", INLINE_BACKEND)
         # as ``python -m ipykernel_launcher`` in the notebook's folder would have them
         sys.argv = [importlib.util.find_spec("ipykernel_launcher").origin, *request["argv"]]
@@ -131,7 +185,17 @@ def _kernel(request: dict, fds, inherited) -> None:
 
         # ipykernel reads JPY_PARENT_PID when imported, as the parent did: given here
         handle = int(request["env"].get("JPY_PARENT_PID") or 0)
-        kernelapp.launch_new_instance(argv=request["argv"], parent_handle=handle)
+        app = kernelapp.IPKernelApp.instance(parent_handle=handle)   # as launch_new_instance
+        init_kernel = app.init_kernel
+
+        def init_kernel_after_its_imports():
+            for _ in range(thread_names):        # as importing its debugger there would
+                threading._counter()
+            init_kernel()
+
+        app.init_kernel = init_kernel_after_its_imports
+        app.initialize(request["argv"])
+        app.start()
         code = 0
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
@@ -151,6 +215,8 @@ class _Parent:
     def __init__(self, fd: int):
         self.listener = socket.socket(fileno=fd)   # bound and listening: requests wait
         self.start_env = dict(os.environ)
+        self.imported: dict[str, str | None] = {}   # what the imports did to the environment
+        self.thread_names = 0                    # thread numbers KERNEL_START's imports took
         self.cwd = os.getcwd()
         self.kernels: dict[int, socket.socket | None] = {}   # pid -> its stand-in's connection
         self.wake_r, self.wake_w = os.pipe()
@@ -215,7 +281,8 @@ class _Parent:
                 return
             pid = os.fork()
             if pid == 0:
-                _kernel(request, fds, [*self.inherited(), conn.fileno()])
+                _kernel(request, fds, [*self.inherited(), conn.fileno()], self.imported,
+                        self.thread_names)
             self.kernels[pid] = None             # reaped whatever happens next
             conn.settimeout(None)
             conn.sendall(f"pid {pid}\n".encode())
@@ -262,9 +329,21 @@ def _serve(fd: int) -> None:
     """
     state = _Parent(fd)                          # the environment as the run gave it
     os.environ.setdefault("MPLBACKEND", INLINE_BACKEND)
-    for name in PRELOAD:
-        with contextlib.suppress(Exception):     # a kernel imports what is missing itself
-            importlib.import_module(name)
+    first = _next_thread_number()
+
+    def preload(names):
+        for name in names:
+            with contextlib.suppress(Exception):     # a kernel imports what is missing itself
+                importlib.import_module(name)
+
+    preload(PRELOAD)
+    start = _next_thread_number()
+    preload(KERNEL_START)
+    state.thread_names = _next_thread_number() - start
+    with contextlib.suppress(Exception):
+        _draw_once()
+    state.imported = _env_changes(state.start_env)
+    _next_thread_number(reset_to=first)          # a kernel numbers its threads from the start
     state.serve()
 
 
@@ -341,16 +420,105 @@ def forkable(cmd: list[str], spec_env: dict | None) -> bool:
             and cmd[1:3] == ["-m", "ipykernel_launcher"] and not spec_env)
 
 
-def manager_class(parent: KernelParent):
+#: Where the kernel's manager waits for the kernel to end after killing it [s]; jupyter_client
+#: looks every 0.1 s, which the notebook's slot waits through.
+END_POLL = 0.005
+#: How long a kernel's IOPub may take to bring the status of a kernel_info request after the
+#: reply [s] before another is sent (as jupyter_client waits for a message there).
+IOPUB_WAIT = 0.2
+
+
+@functools.cache
+def _quick_classes():
+    """The kernel client and manager that wait for a kernel no longer than it takes."""
+    from queue import Empty
+
+    from jupyter_client.asynchronous import AsyncKernelClient
+    from jupyter_client.manager import AsyncKernelManager
+    from traitlets import default
+
+    class ReadyKernelClient(AsyncKernelClient):
+        """A client whose wait for a new kernel ends when the kernel is ready.
+
+        jupyter_client's wait asks for the kernel's info until it replies and IOPub brings a
+        message, then reads IOPub until 0.2 s pass with none: every notebook waits 0.2 s for
+        nothing. This one ends at the kernel's status "idle" for the request it replied to,
+        the last message that request makes (it also shows IOPub connected; where it does not
+        come, the request is sent again, as there).
+        """
+
+        async def wait_for_ready(self, timeout: float | None = None) -> None:
+            deadline = time.monotonic() + (float("inf") if timeout is None else timeout)
+            asked, idle, reply = set(), set(), None   # requests sent; their "idle" seen
+            while True:
+                asked.add(self.kernel_info())
+                with contextlib.suppress(Empty):
+                    msg = await self.get_shell_msg(timeout=1)
+                    if msg["msg_type"] == "kernel_info_reply":
+                        reply = msg
+                if reply is not None and await self._idle_for(asked, idle):
+                    self._handle_kernel_info_reply(reply)
+                    return
+                if not await self.is_alive():
+                    raise RuntimeError("Kernel died before replying to kernel_info")
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f"Kernel didn't respond in {timeout:.0f} seconds")
+
+        async def _idle_for(self, asked: set, idle: set) -> bool:
+            """True once IOPub has brought the status "idle" of a request in ``asked``.
+
+            A request the kernel handled before IOPub was connected has its status lost: when
+            IOPub says it is connected (ipykernel's "iopub_welcome"), one more is asked, whose
+            status comes. ``idle`` collects the requests whose "idle" came.
+            """
+            end = time.monotonic() + IOPUB_WAIT
+            while not asked & idle:
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                try:
+                    msg = await self.get_iopub_msg(timeout=left)
+                except Empty:
+                    return False
+                if msg["msg_type"] == "iopub_welcome":
+                    asked.add(self.kernel_info())
+                elif msg["msg_type"] == "status" and \
+                        msg["content"].get("execution_state") == "idle":
+                    idle.add(msg["parent_header"].get("msg_id"))
+            return True
+
+    class QuickKernelManager(AsyncKernelManager):
+        """A manager with :class:`ReadyKernelClient` that sees its killed kernel end at once."""
+
+        @default("client_factory")
+        def _client_factory_default(self):
+            return ReadyKernelClient
+
+        async def _async_wait(self, pollinterval: float = 0.1) -> None:
+            # jupyter_client's wait for the killed kernel to end, looking more often
+            await super()._async_wait(pollinterval=min(pollinterval, END_POLL))
+
+    return ReadyKernelClient, QuickKernelManager
+
+
+def manager_class(parent: KernelParent | None = None):
     """The kernel manager class (for nbclient) whose kernels are forked from ``parent``.
 
-    A kernel other than this interpreter's ipykernel, or one asked for when the parent is no
-    longer running, is started the usual way (the stand-in also starts it so when the parent
-    declines or cannot be reached).
+    Without ``parent``: one that starts them the usual way. Both wait for a kernel no longer
+    than it takes (:func:`_quick_classes`). A kernel other than this interpreter's ipykernel, or
+    one asked for when the parent is no longer running, is started the usual way (the stand-in
+    also starts it so when the parent declines or cannot be reached).
     """
-    from jupyter_client.manager import AsyncKernelManager
+    quick = _quick_classes()[1]
+    if parent is None:
+        return quick
+    return _forked_class(parent)
 
-    class ForkedKernelManager(AsyncKernelManager):
+
+def _forked_class(parent: KernelParent):
+    quick = _quick_classes()[1]
+
+    class ForkedKernelManager(quick):
         """Starts its kernel as a fork of the kernel parent (through the stand-in)."""
 
         def format_kernel_cmd(self, extra_arguments=None):

@@ -97,9 +97,9 @@ def notebook_client(nb, path: Path, timeout: int = CELL_TIMEOUT,
     The kernel is forked from the kernel parent ``parent`` if given (:mod:`.kernels`). The
     client records no timing metadata, so that the same inputs give the same file.
     """
-    more = {"kernel_manager_class": kernels.manager_class(parent)} if parent else {}
     return optional("nbclient").NotebookClient(
-        nb, timeout=timeout, kernel_name="python3", **more,
+        nb, timeout=timeout, kernel_name="python3",
+        kernel_manager_class=kernels.manager_class(parent),
         resources={"metadata": {"path": str(Path(path).parent)}},
         record_timing=False, store_widget_state=True, shutdown_kernel="immediate")
 
