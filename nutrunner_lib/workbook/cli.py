@@ -15,7 +15,7 @@ import sys
 
 from ..checks import ParameterError
 from ..studies.results import as_json, as_table, compute
-from . import bench, notebooks, report
+from . import notebooks, report
 
 
 def _jobs(text: str) -> int:
@@ -111,6 +111,9 @@ def main(argv=None) -> int:
 def _run(args, parser) -> int:
     """Run the parsed command."""
     if args.command == "bench":
+        # its imports (the tuners' widgets): not for the other commands
+        from . import bench
+
         return bench.main(args)
     if args.command == "report":
         return report.main(args)
