@@ -257,14 +257,22 @@ def test_forked_kernels_can_be_switched_off_and_fall_back(monkeypatch, tmp_path)
 class _ScriptedKernel:
     """A kernel as the ready wait sees it: replies to kernel_info on shell, statuses on IOPub.
 
-    IOPub connects (saying so with "iopub_welcome") when first read, after ``lost`` requests
-    were handled: their statuses are lost, as a kernel's are before its IOPub subscriber is
-    connected. ``alive`` False: the kernel is gone; ``iopub`` False: IOPub never connects.
+    It comes up after ``lost`` requests went unanswered, then replies to all of them while its
+    IOPub is not yet connected: their statuses are lost. IOPub connects (saying so with
+    "iopub_welcome") when first read. ``alive`` False: the kernel is gone; ``iopub`` False:
+    IOPub never connects. ``waited`` adds up the IOPub waits a real kernel would make last.
     """
 
     def __init__(self, lost=0, alive=True, iopub=True):
         self.asked, self.shell, self.events, self.lost = [], [], [], lost
-        self.connected, self.alive, self.iopub, self.waited = False, alive, iopub, 0.0
+        self.up, self.connected, self.alive, self.iopub = False, False, alive, iopub
+        self.waited = 0.0
+
+    def reply(self, msg_id):
+        self.shell.append({"msg_type": "kernel_info_reply", "parent_header": {"msg_id": msg_id},
+                           "content": {"protocol_version": "5.3"}})
+        if self.connected:
+            self.events += [_status(msg_id, "busy"), _status(msg_id, "idle")]
 
     def client(self):
         from queue import Empty
@@ -276,20 +284,23 @@ class _ScriptedKernel:
             def kernel_info(self):
                 msg_id = f"k{len(kernel.asked) + 1}"
                 kernel.asked.append(msg_id)
-                kernel.shell.append({"msg_type": "kernel_info_reply",
-                                     "parent_header": {"msg_id": msg_id},
-                                     "content": {"protocol_version": "5.3"}})
-                if kernel.connected:
-                    kernel.events += [_status(msg_id, "busy"), _status(msg_id, "idle")]
+                if kernel.up:
+                    kernel.reply(msg_id)
                 return msg_id
 
             async def get_shell_msg(self, timeout=None):
-                if not kernel.alive or len(kernel.asked) <= kernel.lost and not kernel.shell:
+                if not kernel.alive:
+                    raise Empty
+                if not kernel.up and len(kernel.asked) > kernel.lost:
+                    kernel.up = True                   # it answers every request asked
+                    for msg_id in kernel.asked:
+                        kernel.reply(msg_id)
+                if not kernel.shell:
                     raise Empty
                 return kernel.shell.pop(0)
 
             async def get_iopub_msg(self, timeout=None):
-                if not kernel.connected and kernel.iopub:
+                if not kernel.connected and kernel.iopub and kernel.up:
                     kernel.connected = True
                     return {"msg_type": "iopub_welcome", "parent_header": {},
                             "content": {"subscription": ""}}
@@ -310,12 +321,14 @@ def _status(msg_id, state):
 
 
 def test_the_ready_wait_ends_at_a_replied_requests_idle_even_with_statuses_lost():
-    # three requests handled before IOPub connected (a kernel that came up late): their
-    # statuses never come; the wait asks once more when IOPub says it is connected
+    # three requests unanswered, then four replied to before IOPub connected (a kernel that
+    # came up late): their statuses never come; the wait asks once more when IOPub says it is
+    # connected
     kernel = _ScriptedKernel(lost=3)
     client = kernel.client()
     asyncio.run(asyncio.wait_for(client.wait_for_ready(timeout=5), 5))
-    assert len(kernel.asked) <= 5 and kernel.connected
+    # four replied to with their statuses lost, one asked when IOPub said it was connected
+    assert len(kernel.asked) == 5 and kernel.connected
     assert kernel.waited == 0.0, "no wait for a status that was lost"
     assert not kernel.events, "it read IOPub up to the last request's idle, no further"
     # one that never hears from IOPub does not call the kernel ready; a dead one says so

@@ -173,8 +173,7 @@ def _kernel(request: dict, fds, inherited, imported: dict, thread_names: int) ->
             if value is None:
                 os.environ.pop(key, None)
             else:
-                os.environ[key] = value
-        os.environ.setdefault("MPLBACKEND", INLINE_BACKEND)
+                os.environ[key] = value              # with MPLBACKEND, set before them
         # as ``python -m ipykernel_launcher`` in the notebook's folder would have them
         sys.argv = [importlib.util.find_spec("ipykernel_launcher").origin, *request["argv"]]
         if "numpy.random" in sys.modules:        # their own seeds, as a fresh import would
@@ -442,9 +441,9 @@ def _quick_classes():
 
         jupyter_client's wait asks for the kernel's info until it replies and IOPub brings a
         message, then reads IOPub until 0.2 s pass with none: every notebook waits 0.2 s for
-        nothing. This one ends at the kernel's status "idle" for the request it replied to,
-        the last message that request makes (it also shows IOPub connected; where it does not
-        come, the request is sent again, as there).
+        nothing. This one ends, once the kernel has replied, at its status "idle" for one of
+        the info requests sent, the last message a request makes (which also shows IOPub
+        connected; where none comes, a request is sent again, as there).
         """
 
         async def wait_for_ready(self, timeout: float | None = None) -> None:
@@ -512,11 +511,6 @@ def manager_class(parent: KernelParent | None = None):
     quick = _quick_classes()[1]
     if parent is None:
         return quick
-    return _forked_class(parent)
-
-
-def _forked_class(parent: KernelParent):
-    quick = _quick_classes()[1]
 
     class ForkedKernelManager(quick):
         """Starts its kernel as a fork of the kernel parent (through the stand-in)."""
