@@ -11,6 +11,7 @@ import os
 import signal
 import socket
 import struct
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -76,9 +77,10 @@ def _text(cell) -> str:
 
 
 def test_a_forked_kernel_sees_what_a_fresh_kernel_sees(tmp_path, monkeypatch):
-    folder, elsewhere = tmp_path / "notebooks", tmp_path / "elsewhere"
-    folder.mkdir()
-    elsewhere.mkdir()
+    folder, elsewhere, plain = tmp_path / "notebooks", tmp_path / "elsewhere", tmp_path / "plain"
+    for f in (folder, elsewhere, plain):
+        f.mkdir()
+    (elsewhere / "matplotlibrc").write_text("axes.grid: True\n")   # matplotlib reads it there
     a, b, late = (_notebook(folder / f"{name}.ipynb", *PROBE, HOW, SEEDS)
                   for name in ("a", "b", "late"))
     other = _notebook(elsewhere / "other.ipynb", HOW)
@@ -86,7 +88,9 @@ def test_a_forked_kernel_sees_what_a_fresh_kernel_sees(tmp_path, monkeypatch):
     with kernels.kernel_parent(cwd=folder) as parent:
         assert parent is not None and parent.alive()
         forked = [_run(p, parent) for p in (a, b)]
-        # another folder (its matplotlibrc), another environment: started the usual way
+        # another folder without a matplotlibrc (as the parent's): forked, and in that folder
+        (moved,) = [_run(_notebook(plain / "moved.ipynb", PROBE[0], HOW), parent)]
+        # a folder with a matplotlibrc, another environment: started the usual way
         monkeypatch.setenv("NUTRUNNER_LATE", "set after the parent started")
         late_nb, other_nb = _run(late, parent), _run(other, parent)
     assert parent.process.poll() is not None, "the parent ends with its block"
@@ -108,6 +112,7 @@ def test_a_forked_kernel_sees_what_a_fresh_kernel_sees(tmp_path, monkeypatch):
     assert "ipykernel_launcher" in _text(late_nb.cells[n])
     assert "set after the parent started" in _text(late_nb.cells[0])
     assert "ipykernel_launcher" in _text(other_nb.cells[0])
+    assert "workbook.kernels" in _text(moved.cells[1]) and str(plain) in _text(moved.cells[0])
     # each kernel drew its own seeds, as fresh kernels do (random, numpy, sympy)
     seeds = [_text(nb.cells[n + 1]).split() for nb in forked]
     assert all(x != y for x, y in zip(*seeds, strict=True)), seeds
@@ -204,6 +209,62 @@ def test_a_stand_in_gone_before_its_reply_leaves_no_kernel(tmp_path):
         assert "BrokenPipeError" in log.read_text()
         assert _gone(_children(parent.process.pid), within=3), "the forked kernel is killed"
         assert parent.alive()
+
+
+PIDS = "import os\nprint(os.getppid(), os.getpid())"
+
+
+def _pids(outcome) -> tuple[int, int]:
+    """The kernel's parent process and its own, as the notebook printed them."""
+    assert outcome.ok, outcome.error
+    parent, own = _text(outcome.notebook.cells[0]).split()
+    return int(parent), int(own)
+
+
+def test_a_process_keeps_its_kernel_parent_for_its_next_runs(tmp_path, monkeypatch):
+    """A second run forks its kernels from the parent the first run started (that start costs
+    seconds), in another folder too; the kernels still end with their run. A run with another
+    start-time environment gets a parent of its own, and the kept one ends."""
+    one, two = tmp_path / "one", tmp_path / "two"
+    one.mkdir()
+    two.mkdir()
+    a, b = (_notebook(f / "nb.ipynb", PIDS, HOW) for f in (one, two))
+    (first,) = notebooks.execute_all([a], 1)
+    (second,) = notebooks.execute_all([b], 1)
+    parent, kernel = _pids(first)
+    assert "workbook.kernels" in _text(first.notebook.cells[1])
+    assert _pids(second)[0] == parent and _alive(parent), "the kept parent forked it"
+    assert _gone([kernel, _pids(second)[1]], within=3), "the kernels end with their run"
+    monkeypatch.setenv("NUTRUNNER_PROBE", "another start-time environment")
+    (third,) = notebooks.execute_all([a], 1)
+    assert _pids(third)[0] != parent and "workbook.kernels" in _text(third.notebook.cells[1])
+    assert _gone([parent], within=3), "the parent kept before is replaced, not left running"
+
+
+def test_the_kept_parent_is_another_for_an_edited_library_or_a_matplotlibrc(tmp_path):
+    key = kernels._kept_key(tmp_path)
+    assert kernels._kept_key(tmp_path.parent) == key     # a folder without a matplotlibrc
+    source = Path(kernels.__file__)
+    was = source.stat()
+    os.utime(source, ns=(was.st_atime_ns, was.st_mtime_ns + 1_000))   # as an edit would
+    try:
+        edited = kernels._kept_key(tmp_path)
+    finally:
+        os.utime(source, ns=(was.st_atime_ns, was.st_mtime_ns))
+    assert edited != key and kernels._kept_key(tmp_path) == key
+    (tmp_path / "matplotlibrc").write_text("axes.grid: True\n")
+    assert kernels._kept_key(tmp_path) != key
+
+
+def test_the_kept_parent_ends_with_its_process(tmp_path):
+    path = _notebook(tmp_path / "nb.ipynb", PIDS)
+    code = ("import sys\nfrom nutrunner_lib.workbook import notebooks\n"
+            "(o,) = notebooks.execute_all([sys.argv[1]], 1)\n"
+            "print(o.notebook.cells[0].outputs[0]['text'])")
+    out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
+                         text=True, timeout=120, check=True)
+    parent, kernel = (int(x) for x in out.stdout.split())
+    assert _gone([parent, kernel], within=3), "a kernel parent outlived its process"
 
 
 def test_a_dead_kernel_is_a_dead_kernel_even_with_a_forked_child(tmp_path):

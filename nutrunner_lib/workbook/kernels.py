@@ -13,11 +13,12 @@ registers its comm target then, matplotlib's inline backend hooks into the shell
 kernel imports itself, as a fresh kernel would. The kernel's manager talks to a small stand-in
 process (:mod:`._forked_kernel`) that passes signals on and ends with the kernel.
 
-Use :func:`kernel_parent` around the runs; :func:`manager_class` gives nbclient the manager that
-starts kernels from it.
+Use :func:`kernel_parent` around the runs (or :func:`kept_parent`, which this process keeps for
+its later runs); :func:`manager_class` gives nbclient the manager that starts kernels from it.
 """
 from __future__ import annotations
 
+import atexit
 import contextlib
 import functools
 import importlib
@@ -96,6 +97,19 @@ def _differs(env: dict, start_env: dict) -> list[str]:
     """The :data:`AT_START` variables whose values differ from the parent's at its start."""
     keys = set(env) | set(start_env)
     return sorted(k for k in keys if k.startswith(AT_START) and env.get(k) != start_env.get(k))
+
+
+def _same_rc(folder: str, parent_folder: str) -> bool:
+    """Whether matplotlib imported in ``folder`` reads what it read in the parent's folder.
+
+    The only thing the preloaded modules take from the folder they are imported in is a
+    ``matplotlibrc`` there (matplotlib's first place to look): the same folder, or two folders
+    without one, give the same modules.
+    """
+    def has_rc(where):
+        return os.path.isfile(os.path.join(where, "matplotlibrc"))
+
+    return folder == parent_folder or not (has_rc(folder) or has_rc(parent_folder))
 
 
 def _die_with_parent(parent: int) -> None:
@@ -273,9 +287,10 @@ class _Parent:
             size = struct.unpack("!I", _recv_exactly(conn, 4, head[:4]))[0]
             request = json.loads(_recv_exactly(conn, 4 + size, head)[4:])
             differs = _differs(request["env"], self.start_env)
-            if request["cwd"] != self.cwd or differs or len(fds) != 3:
-                print(f"kernel parent: a usual kernel for {request['cwd']} (its folder is not "
-                      f"{self.cwd}, or it differs in {differs})", file=sys.stderr, flush=True)
+            if not _same_rc(request["cwd"], self.cwd) or differs or len(fds) != 3:
+                print(f"kernel parent: a usual kernel for {request['cwd']} (its matplotlibrc "
+                      f"is not that of {self.cwd}, or it differs in {differs})",
+                      file=sys.stderr, flush=True)
                 conn.sendall(b"usual\n")
                 return
             pid = os.fork()
@@ -408,6 +423,95 @@ def kernel_parent(log: Path | None = None, cwd: Path | None = None):
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+
+class _Kept:
+    """The kernel parent this process keeps for its later runs (:func:`kept_parent`)."""
+
+    lock = threading.Lock()
+    key: tuple | None = None
+    parent: KernelParent | None = None
+    stack: contextlib.ExitStack | None = None
+    users = 0                       # runs using it now: it is not replaced under them
+
+
+def _kept_key(cwd: Path) -> tuple:
+    """What a kept parent must share with a run to serve it.
+
+    This process; the start-time environment (:data:`AT_START`: a kernel whose differs is
+    started the usual way); the library's sources as the parent imported them (an edited file
+    needs a parent that imports it); and the folder, where a ``matplotlibrc`` there is read.
+    """
+    env = tuple(sorted((k, v) for k, v in os.environ.items() if k.startswith(AT_START)))
+    library = Path(__file__).resolve().parents[1]
+    sources = tuple(sorted((str(f), f.stat().st_mtime_ns, f.stat().st_size)
+                           for f in library.rglob("*.py")))
+    folder = str(cwd) if os.path.isfile(os.path.join(cwd, "matplotlibrc")) else None
+    return os.getpid(), env, hash(sources), folder
+
+
+def _drop_kept() -> None:
+    """End the kept parent (and what is left of its kernels), if this process started it.
+
+    A child forked from this process (by multiprocessing, say) only forgets it.
+    """
+    if _Kept.stack is not None and _Kept.key[0] == os.getpid():
+        _Kept.stack.close()
+    _Kept.key = _Kept.parent = _Kept.stack = None
+
+
+def _release_kept() -> None:
+    """:func:`_drop_kept` under the lock; called at the process's exit."""
+    with _Kept.lock:
+        _drop_kept()
+
+
+atexit.register(_release_kept)
+
+
+@contextlib.contextmanager
+def kept_parent(cwd: Path | None = None):
+    """A kernel parent for the runs inside, which this process keeps for its later runs.
+
+    As :func:`kernel_parent`, except that the parent does not end with the block: a later run
+    of this process with the same :func:`_kept_key` forks its kernels from it too. Starting a
+    parent costs about 3 s of one core, more than a small notebook's whole run, and a process
+    that runs notebooks again and again (a test session) would pay it each time. One parent is
+    kept; it ends with the process, or when a run needs another. The kernels end with their
+    run (:func:`.notebooks.execute_all` kills them), as before. It serves every folder without
+    a ``matplotlibrc`` (:func:`_same_rc`), so it runs in a folder of its own, unless the
+    notebooks' folder has one.
+    """
+    if not available():
+        yield None
+        return
+    cwd = Path(cwd or os.getcwd()).resolve()
+    key = _kept_key(cwd)
+    kept = None
+    with _Kept.lock:
+        if _Kept.users == 0 and (_Kept.key != key or not _Kept.parent.alive()):
+            _drop_kept()                     # another run's, or ended: replaced
+            stack = contextlib.ExitStack()
+            home = stack.enter_context(tempfile.TemporaryDirectory(prefix="nutrunner-kept-"))
+            parent = stack.enter_context(kernel_parent(Path(home) / "kernel-parent.log",
+                                                       cwd=cwd if key[3] else Path(home)))
+            if parent is None:
+                stack.close()
+            else:
+                _Kept.key, _Kept.parent, _Kept.stack = key, parent, stack
+        if _Kept.key == key and _Kept.parent.alive():
+            _Kept.users += 1
+            kept = _Kept.parent
+    if kept is None:                 # another run uses the kept one: a parent of its own
+        with kernel_parent(cwd=cwd) as parent:
+            yield parent
+        return
+    try:
+        yield kept
+    finally:
+        with _Kept.lock:
+            _Kept.users -= 1
 
 
 def forkable(cmd: list[str], spec_env: dict | None) -> bool:

@@ -352,8 +352,7 @@ def execute_all(paths, jobs: int | None = None, timeout: int = CELL_TIMEOUT,
             log_dir = stack.enter_context(tempfile.TemporaryDirectory(prefix="nutrunner-logs-"))
         # forked kernels for the folder most of the notebooks are in (the others: usual ones)
         folders = [p.resolve().parent for p in paths]
-        parent = stack.enter_context(kernels.kernel_parent(
-            Path(log_dir) / "kernel-parent.kernel.log",
+        parent = stack.enter_context(kernels.kept_parent(
             cwd=max(folders, key=folders.count))) if forked and paths else None
         run = _Run(paths, jobs, timeout, log_dir, on_done or (lambda outcome: None), parent)
         worker = threading.Thread(target=run._thread, name="notebooks", daemon=True)
