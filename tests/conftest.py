@@ -25,6 +25,22 @@ def pytest_configure(config):
         if not os.environ.get(env):
             made[env] = os.environ[env] = tempfile.mkdtemp(prefix=prefix)
     config.stash[_MADE_KEY] = made
+    # pytest-xdist hands out the test files in the order the collection sorts them
+    # (pytest_collection_modifyitems below), not by their number of tests
+    config.option.loadscopereorder = False
+
+
+#: The test files that take tens of seconds each (whole-workbook runs, report builds, a browser),
+#: longest first. They go to the workers first, before the many short files: in the order
+#: pytest-xdist chooses by itself (files with more tests first), they came last, and one worker
+#: ran the browser test alone for half a minute while the other had finished.
+LONG_FIRST = ("tests/test_report_parts.py", "tests/test_design_variants.py",
+              "tests/test_browser.py", "tests/test_report.py", "tests/test_kernels.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: k for k, name in enumerate(LONG_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.partition("::")[0], len(rank)))
 
 
 def pytest_unconfigure(config):
