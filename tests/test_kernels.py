@@ -41,7 +41,8 @@ PROBE = [
     "import numpy as np\nprint(np.arange(3) @ np.arange(3))",
     # what the kernel's own start did: the environment's names (the debugger sets one), hooks
     "print(sorted(os.environ))\nprint(os.environ.get('PYDEVD_USE_FRAME_EVAL'))\n"
-    "print(sys.breakpointhook.__module__, sys.breakpointhook.__name__)",
+    "print(sys.breakpointhook.__module__, sys.breakpointhook.__name__)\n"
+    "print('rfc3987_syntax' in sys.modules)",    # no stand-in of the parent's (workbook._iri)
 ]
 #: Not the same: how the kernel was started, and the seeds drawn at its start.
 HOW = "print(open('/proc/self/cmdline', 'rb').read().split(b'\\0')[1:3])"

@@ -4,3 +4,6 @@
 appendix, with ``pages`` and ``browser``), ``bench`` (benchmarks) and ``nbval_guard`` (a
 pytest plugin for the notebooks).
 """
+from . import _iri
+
+_iri.defer()        # before anything here imports nbformat: 1 s less per process (see _iri)

@@ -341,6 +341,9 @@ def _serve(fd: int) -> None:
     It then ends at once: tearing its modules down would only cost time (about 0.7 s); the
     kernels it forked end with it.
     """
+    from . import _iri
+
+    _iri.withdraw()                              # the kernels' modules as a usual kernel's
     state = _Parent(fd)                          # the environment as the run gave it
     os.environ.setdefault("MPLBACKEND", INLINE_BACKEND)
     first = _next_thread_number()
