@@ -11,7 +11,6 @@ import os
 import signal
 import socket
 import struct
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -255,17 +254,6 @@ def test_the_kept_parent_is_another_for_an_edited_library_or_a_matplotlibrc(tmp_
     assert edited != key and kernels._kept_key(tmp_path) == key
     (tmp_path / "matplotlibrc").write_text("axes.grid: True\n")
     assert kernels._kept_key(tmp_path) != key
-
-
-def test_the_kept_parent_ends_with_its_process(tmp_path):
-    path = _notebook(tmp_path / "nb.ipynb", PIDS)
-    code = ("import sys\nfrom nutrunner_lib.workbook import notebooks\n"
-            "(o,) = notebooks.execute_all([sys.argv[1]], 1)\n"
-            "print(o.notebook.cells[0].outputs[0]['text'])")
-    out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
-                         text=True, timeout=120, check=True)
-    parent, kernel = (int(x) for x in out.stdout.split())
-    assert _gone([parent, kernel], within=3), "a kernel parent outlived its process"
 
 
 def test_a_dead_kernel_is_a_dead_kernel_even_with_a_forked_child(tmp_path):

@@ -281,12 +281,18 @@ def test_refresh_goes_on_past_a_dead_kernel_and_names_it(tmp_path):
                           "import os, signal\nos.kill(os.getpid(), signal.SIGKILL)")
     later = make_notebook(tmp_path / "c_later.ipynb", "print('after')")
     dying_bytes = dying.read_bytes()
+    marker = f"NUTRUNNER_TEST_{uuid.uuid4().hex}"
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "nutrunner_lib", "refresh", "--jobs", "1",
                            str(good), str(dying), str(later)], capture_output=True, text=True,
-                          timeout=120, cwd=ROOT)
+                          timeout=120, cwd=ROOT, env=dict(os.environ, **{marker: "1"}))
     assert time.monotonic() - t0 < 60
     assert proc.returncode == 1
+    # nothing outlives the command: its kept kernel parent ends with it (kernels.kept_parent)
+    deadline = time.monotonic() + 3
+    while _our_processes(marker) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _our_processes(marker) == {}
     last = proc.stderr.strip().splitlines()[-1]
     assert "b_dying.ipynb" in last and "the kernel died" in last, proc.stderr
     assert dying.read_bytes() == dying_bytes
