@@ -76,6 +76,26 @@ def test_table_writes_truth_values_as_yes_and_no():
     assert fmt(-1.5 - 2.25j) == "-1.5 - 2.25j" and fmt(complex(0.0, 4.0)) == "0 + 4j"
 
 
+def test_a_notebooks_key_table_reads_an_empty_list_as_none_and_why(P, monkeypatch):
+    """As the front page does: not "[]" (task 6's oscillation frequencies, where no mode
+    rings), but "none" with the reason the key's description gives."""
+    from nutrunner_lib.display import tables
+    from nutrunner_lib.studies import results
+
+    real = results.compute
+
+    def with_empty(*args, **kwargs):
+        data = real(*args, **kwargs)
+        data["results"] = {**data["results"], "task06.f_osc": [], "task06.f_damped_pairs": []}
+        return data
+
+    monkeypatch.setattr(results, "compute", with_empty)
+    rows = {r[0]: r[1] for r in tables.key_table("task06", P).rows}
+    assert rows["task06.f_osc"] == f"none ({results.key_info('task06.f_osc').empty})"
+    assert rows["task06.f_damped_pairs"] == "none (all poles are real)"
+    assert "[]" not in repr(tables.key_table("task06", P))
+
+
 def test_table_escapes_html():
     assert "&lt;b&gt;" in Table(["a"], [["<b>"]])._repr_html_()
 

@@ -136,6 +136,9 @@ def key_table(prefix: str, P: Parameters | None = None) -> Table:
     data = results.compute(P, studies=studies, drivetrain=prefix >= "task06")["results"]
 
     def show(k, v):   # round-off: 0 below the computation's tolerance, else a bound
+        if isinstance(v, (list, tuple)) and not v:     # as the front page: "none", and why
+            reason = results.key_info(k).empty
+            return f"none ({reason})" if reason else "none"
         if isinstance(v, float) and abs(v) < results.TOLERANCE.get(k, 0.0):
             return "0"
         tiny = isinstance(v, float) and 0 < abs(v) < results.TINY
