@@ -241,20 +241,54 @@ def test_a_process_keeps_its_kernel_parent_for_its_next_runs(tmp_path, monkeypat
     assert _gone([parent], within=3), "the parent kept before is replaced, not left running"
 
 
-def test_the_kept_parent_is_another_for_an_edited_library_or_a_matplotlibrc(tmp_path):
-    key = kernels._kept_key(tmp_path)
-    assert kernels._kept_key(tmp_path.parent) == key     # a folder without a matplotlibrc
-    source = Path(kernels.__file__)
-    was = source.stat()
-    os.utime(source, ns=(was.st_atime_ns, was.st_mtime_ns + 1_000))   # as an edit would
-    try:
-        edited = kernels._kept_key(tmp_path)
-    finally:
-        os.utime(source, ns=(was.st_atime_ns, was.st_mtime_ns))
-    assert edited != key and kernels._kept_key(tmp_path) == key
-    (tmp_path / "matplotlibrc").write_text("axes.grid: True\n")
-    assert kernels._kept_key(tmp_path) != key
+def test_the_kept_parent_is_another_for_an_edited_library_a_matplotlibrc_or_relative_paths(
+        tmp_path, monkeypatch):
+    library = tmp_path / "lib"
+    library.mkdir()
+    (library / "a.py").write_text("x = 1\n")
+    (library / ".#a.py").symlink_to(library / "gone")    # an editor's lock file: no stat
+    monkeypatch.setattr(kernels, "_LIBRARY", library)
+    folder = tmp_path / "notebooks"
+    folder.mkdir()
+    key = kernels._kept_key(folder)
+    assert kernels._kept_key(tmp_path) == key           # a folder the imports read nothing of
+    (library / "a.py").write_text("x = 2  # edited\n")
+    assert kernels._kept_key(folder) != key
+    key = kernels._kept_key(folder)
+    (folder / "matplotlibrc").write_text("axes.grid: True\n")
+    with_rc = kernels._kept_key(folder)
+    assert with_rc != key and with_rc[3][0] == str(folder)
+    (folder / "matplotlibrc").write_text("axes.grid: False\n")   # edited: another parent
+    assert kernels._kept_key(folder) != with_rc
+    (folder / "matplotlibrc").unlink()
+    # a relative path the imports resolve against the folder: that folder's own parent
+    monkeypatch.setenv("PYTHONPATH", "src")
+    assert kernels._kept_key(folder)[3][0] == str(folder)
+    assert not kernels._serves(str(folder), str(tmp_path), {"PYTHONPATH": "src"})
+    assert kernels._serves(str(folder), str(tmp_path), {"PYTHONPATH": str(tmp_path)})
+    assert not kernels._serves(str(folder), str(tmp_path), {"PYTHONPATH": f"{tmp_path}::"})
 
+
+def test_a_kept_parent_in_use_is_not_replaced_a_dead_one_is_and_a_child_forgets_it(
+        tmp_path, monkeypatch):
+    with kernels.kept_parent(tmp_path) as first:
+        monkeypatch.setenv("NUTRUNNER_PROBE", "another key")
+        with kernels.kept_parent(tmp_path) as own:       # while the kept one is in use
+            assert own is not None and own.process.pid != first.process.pid
+        assert first.alive() and not own.alive(), "its own parent ends with its block"
+        pid = os.fork()
+        if pid == 0:                                     # a forked child: not its parent
+            kernels._release_kept()
+            os._exit(0 if kernels._Kept.parent is None else 1)
+        assert os.waitpid(pid, 0)[1] == 0
+        assert first.alive() and os.path.exists(first.path), "the child ended it"
+    with kernels.kept_parent(tmp_path) as second:        # not in use now: replaced
+        assert second.process.pid != first.process.pid
+    assert _gone([first.process.pid], within=3) and not os.path.exists(first.path)
+    second.process.kill()
+    second.process.wait()
+    with kernels.kept_parent(tmp_path) as third:         # a dead one: replaced
+        assert third.alive() and third.process.pid != second.process.pid
 
 def test_a_dead_kernel_is_a_dead_kernel_even_with_a_forked_child(tmp_path):
     path = _notebook(tmp_path / "dying.ipynb",

@@ -15,6 +15,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import sys
+import threading
 import types
 
 __all__ = ["NAME", "defer", "withdraw"]
@@ -22,17 +23,24 @@ __all__ = ["NAME", "defer", "withdraw"]
 NAME = "rfc3987_syntax"
 
 
+_LOCK = threading.Lock()            # a second thread waits for the import, not half of it
+_LOADED: list = []
+
+
 def _real() -> types.ModuleType:
     """The real module, imported in the stand-in's place (once)."""
-    module = sys.modules.get(NAME)
-    if module is None or getattr(module, "_stand_in", False):
-        sys.modules.pop(NAME, None)
-        try:
-            module = importlib.import_module(NAME)
-        except BaseException:
-            sys.modules.setdefault(NAME, _STAND_IN)
-            raise
-    return module
+    if _LOADED:
+        return _LOADED[0]
+    with _LOCK:
+        if not _LOADED:
+            if sys.modules.get(NAME) is _STAND_IN:
+                del sys.modules[NAME]
+            try:
+                _LOADED.append(importlib.import_module(NAME))
+            except BaseException:
+                sys.modules.setdefault(NAME, _STAND_IN)
+                raise
+    return _LOADED[0]
 
 
 def _is_valid_syntax(term: str, value: str):

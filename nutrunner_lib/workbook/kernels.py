@@ -27,6 +27,7 @@ import itertools
 import json
 import os
 import select
+import shutil
 import signal
 import socket
 import struct
@@ -78,8 +79,13 @@ def available() -> bool:
 #: gives it other values than the parent started with is started the usual way. The others (a
 #: terminal's COLUMNS, ...) are the kernel's as its manager gives them.
 AT_START = ("PYTHON", "LC_", "LANG", "TZ", "OMP_", "OPENBLAS_", "MKL_", "NUMEXPR_", "VECLIB_",
-            "MPL", "SYMPY", "IPYTHON", "JUPYTER", "XDG_", "HOME", "TMPDIR", "NUTRUNNER_",
-            "PYDEVD", "DEBUGPY")
+            "NPY_", "NUMPY_", "SCIPY_", "MPL", "SYMPY", "IPYTHON", "JUPYTER", "XDG_", "HOME",
+            "TMPDIR", "NUTRUNNER_", "PYDEVD", "DEBUGPY")
+#: Of those, the ones that name files or folders the imports read: a relative value (or an
+#: empty entry of PYTHONPATH) is resolved against the folder the parent imported in.
+PATH_VARIABLES = ("PYTHONPATH", "PYTHONSTARTUP", "MATPLOTLIBRC", "MPLCONFIGDIR", "IPYTHONDIR",
+                  "JUPYTER_CONFIG_DIR", "JUPYTER_DATA_DIR", "JUPYTER_PATH", "XDG_CONFIG_HOME",
+                  "XDG_CACHE_HOME", "HOME", "TMPDIR", "NUTRUNNER_CACHE")
 #: How long the parent waits for a stand-in's request [s].
 REQUEST_TIMEOUT = 5.0
 
@@ -99,17 +105,29 @@ def _differs(env: dict, start_env: dict) -> list[str]:
     return sorted(k for k in keys if k.startswith(AT_START) and env.get(k) != start_env.get(k))
 
 
-def _same_rc(folder: str, parent_folder: str) -> bool:
-    """Whether matplotlib imported in ``folder`` reads what it read in the parent's folder.
+def _reads_folder(folder, env) -> bool:
+    """Whether importing the preloaded modules in ``folder`` reads something of that folder.
 
-    The only thing the preloaded modules take from the folder they are imported in is a
-    ``matplotlibrc`` there (matplotlib's first place to look): the same folder, or two folders
-    without one, give the same modules.
+    A ``matplotlibrc`` there (matplotlib's first place to look), or a relative path in one of
+    :data:`PATH_VARIABLES` (resolved against it). Nothing else the parent imports takes
+    anything from the folder it is imported in.
     """
-    def has_rc(where):
-        return os.path.isfile(os.path.join(where, "matplotlibrc"))
+    if os.path.isfile(os.path.join(folder, "matplotlibrc")):
+        return True
+    for name in PATH_VARIABLES:
+        value = env.get(name)
+        if value and any(not os.path.isabs(part) for part in value.split(os.pathsep)):
+            return True
+    return False
 
-    return folder == parent_folder or not (has_rc(folder) or has_rc(parent_folder))
+
+def _serves(folder: str, parent_folder: str, env: dict) -> bool:
+    """Whether a kernel in ``folder`` can be forked from a parent that imported in its own.
+
+    The same folder; or two folders that the imports read nothing of (:func:`_reads_folder`).
+    """
+    return folder == parent_folder or not (_reads_folder(folder, env)
+                                           or _reads_folder(parent_folder, env))
 
 
 def _die_with_parent(parent: int) -> None:
@@ -287,9 +305,10 @@ class _Parent:
             size = struct.unpack("!I", _recv_exactly(conn, 4, head[:4]))[0]
             request = json.loads(_recv_exactly(conn, 4 + size, head)[4:])
             differs = _differs(request["env"], self.start_env)
-            if not _same_rc(request["cwd"], self.cwd) or differs or len(fds) != 3:
-                print(f"kernel parent: a usual kernel for {request['cwd']} (its matplotlibrc "
-                      f"is not that of {self.cwd}, or it differs in {differs})",
+            if not _serves(request["cwd"], self.cwd, request["env"]) or differs or \
+                    len(fds) != 3:
+                print(f"kernel parent: a usual kernel for {request['cwd']} (the imports read "
+                      f"that folder or {self.cwd}, or it differs in {differs})",
                       file=sys.stderr, flush=True)
                 conn.sendall(b"usual\n")
                 return
@@ -418,25 +437,38 @@ def kernel_parent(log: Path | None = None, cwd: Path | None = None):
             return
         try:
             yield KernelParent(path, proc)
-        finally:                    # it kills what is left of its kernels, then ends; while
-            with contextlib.suppress(OSError):      # still importing, it is killed
-                proc.stdin.close()
-            try:
-                proc.wait(timeout=0.5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        finally:
+            _end_parent(proc)
+
+
+def _end_parent(proc: subprocess.Popen) -> None:
+    """End a kernel parent (it kills what is left of its kernels); one still importing is killed."""
+    with contextlib.suppress(OSError):
+        proc.stdin.close()
+    try:
+        proc.wait(timeout=0.5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 
 class _Kept:
-    """The kernel parent this process keeps for its later runs (:func:`kept_parent`)."""
+    """The kernel parent this process keeps for its later runs (:func:`kept_parent`).
+
+    Its folder (socket and log) is made with ``mkdtemp`` and removed by :func:`_drop_kept`
+    only, in the process that made it: a child forked from this process forgets the parent
+    (:func:`_forget_in_child`) and can neither end it nor remove its socket.
+    """
 
     lock = threading.Lock()
     key: tuple | None = None
     parent: KernelParent | None = None
-    stack: contextlib.ExitStack | None = None
+    home: str | None = None
     users = 0                       # runs using it now: it is not replaced under them
+
+
+_LIBRARY = Path(__file__).resolve().parents[1]
 
 
 def _kept_key(cwd: Path) -> tuple:
@@ -444,24 +476,31 @@ def _kept_key(cwd: Path) -> tuple:
 
     This process; the start-time environment (:data:`AT_START`: a kernel whose differs is
     started the usual way); the library's sources as the parent imported them (an edited file
-    needs a parent that imports it); and the folder, where a ``matplotlibrc`` there is read.
+    needs a parent that imports it); and, where the imports read the folder
+    (:func:`_reads_folder`), the folder and its ``matplotlibrc`` as it is now.
     """
     env = tuple(sorted((k, v) for k, v in os.environ.items() if k.startswith(AT_START)))
-    library = Path(__file__).resolve().parents[1]
-    sources = tuple(sorted((str(f), f.stat().st_mtime_ns, f.stat().st_size)
-                           for f in library.rglob("*.py")))
-    folder = str(cwd) if os.path.isfile(os.path.join(cwd, "matplotlibrc")) else None
-    return os.getpid(), env, hash(sources), folder
+    sources = []
+    for f in _LIBRARY.rglob("*.py"):
+        with contextlib.suppress(OSError):     # an editor's lock file, a file just removed
+            st = f.stat()
+            sources.append((str(f), st.st_mtime_ns, st.st_size))
+    folder = None
+    if _reads_folder(cwd, os.environ):
+        rc = None
+        with contextlib.suppress(OSError):
+            st = os.stat(os.path.join(cwd, "matplotlibrc"))
+            rc = (st.st_mtime_ns, st.st_size)
+        folder = (str(cwd), rc)
+    return os.getpid(), env, hash(tuple(sorted(sources))), folder
 
 
 def _drop_kept() -> None:
-    """End the kept parent (and what is left of its kernels), if this process started it.
-
-    A child forked from this process (by multiprocessing, say) only forgets it.
-    """
-    if _Kept.stack is not None and _Kept.key[0] == os.getpid():
-        _Kept.stack.close()
-    _Kept.key = _Kept.parent = _Kept.stack = None
+    """End the kept parent (and what is left of its kernels) and remove its folder."""
+    if _Kept.parent is not None:
+        _end_parent(_Kept.parent.process)
+        shutil.rmtree(_Kept.home, ignore_errors=True)
+    _Kept.key = _Kept.parent = _Kept.home = None
 
 
 def _release_kept() -> None:
@@ -470,7 +509,29 @@ def _release_kept() -> None:
         _drop_kept()
 
 
+def _forget_in_child() -> None:
+    """In a child forked from this process: the kept parent is not the child's."""
+    _Kept.lock = threading.Lock()            # a thread of the parent may have held it
+    _Kept.key = _Kept.parent = _Kept.home = None
+    _Kept.users = 0
+
+
 atexit.register(_release_kept)
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_in_child)
+
+
+def _start_kept(cwd: Path, key: tuple) -> None:
+    """Start the parent to keep for ``key`` (under the lock); none where no socket is made."""
+    home = tempfile.mkdtemp(prefix="nutrunner-kept-")
+    try:
+        proc = _start_parent(str(Path(home) / "parent.sock"), Path(home) / "kernel-parent.log",
+                             cwd if key[3] else Path(home))
+    except OSError:             # no socket here (a path too long, ...): the usual kernels
+        shutil.rmtree(home, ignore_errors=True)
+        return
+    _Kept.key, _Kept.parent, _Kept.home = key, KernelParent(str(Path(home) / "parent.sock"),
+                                                            proc), home
 
 
 @contextlib.contextmanager
@@ -481,10 +542,13 @@ def kept_parent(cwd: Path | None = None):
     of this process with the same :func:`_kept_key` forks its kernels from it too. Starting a
     parent costs about 3 s of one core, more than a small notebook's whole run, and a process
     that runs notebooks again and again (a test session) would pay it each time. One parent is
-    kept; it ends with the process, or when a run needs another. The kernels end with their
-    run (:func:`.notebooks.execute_all` kills them), as before. It serves every folder without
-    a ``matplotlibrc`` (:func:`_same_rc`), so it runs in a folder of its own, unless the
-    notebooks' folder has one.
+    kept; it ends with the process, or when a run needs another and none uses it (a run that
+    needs another meanwhile gets one of its own, ended with its block). The kernels end with
+    their run (:func:`.notebooks.execute_all` kills them), as before. It serves every folder
+    the imports read nothing of (:func:`_serves`), so it runs in a folder of its own, unless
+    the run's folder is one they read. Not seen by a kept parent: an edit of the user's own
+    matplotlib settings, or a package upgraded, while the process runs (a new process sees
+    them).
     """
     if not available():
         yield None
@@ -492,29 +556,23 @@ def kept_parent(cwd: Path | None = None):
     cwd = Path(cwd or os.getcwd()).resolve()
     key = _kept_key(cwd)
     kept = None
-    with _Kept.lock:
-        if _Kept.users == 0 and (_Kept.key != key or not _Kept.parent.alive()):
-            _drop_kept()                     # another run's, or ended: replaced
-            stack = contextlib.ExitStack()
-            home = stack.enter_context(tempfile.TemporaryDirectory(prefix="nutrunner-kept-"))
-            parent = stack.enter_context(kernel_parent(Path(home) / "kernel-parent.log",
-                                                       cwd=cwd if key[3] else Path(home)))
-            if parent is None:
-                stack.close()
-            else:
-                _Kept.key, _Kept.parent, _Kept.stack = key, parent, stack
-        if _Kept.key == key and _Kept.parent.alive():
-            _Kept.users += 1
-            kept = _Kept.parent
-    if kept is None:                 # another run uses the kept one: a parent of its own
-        with kernel_parent(cwd=cwd) as parent:
-            yield parent
-        return
     try:
+        with _Kept.lock:
+            if _Kept.users == 0 and (_Kept.key != key or not _Kept.parent.alive()):
+                _drop_kept()                 # another run's, or ended: replaced
+                _start_kept(cwd, key)
+            if _Kept.key == key and _Kept.parent.alive():
+                kept = _Kept.parent
+                _Kept.users += 1
+        if kept is None:             # another run uses the kept one: a parent of its own
+            with kernel_parent(cwd=cwd) as parent:
+                yield parent
+            return
         yield kept
     finally:
-        with _Kept.lock:
-            _Kept.users -= 1
+        if kept is not None:
+            with _Kept.lock:
+                _Kept.users -= 1
 
 
 def forkable(cmd: list[str], spec_env: dict | None) -> bool:
