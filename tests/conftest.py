@@ -26,8 +26,9 @@ def pytest_configure(config):
             made[env] = os.environ[env] = tempfile.mkdtemp(prefix=prefix)
     config.stash[_MADE_KEY] = made
     # pytest-xdist hands out the test files in the order the collection sorts them
-    # (pytest_collection_modifyitems below), not by their number of tests
-    config.option.loadscopereorder = False
+    # (pytest_collection_modifyitems below), not by their number of tests, unless asked to
+    if "--loadscope-reorder" not in config.invocation_params.args:
+        config.option.loadscopereorder = False
 
 
 #: The test files that take tens of seconds each (whole-workbook runs, report builds, a browser),
