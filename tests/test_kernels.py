@@ -278,8 +278,12 @@ def test_a_kept_parent_in_use_is_not_replaced_a_dead_one_is_and_a_child_forgets_
         assert first.alive() and not own.alive(), "its own parent ends with its block"
         pid = os.fork()
         if pid == 0:                                     # a forked child: not its parent
-            kernels._release_kept()
-            os._exit(0 if kernels._Kept.parent is None else 1)
+            code = 1
+            try:
+                kernels._release_kept()
+                code = 0 if kernels._Kept.parent is None else 1
+            finally:
+                os._exit(code)                           # never back into pytest
         assert os.waitpid(pid, 0)[1] == 0
         assert first.alive() and os.path.exists(first.path), "the child ended it"
     with kernels.kept_parent(tmp_path) as second:        # not in use now: replaced

@@ -90,9 +90,10 @@ def test_a_notebooks_key_table_reads_an_empty_list_as_none_and_why(P, monkeypatc
         return data
 
     monkeypatch.setattr(results, "compute", with_empty)
-    rows = {r[0]: r[1] for r in tables.key_table("task06", P).rows}
-    assert rows["task06.f_osc"] == f"none ({results.key_info('task06.f_osc').empty})"
-    assert rows["task06.f_damped_pairs"] == "none (all poles are real)"
+    rows = {r[0]: r[1:] for r in tables.key_table("task06", P).rows}
+    assert rows["task06.f_osc"] == [f"none ({results.key_info('task06.f_osc').empty})", ""]
+    assert rows["task06.f_damped_pairs"] == ["none (all poles are real)", ""]
+    assert rows["task06.tau_mech"][1] == "s"                  # a number keeps its unit
     assert "[]" not in repr(tables.key_table("task06", P))
 
 

@@ -438,6 +438,10 @@ class KeyInfo:
         """
         return DISPLAY_UNITS.get(unit or self.unit, 1.0)
 
+    def none(self) -> str:
+        """How an empty list of this key reads: "none", with why where the key says."""
+        return f"none ({self.empty})" if self.empty else "none"
+
 
 _I = KeyInfo
 _W = dict(unit="rad/s", also="rpm")

@@ -54,7 +54,6 @@ def _getattr(name: str):
 
 
 _STAND_IN = types.ModuleType(NAME, "A stand-in that imports rfc3987_syntax when first used.")
-_STAND_IN._stand_in = True
 _STAND_IN.is_valid_syntax = _is_valid_syntax
 _STAND_IN.__getattr__ = _getattr
 

@@ -452,7 +452,6 @@ def _end_parent(proc: subprocess.Popen) -> None:
         proc.wait()
 
 
-
 class _Kept:
     """The kernel parent this process keeps for its later runs (:func:`kept_parent`).
 
@@ -524,14 +523,14 @@ if hasattr(os, "register_at_fork"):
 def _start_kept(cwd: Path, key: tuple) -> None:
     """Start the parent to keep for ``key`` (under the lock); none where no socket is made."""
     home = tempfile.mkdtemp(prefix="nutrunner-kept-")
+    path = os.path.join(home, "parent.sock")
     try:
-        proc = _start_parent(str(Path(home) / "parent.sock"), Path(home) / "kernel-parent.log",
+        proc = _start_parent(path, Path(home) / "kernel-parent.log",
                              cwd if key[3] else Path(home))
     except OSError:             # no socket here (a path too long, ...): the usual kernels
         shutil.rmtree(home, ignore_errors=True)
         return
-    _Kept.key, _Kept.parent, _Kept.home = key, KernelParent(str(Path(home) / "parent.sock"),
-                                                            proc), home
+    _Kept.key, _Kept.parent, _Kept.home = key, KernelParent(path, proc), home
 
 
 @contextlib.contextmanager

@@ -153,7 +153,7 @@ def _value_cells(key: str, value) -> tuple[str, str]:
     unit = "" if info.unit == "-" else info.unit
     if isinstance(value, (list, tuple)):
         if not value:
-            return f"none ({info.empty})" if info.empty else "none", ""
+            return info.none(), ""
         return ", ".join(eng(v / info.factor()) for v in value), unit
     if 0 < abs(value) < keyres.TINY:
         return f"&lt; {eng(keyres.TINY / info.factor())}", unit
