@@ -69,7 +69,8 @@ def _run(path, parent=None, **kw):
     for key, value in kw.items():
         setattr(client, key, value)
     client.execute()
-    return nb
+    # as execute_all does: where the kernel flushed within a print is timing, not the kernel
+    return notebooks.coalesce_streams(nb)
 
 
 def _text(cell) -> str:
