@@ -686,8 +686,10 @@ def test_the_estimate_of_the_rest_uses_the_previous_times_of_what_is_left():
     prog.close()
     naive = report._Progress(paths, 2, io.StringIO(), expected={"task01.ipynb": 10.0})
     naive(SimpleNamespace(path=paths[0], seconds=5.0, ok=True))
-    elapsed = time.perf_counter() - naive.t0
-    assert naive.estimate() == pytest.approx(elapsed * 2, rel=0.5)   # some left unknown
+    before = time.perf_counter() - naive.t0
+    estimate = naive.estimate()                  # some left unknown: the mean so far, twice
+    after = time.perf_counter() - naive.t0
+    assert 2 * before <= estimate <= 2 * after
     naive.close()
 
 
