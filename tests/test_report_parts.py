@@ -602,6 +602,48 @@ def test_no_browser_still_writes_the_html(tmp_path, monkeypatch):
     assert "class='contents'" in printable and "<pre" in printable   # the whole, printable
 
 
+
+def test_the_browser_starts_while_the_kernel_parent_imports_and_prints_after_the_notebooks(
+        tmp_path, monkeypatch):
+    """Chromium's start (~1.5 s) overlaps the kernel parent's imports, not the end of the run."""
+    from nutrunner_lib.workbook import kernels
+
+    events = []
+
+    class Printer:
+        def __init__(self, executable, paper, footer):
+            self.footer = footer
+
+        def __enter__(self):
+            # the run's kept parent is already started (importing) when the browser starts
+            events.append(("browser", kernels._Kept.users, kernels._Kept.parent is not None
+                           and kernels._Kept.parent.alive()))
+            return self
+
+        def __exit__(self, *exc):
+            events.append(("browser closed",))
+
+        def print(self, html_path, pdf_path, draft=False):
+            events.append(("print",))
+            Path(pdf_path).write_bytes(b"%PDF-1.4\n")
+
+    def run(*args, **kw):
+        events.append(("notebooks",))
+        return notebooks.execute_all(*args, **kw)
+
+    monkeypatch.setattr(report, "find_browser", lambda browser: Path("/fake/chromium"))
+    monkeypatch.setattr(report, "Printer", Printer)
+    monkeypatch.setattr(report, "execute_all", run)
+    monkeypatch.setattr(report, "_destinations", lambda pdf: {})
+    monkeypatch.setattr(report, "pdf_page_count", lambda pdf: 1)
+    res = build_report(tmp_path / "out", notebooks=[make_notebook(tmp_path / "task01_x.ipynb",
+                                                                  "print(1)")])
+    assert not res.failures and res.pdf_pages == 1
+    kinds = [e[0] for e in events]
+    assert kinds[:2] == ["browser", "notebooks"] and kinds[-1] == "browser closed", events
+    assert set(kinds[2:-1]) == {"print"}, events
+    assert events[0][1] >= 1 and events[0][2], events      # the parent held, alive
+
 # --- numbers ---------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("value, text", [

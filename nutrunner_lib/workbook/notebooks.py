@@ -27,7 +27,7 @@ from . import kernels
 
 __all__ = ["NOTEBOOK_DIR", "Interrupted", "Outcome", "optional", "notebook_client",
            "execute_notebook", "execute_all", "write_atomic", "notebook_text", "default_jobs",
-           "task_notebooks", "handle_signals", "refresh"]
+           "task_notebooks", "handle_signals", "refresh", "kernel_parent_for"]
 
 NOTEBOOK_DIR = Path(__file__).resolve().parents[2] / "notebooks"
 #: Longest a single cell may run [s] before its notebook fails.
@@ -311,6 +311,16 @@ def handle_signals():
             signal.signal(s, handler)
 
 
+def kernel_parent_for(paths):
+    """The kept kernel parent (:func:`.kernels.kept_parent`) a run of ``paths`` forks from.
+
+    For the folder most of the notebooks are in (the others get usual kernels). Entered before
+    :func:`execute_all`, it starts importing at once, and the run finds it ready sooner.
+    """
+    folders = [Path(p).resolve().parent for p in paths]
+    return kernels.kept_parent(cwd=max(folders, key=folders.count))
+
+
 def execute_all(paths, jobs: int | None = None, timeout: int = CELL_TIMEOUT,
                 on_done: Callable[[Outcome], None] | None = None,
                 log_dir: Path | None = None, forked: bool = True) -> list[Outcome]:
@@ -350,10 +360,7 @@ def execute_all(paths, jobs: int | None = None, timeout: int = CELL_TIMEOUT,
     with contextlib.ExitStack() as stack:
         if log_dir is None:
             log_dir = stack.enter_context(tempfile.TemporaryDirectory(prefix="nutrunner-logs-"))
-        # forked kernels for the folder most of the notebooks are in (the others: usual ones)
-        folders = [p.resolve().parent for p in paths]
-        parent = stack.enter_context(kernels.kept_parent(
-            cwd=max(folders, key=folders.count))) if forked and paths else None
+        parent = stack.enter_context(kernel_parent_for(paths)) if forked and paths else None
         run = _Run(paths, jobs, timeout, log_dir, on_done or (lambda outcome: None), parent)
         worker = threading.Thread(target=run._thread, name="notebooks", daemon=True)
         _stop_hooks.append(run.stop)

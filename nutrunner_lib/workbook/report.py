@@ -59,6 +59,7 @@ from .notebooks import (
     default_jobs,
     execute_all,
     handle_signals,
+    kernel_parent_for,
     notebook_text,
     optional,
     task_notebooks,
@@ -828,8 +829,37 @@ def _stale(found: dict, data: dict) -> str | None:
             f"{more}); run it again, or build without --as-saved")
 
 
-def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper, browser,
-           as_saved, stream) -> None:
+def _start_printer(stack: contextlib.ExitStack, paths, *, pdf: bool, browser, paper: str,
+                   run_notebooks: bool):
+    """The PDF's browser, started before the notebooks run: ``(printer, why there is none)``.
+
+    Starting Chromium takes about 1.5 s; the notebooks' kernel parent, for its imports, about
+    3-4 s of one core before the first kernel, while the other core waits. So the parent is
+    started first (the run then finds it kept), and the browser meanwhile; it waits, idle,
+    until the notebooks are done. Both end with ``stack``.
+    """
+    if not pdf:
+        return None, None
+    try:
+        executable = find_browser(browser)
+    except BrowserNotFound as exc:
+        return None, exc
+    if run_notebooks and paths:
+        stack.enter_context(kernel_parent_for(paths))
+    footer = html.escape(f"{TITLE} · commit {_git('rev-parse', '--short', 'HEAD') or 'unknown'}")
+    return stack.enter_context(Printer(executable, paper, footer)), None
+
+
+def _build(new, out, paths, result, *, pdf, browser, paper, as_saved, **rest) -> None:
+    with contextlib.ExitStack() as stack:
+        printer, no_browser = _start_printer(stack, paths, pdf=pdf, browser=browser,
+                                             paper=paper, run_notebooks=not as_saved)
+        _build_with(new, out, paths, result, pdf=pdf, printer=printer, no_browser=no_browser,
+                    paper=paper, as_saved=as_saved, **rest)
+
+
+def _build_with(new, out, paths, result, *, in_place, pdf, printer, no_browser, jobs, code,
+                extras, paper, as_saved, stream) -> None:
     t0 = time.perf_counter()
     if as_saved:
         outcomes = [_saved(p) for p in paths]
@@ -970,20 +1000,16 @@ def _build(new, out, paths, result, *, in_place, pdf, jobs, code, extras, paper,
     if not pdf:
         return
     t3 = time.perf_counter()
-    try:
-        executable = find_browser(browser)
-    except BrowserNotFound as exc:
+    if printer is None:
         # the printable whole is still written: any browser's print dialog makes a PDF of it
         # (without the contents' page numbers)
         _write_printable(new / "appendix.html", front, "".join(bodies), front_entries, None)
-        result.pdf_note = f"PDF skipped: {exc}"
+        result.pdf_note = f"PDF skipped: {no_browser}"
         return
-    footer = html.escape(f"{TITLE} · commit {prov['short']}")
-    with Printer(executable, paper, footer) as printer:
-        result.pdf_pages = _print_pdf(new, front, "".join(bodies), front_entries, printer,
-                                      kind=pdf_kind(paper, code, extras))
+    result.pdf_pages = _print_pdf(new, front, "".join(bodies), front_entries, printer,
+                                  kind=pdf_kind(paper, code, extras))
     result.pdf = new / "appendix.pdf"
-    result.seconds["pdf"] = time.perf_counter() - t3
+    result.seconds["pdf"] = time.perf_counter() - t3     # the browser started before the notebooks
 
 
 def main(args) -> int:
