@@ -111,12 +111,14 @@ def test_the_vectorised_route_says_not_reached_for_a_stall(P):
     weak = batch.run_batch(fam, 0.01, 0.0, k0, batch.Strategy("torque", T_target=25.0),
                            t_max=5.0, coast=False)
     assert weak.outcome[0] == "not reached" and np.isnan(weak.t_stop[0])
-    # given time, the nut comes to rest and the stall is certain: the run ends there, early
-    t0 = time.perf_counter()
-    weak = batch.run_batch(fam, [0.01, 0.1], [0.0, 27.0], k0,
-                           batch.Strategy("torque", T_target=25.0), t_max=1e3, coast=False)
-    assert time.perf_counter() - t0 < 1.0
+    # given time, the nut comes to rest and the stall is certain: the run ends there, early,
+    # however long it was allowed (counted in steps, not in this machine's seconds)
+    runs = {t_max: batch.run_batch(fam, [0.01, 0.1], [0.0, 27.0], k0,
+                                   batch.Strategy("torque", T_target=25.0), t_max=t_max,
+                                   coast=False) for t_max in (50.0, 1e3)}
+    weak = runs[1e3]
     assert list(weak.outcome) == ["stalled", "stopped"] and np.isnan(weak.t_stop[0])
+    assert weak.steps == runs[50.0].steps < 0.05 * 1e3 / batch.STEP
 
 
 def test_the_unreached_report_keeps_what_did_happen(P):
