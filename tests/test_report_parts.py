@@ -107,7 +107,7 @@ def _saved_answer(path, value_si, key="task03.k_p"):
     return path
 
 
-def test_as_saved_names_notebooks_not_run_failed_or_stale(tmp_path):
+def test_as_saved_names_notebooks_not_run_failed_or_stale(tmp_path, monkeypatch):
     k_p = keyres.compute(studies=False, drivetrain=False)["results"]["task03.k_p"]
     fresh = _saved_answer(tmp_path / "task03_fresh.ipynb", k_p)
     stale = _saved_answer(tmp_path / "task03_stale.ipynb", 1.5 * k_p)
@@ -122,9 +122,11 @@ def test_as_saved_names_notebooks_not_run_failed_or_stale(tmp_path):
     back = _saved_answer(tmp_path / "task03_back.ipynb", None)
     paths = [fresh, stale, never, tmp_path / "task05_broken.ipynb", gone, back]
     before = {p: p.read_bytes() for p in paths}
-    t0 = time.monotonic()
+    def no_kernel(*args, **kw):
+        raise AssertionError("--as-saved ran the notebooks")
+
+    monkeypatch.setattr(report, "execute_all", no_kernel)
     res = build_report(tmp_path / "out", pdf=False, notebooks=paths, as_saved=True)
-    assert res.seconds["notebooks"] < 5 and time.monotonic() - t0 < 120     # no kernel
     failed = dict(res.failures)
     assert set(failed) == {"task03_stale.ipynb", "task04_never.ipynb", "task05_broken.ipynb",
                            "task03_gone.ipynb", "task03_back.ipynb"}
