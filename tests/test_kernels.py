@@ -297,12 +297,20 @@ def test_a_kept_parent_in_use_is_not_replaced_a_dead_one_is_and_a_child_forgets_
 
 def test_a_dead_kernel_is_a_dead_kernel_even_with_a_forked_child(tmp_path):
     path = _notebook(tmp_path / "dying.ipynb",
-                     "import os, time\nif os.fork() == 0:\n    time.sleep(30)\n    os._exit(0)",
+                     "import os, time\nif os.fork() == 0:\n"
+                     "    open('child.pid', 'w').write(str(os.getpid()))\n"
+                     "    time.sleep(600)\n    os._exit(0)",
                      "os._exit(3)")
     t0 = time.monotonic()
-    (outcome,) = notebooks.execute_all([path], 1)
-    assert outcome.kernel_died and "the kernel died" in outcome.error
-    assert time.monotonic() - t0 < 20
+    try:
+        (outcome,) = notebooks.execute_all([path], 1)
+        assert outcome.kernel_died and "the kernel died" in outcome.error
+        # not kept waiting for the child (a machine 5x slower than this one needs some 25 s)
+        assert time.monotonic() - t0 < 300
+    finally:
+        # a child outlives its dead kernel here, as it does a kernel started the usual way
+        with contextlib.suppress(OSError, ValueError):
+            os.kill(int((tmp_path / "child.pid").read_text()), signal.SIGKILL)
 
 
 def test_only_this_interpreters_own_kernel_is_forked(tmp_path):
