@@ -297,6 +297,18 @@ def test_pdf_footer_numbers_pages_and_names_the_commit(pdf):
 
 
 @needs_browser
+def test_pdf_text_reads_as_typed_without_ligatures(pdf):
+    """No "ff", "fi", "fl" printed as one glyph: the text copied from the PDF is the text
+    written (a commit such as 98cffad, "stiffness"), as text extraction and search see it."""
+    for p in pdf["pages"]:
+        for text in (p.body_text, p.footer_text):
+            found = re.findall("[\ufb00-\ufb06]", text)
+            assert not found, (p.number, found, text[:200])
+    words = " ".join(p.body_text for p in pdf["pages"])
+    assert "stiffness" in words and "first" in words
+
+
+@needs_browser
 def test_pdf_has_no_blank_or_near_empty_pages(pdf):
     starts = sorted(set(pdf["dest"][k] for k in pdf["dest"]
                         if k.startswith("task") or k.endswith("-title") or k == PART_ID))

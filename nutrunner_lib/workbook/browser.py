@@ -173,6 +173,7 @@ class Printer:
         """
         self._page.goto(Path(html_path).resolve().as_uri(), wait_until="load")
         footer = (f"<div style='font-family: DejaVu Sans, Arial, sans-serif; font-size: 9pt; "
+                  f"font-variant-ligatures: none; "
                   f"color: #444; width: 100%; margin: 0 15mm; display: flex; "
                   f"justify-content: space-between'><span>{self.footer}</span>"
                   f"<span><span class='pageNumber'></span> / <span class='totalPages'></span>"

@@ -32,7 +32,9 @@ CSS = """
 @page { margin: 13mm 13mm 16mm 13mm; }
 span.num { white-space: nowrap; }
 html { font-family: "DejaVu Sans", "Liberation Sans", Arial, Helvetica, sans-serif;
-       font-size: 10.5pt; line-height: 1.38; color: #111; }
+       font-size: 10.5pt; line-height: 1.38; color: #111;
+       /* no "ff" as one glyph: the PDF's text (a commit, "stiffness") copies and reads as typed */
+       font-variant-ligatures: none; }
 body { max-width: 190mm; margin: 1.5em auto; padding: 0 1em; }
 h1 { font-size: 17pt; margin: 0 0 0.6em; } h2 { font-size: 13.5pt; margin: 1.2em 0 0.4em; }
 h3 { font-size: 11.5pt; margin: 1em 0 0.3em; } h4 { font-size: 10.5pt; }
