@@ -135,19 +135,20 @@ def key_table(prefix: str, P: Parameters | None = None) -> Table:
     studies = [t for t in results.STUDIES if t.startswith(prefix) or prefix.startswith(t)]
     data = results.compute(P, studies=studies, drivetrain=prefix >= "task06")["results"]
 
+    def empty(v):     # as on the front page: "none", and why, without a unit
+        return isinstance(v, (list, tuple)) and not v
+
     def show(k, v):   # round-off: 0 below the computation's tolerance, else a bound
-        if isinstance(v, (list, tuple)) and not v:     # as the front page: "none", and why
+        if empty(v):
             return results.key_info(k).none()
         if isinstance(v, float) and abs(v) < results.TOLERANCE.get(k, 0.0):
             return "0"
         tiny = isinstance(v, float) and 0 < abs(v) < results.TINY
         return f"< {results.TINY:g}" if tiny else fmt(v, 5)
 
-    def unit(k, v):   # none has no unit (as on the front page)
-        return "" if isinstance(v, (list, tuple)) and not v else results.unit_of(k)
-
     return Table(["key", "value", "unit"],
-                 [[k, show(k, v), unit(k, v)] for k, v in data.items()
+                 [[k, show(k, v), "" if empty(v) else results.unit_of(k)]
+                  for k, v in data.items()
                   if k.startswith(prefix)], title=f"Key results: {prefix} (SI)")
 
 

@@ -356,8 +356,13 @@ def pages_root() -> Path:
     return Path(__file__).resolve().parents[2]
 
 
+def _short_commit() -> str:
+    """The checkout's commit, abbreviated (the cover's and the footer's)."""
+    return _git("rev-parse", "--short", "HEAD") or "unknown"
+
+
 def _provenance() -> dict:
-    commit = _git("rev-parse", "--short", "HEAD") or "unknown"
+    commit = _short_commit()
     dirty = _git("status", "--porcelain", "--untracked-files=no")
     date = _git("log", "-1", "--format=%cd", "--date=format:%Y-%m-%d") or "unknown"
     versions = []
@@ -846,7 +851,7 @@ def _start_printer(stack: contextlib.ExitStack, paths, *, pdf: bool, browser, pa
         return None, exc
     if run_notebooks and paths:
         stack.enter_context(kernel_parent_for(paths))
-    footer = html.escape(f"{TITLE} · commit {_git('rev-parse', '--short', 'HEAD') or 'unknown'}")
+    footer = html.escape(f"{TITLE} · commit {_short_commit()}")
     return stack.enter_context(Printer(executable, paper, footer)), None
 
 
