@@ -15,6 +15,7 @@ import re
 import subprocess
 import sys
 import time
+from html import unescape
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -408,6 +409,42 @@ def test_lead_ins_stay_with_what_they_lead_to(pdf):
             for p in pdf["pages"] if p.body_text.strip()]
     on_lead_in = [line[-60:] for line in ends if line.rstrip().endswith(":")]
     assert len(on_lead_in) <= 2, on_lead_in
+
+
+def _squeezed(text: str) -> str:
+    """Text without any white space: as the page's extracted text and the HTML both read."""
+    return re.sub(r"\s+", "", text)
+
+
+def _html_text(fragment: str) -> str:
+    """The text an HTML fragment shows, squeezed (:func:`_squeezed`)."""
+    return _squeezed(unescape(re.sub(r"<[^>]+>", "", fragment)))
+
+
+@needs_browser
+def test_no_page_ends_with_a_tables_head(report, pdf):
+    """A table's head row is printed with its first rows, never alone at a page's foot (the
+    reader would turn the page to a table without its head). Without the rule, the heads of
+    four tables ended pages (tasks 9 and 10, and beyond the exercise)."""
+    printed = (report["out"] / "appendix.html").read_text(encoding="utf-8")
+    heads = {_html_text(h) for h in re.findall(r"<thead>(.*?)</thead>", printed, re.S)}
+    assert len(heads) > 20
+    ends = [(p.number, h) for p in pdf["pages"] for h in heads
+            if _squeezed(p.body_text).endswith(h)]
+    assert not ends, ends
+
+
+@needs_browser
+def test_a_short_output_prints_on_one_page(report, pdf):
+    """An output of a few lines (a matrix, a list of poles) is read whole: it is never split
+    between two pages. Without the rule, task 8's stiffness matrix K was."""
+    printed = (report["out"] / "appendix.html").read_text(encoding="utf-8")
+    shorts = [_html_text(t) for t in re.findall(r"<pre class='out short'>(.*?)</pre>", printed,
+                                                re.S)]
+    assert len(shorts) > 40
+    bodies = [_squeezed(p.body_text) for p in pdf["pages"]]
+    split = [t[:60] for t in shorts if not any(t in body for body in bodies)]
+    assert not split, split
 
 
 @needs_browser

@@ -83,12 +83,14 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
   p:has(+ ul, + ol, + table) { break-after: avoid; }
   div.lead-in, div.lead-in > :last-child { break-after: avoid; }
   tr.group { break-after: avoid; }
+  /* a table's head never ends a page: its first row comes with it */
+  thead, thead tr { break-after: avoid; }
   /* a column's head breaks a long identifier at its parts (breakable_heads), not inside a
      word; its numbers never break */
   th { overflow-wrap: break-word; }
   img { width: var(--print-width, auto); max-height: 120mm; break-inside: avoid; }
   tr, math[display="block"] { break-inside: avoid; }
-  pre { break-inside: auto; }
+  pre { break-inside: auto; } pre.short { break-inside: avoid; }
   details.code { display: none; }
   a { color: inherit; text-decoration: none; }
 }
@@ -384,8 +386,21 @@ def _outputs_html(outputs) -> str:
                          f"</pre>")
         elif kind in ("display_data", "execute_result"):
             parts.append(_data_html(out.get("data", {})))
-    # consecutive text outputs read as one block
-    return re.sub(r"</pre><pre class='out'>", "\n", "".join(parts))
+    # consecutive text outputs read as one block, and a short one is printed on one page
+    joined = re.sub(r"</pre><pre class='out'>", "\n", "".join(parts))
+    return _SHORT_OUT.sub(_mark_short, joined)
+
+
+#: Text outputs of at most this many lines are printed on one page (a matrix is not split).
+SHORT_OUTPUT_LINES = 8
+_SHORT_OUT = re.compile(r"<pre class='out'>(.*?)</pre>", re.S)
+
+
+def _mark_short(match) -> str:
+    text = match.group(1)
+    if text.rstrip("\n").count("\n") < SHORT_OUTPUT_LINES:
+        return f"<pre class='out short'>{text}</pre>"
+    return match.group(0)
 
 
 def _code_html(source: str) -> str:
