@@ -25,8 +25,10 @@ __all__ = ["CSP", "CSS", "page", "render_notebook", "markdown_html", "mathml", "
 CSP = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; font-src data:; "
        "form-action 'none'; base-uri 'none'")
 WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
-WIDGET_NOTE = ("[interactive tuner: open the notebook in JupyterLab to use it; the static "
-               "figure next to it shows the chosen design]")
+#: What a printed page shows where a notebook has a live tuner: where to use it, and where it
+#: starts (a page moved to the part beyond the exercise has no figure "next to it").
+WIDGET_NOTE = ("[interactive tuner: it runs in JupyterLab only; open this task's notebook there "
+               "to use it. It starts at the gains of data/design.toml.]")
 
 CSS = """
 @page { margin: 13mm 13mm 16mm 13mm; }
