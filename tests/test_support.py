@@ -33,6 +33,18 @@ def test_parameter_table_is_generated_from_data(P):
     assert len(table.rows) == 3
 
 
+def test_a_seed_and_a_sample_size_are_printed_with_every_digit(P):
+    """A reader who types the printed seed gets the same draws: whole pure numbers keep every
+    digit (4 significant digits printed the seed 20261213 as 2.026e+07); others keep 4."""
+    keys = ["task13.seed", "task13.samples", "bolt.mu", "task16.seed"]
+    table = parameter_table(P, keys=keys)
+    for row, key in zip(table.rows, keys, strict=True):
+        value = P.entry(key).value
+        assert float(row[3]) == float(row[4]) == value, (key, row[3:5])
+        if float(value).is_integer():
+            assert row[3] == row[4] == str(int(value))
+    assert P.entry("task13.seed").value > 1e4         # more digits than fmt's 4
+
 def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_copy,
                                                                       monkeypatch):
     """After a Keep, the notebooks' tables and the report's front page say that the reasoning

@@ -84,8 +84,18 @@ def exactly(value: float) -> str:
 
 
 def as_given(value: float, unit: str) -> str:
-    """A value of ``data/`` with the unit it is written in (none for a pure number)."""
-    return f"{fmt(value)} {unit}" if unit.strip() not in ("", "1") else fmt(value)
+    """A value of ``data/`` with the unit it is written in (none for a pure number).
+
+    A whole pure number (a seed, a sample size) is printed with every digit: a reader who
+    types the printed seed must get the same draws.
+    """
+    return f"{fmt(value)} {unit}" if unit.strip() not in ("", "1") else _pure(value)
+
+
+def _pure(value: float) -> str:
+    """A pure number: a whole one with every digit, any other to :func:`fmt`'s digits."""
+    whole = float(value).is_integer() and abs(value) < 1e15
+    return exactly(value) if whole else fmt(value)
 
 
 def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
@@ -122,7 +132,7 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
             source = e.source
         printed = as_given(e.value, e.unit)
         si = f"{fmt(e.si_value)} {pretty_unit(e.si_unit)}" if pretty_unit(e.si_unit) != "-" \
-            else fmt(e.si_value)
+            else _pure(e.si_value)
         rows.append([e.key, e.symbol, e.description, printed, si, source])
     return Table(["key", "symbol", "description", "value (as given)", "SI", "source"], rows,
                  title, notes)
