@@ -28,6 +28,7 @@ from nutrunner_lib.display.plotting import (
 )
 from nutrunner_lib.models import motor
 from nutrunner_lib.sim.results import SimResult
+from nutrunner_lib.workbook.pages import figure_print_width, png_size
 
 #: Task 6's every-state figure: seven traces in two columns, labels up to 28 characters.
 TASK06_TRACES = [Trace("a", "φ_1 motor", "rad"), Trace("b", "φ_2 nut", "rad"),
@@ -102,6 +103,30 @@ def test_block_diagrams_name_each_sum_clear_of_its_signs(P, figures):
         assert overlapping_texts(ax.figure) == [], diagram.name
         names = [t.get_text() for t in ax.texts]
         assert all(b.name in names for b in diagram.blocks)   # every block still named
+
+
+def test_block_diagrams_print_their_signals_and_blocks_legibly(P, figures):
+    """Printed at the report's scale (the text width bounds the widest, task 3's, to 0.56 of
+    its size), a diagram's block labels and signal names print at 6.5 and 5.5 pt or more, its
+    blocks' grey names at 3.9 pt: before, task 3's printed at 5.6, 4.5 and 3.4 pt. A
+    derivative's name reads as one (i with a dot, not di with a subscript dt)."""
+    for diagram in (motor.block_diagram(P.motor), motor.reduced_block_diagram(P.motor),
+                    pd_block_diagram(P.motor, P.pd_gains)):
+        ax = draw(diagram)
+        png = io.BytesIO()
+        ax.figure.savefig(png, format="png", bbox_inches="tight")
+        width_mm = png_size(png.getvalue())[0]
+        scale = figure_print_width(png.getvalue()) / width_mm
+        labels = {b.label for b in diagram.blocks if b.kind != "sum"}
+        block_pt = [t.get_fontsize() * scale for t in ax.texts if t.get_text() in labels]
+        signal_pt = [t.get_fontsize() * scale for t in ax.texts if t.get_color() == "tab:blue"]
+        name_pt = [t.get_fontsize() * scale for t in ax.texts if t.get_color() == "0.5"]
+        assert len(block_pt) >= len(labels) and len(signal_pt) >= len(diagram.inputs) + 3
+        assert len(name_pt) == len(diagram.blocks)
+        assert min(block_pt) >= 6.5, (diagram.name, min(block_pt))
+        assert min(signal_pt) >= 5.5, (diagram.name, min(signal_pt))
+        assert min(name_pt) >= 3.9, (diagram.name, min(name_pt))
+    assert "$\\dot{i}$" in [t.get_text() for t in draw(motor.block_diagram(P.motor)).texts]
 
 
 def test_figures_printed_after_apply_style_are_checked_where_the_suite_asks(figures,

@@ -7,6 +7,8 @@ model; the only extra information is where each block sits.
 """
 from __future__ import annotations
 
+import re
+
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Circle, FancyBboxPatch
@@ -14,6 +16,15 @@ from matplotlib.patches import Circle, FancyBboxPatch
 from ..models.blockdiagram import BlockDiagram
 
 __all__ = ["draw"]
+
+#: Inches of figure per unit of the blocks' positions (closer, and the names of signals and
+#: sums would overlap).
+INCHES_PER_UNIT = 1.0
+#: Font sizes [pt] at the figure's natural size: a block's label (its gain or operator), a
+#: signal's name, a sum's sign, a block's name (small, grey), the title. A diagram prints at
+#: 0.45-0.65 of its natural size (the widest, task 3's, at the text width): signals at
+#: 4.5-6.5 pt, block labels at 5.4-7.8 pt (at 8 and 10 pt they printed at 3.6 and 4.5 pt).
+FONT = {"block": 12, "signal": 10, "sign": 12, "name": 7, "title": 11}
 
 
 def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
@@ -25,8 +36,8 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
     if ax is None:
         xs = [b.pos[0] for b in diagram.blocks] + [p[0] for p in diagram.input_pos.values()]
         ys = [b.pos[1] for b in diagram.blocks] + list(diagram.lanes.values())
-        _, ax = plt.subplots(figsize=(1.0 * (max(xs) - min(xs) + 2.5),
-                                      1.0 * (max(ys) - min(ys) + 1.6)))
+        _, ax = plt.subplots(figsize=(INCHES_PER_UNIT * (max(xs) - min(xs) + 2.5),
+                                      INCHES_PER_UNIT * (max(ys) - min(ys) + 1.6)))
     producers = {b.output: b for b in diagram.blocks}
 
     def half(b):
@@ -43,9 +54,9 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
         else:
             ax.add_patch(FancyBboxPatch((x - width / 2, y - height / 2), width, height,
                                         boxstyle="round,pad=0.02", fill=False, lw=1.2))
-            ax.text(x, y, b.label, ha="center", va="center", fontsize=10)
+            ax.text(x, y, b.label, ha="center", va="center", fontsize=FONT["block"])
         if b.kind != "sum":     # a sum's name goes where none of its signs is (below)
-            ax.text(x, y - height / 2 - 0.06, b.name, ha="center", va="top", fontsize=6,
+            ax.text(x, y - height / 2 - 0.06, b.name, ha="center", va="top", fontsize=FONT["name"],
                     color="0.5")
 
     def arrow(points):
@@ -86,11 +97,12 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
                 else:
                     xo = start[0] + 0.3 * d
                     pts = [start, (xo, start[1]), (xo, level), (cx, level), end]
-                signs.setdefault(consumer.name, set()).add(
-                    ("lower" if below else "upper", "right" if dx >= 0 else "left"))
+                signs.setdefault(consumer.name, set()).update(
+                    {("lower" if below else "upper", "right" if dx >= 0 else "left"),
+                     ("enters", "lower" if below else "upper")})
                 ax.text(cx + (0.07 if dx >= 0 else -0.07), end[1] + (-0.05 if below else 0.05),
                         minus, ha="left" if dx >= 0 else "right",
-                        va="top" if below else "bottom", fontsize=10, color="tab:red"
+                        va="top" if below else "bottom", fontsize=FONT["sign"], color="tab:red"
                         if signed.startswith("-") else "k")
             else:
                 e = -1.0 if consumer.flip else 1.0
@@ -107,7 +119,7 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
                     signs.setdefault(consumer.name, set()).add(
                         ("upper", "left" if e > 0 else "right"))
                     ax.text(end[0] - 0.03 * e, cy + 0.05, minus, ha="right" if e > 0
-                            else "left", va="bottom", fontsize=10, color="tab:red"
+                            else "left", va="bottom", fontsize=FONT["sign"], color="tab:red"
                             if signed.startswith("-") else "k")
             arrow(pts)
             taps.setdefault(sig, set()).add((round(pts[1][0], 6), round(pts[1][1], 6)))
@@ -122,22 +134,24 @@ def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
             taps.setdefault(sig, set()).add("out")
     for b in diagram.blocks:
         if b.kind == "sum":
-            _name_sum(ax, b, radius, signs.get(b.name, set()))
+            # its output's name is written above its out port: that corner is taken too
+            out_corner = ("upper", "left" if b.flip else "right")
+            _name_sum(ax, b, radius, signs.get(b.name, set()) | {out_corner})
     for b in diagram.blocks:
         (x, y), d = out_port(b)
-        ax.text(x + 0.06 * d, y + 0.05, _signal_label(b.output), fontsize=8,
+        ax.text(x + 0.06 * d, y + 0.05, _signal_label(b.output), fontsize=FONT["signal"],
                 color="tab:blue", ha="left" if d > 0 else "right", va="bottom")
         if len(taps.get(b.output, ())) > 1:
             ax.plot([x + 0.3 * d], [y], "o", color="k", ms=3)
     for sig in diagram.inputs:
         x, y = diagram.input_pos.get(sig, (0, 0))
-        ax.text(x, y + 0.05, _signal_label(sig), fontsize=8, color="tab:blue",
+        ax.text(x, y + 0.05, _signal_label(sig), fontsize=FONT["signal"], color="tab:blue",
                 ha="left", va="bottom")
     ax.set_aspect("equal")
     ax.autoscale_view()
     ax.margins(0.03)
     ax.axis("off")
-    ax.set_title(diagram.name, fontsize=10)
+    ax.set_title(diagram.name, fontsize=FONT["title"])
     return ax
 
 
@@ -149,17 +163,32 @@ SUM_NAME_CORNERS = (("lower", "left"), ("upper", "right"), ("lower", "right"),
 
 
 def _name_sum(ax, b, radius: float, taken: set) -> None:
-    """A sum's name, small and grey, at the first corner none of its signs takes."""
-    vertical, side = next((c for c in SUM_NAME_CORNERS if c not in taken), SUM_NAME_CORNERS[0])
+    """A sum's name, small and grey, at the first corner none of its signs takes.
+
+    Where every corner is taken (three inputs and the output's name), centred above or below
+    the circle, on a side no input enters from.
+    """
+    free = next((c for c in SUM_NAME_CORNERS if c not in taken), None)
     x, y = b.pos
+    if free is None:
+        vertical = "upper" if ("enters", "upper") not in taken else "lower"
+        up = vertical == "upper"
+        ax.text(x, y + (radius + 0.08 if up else -radius - 0.08), b.name, ha="center",
+                va="bottom" if up else "top", fontsize=FONT["name"], color="0.5")
+        return
+    vertical, side = free
     ax.text(x + (0.9 if side == "right" else -0.9) * radius,
             y + (radius + 0.02 if vertical == "upper" else -radius - 0.02), b.name,
             ha="left" if side == "right" else "right",
-            va="bottom" if vertical == "upper" else "top", fontsize=6, color="0.5")
+            va="bottom" if vertical == "upper" else "top", fontsize=FONT["name"], color="0.5")
 
 
 def _signal_label(name: str) -> str:
+    """A signal's name as mathematics: ``omega_ref`` as ω_ref, ``di_dt`` as i with a dot."""
     greek = {"omega": r"\omega", "alpha": r"\alpha", "tau": r"\tau"}
+    derivative = re.fullmatch(r"d([a-z]+)_dt", name)
+    if derivative:
+        return rf"$\dot{{{greek.get(derivative.group(1), derivative.group(1))}}}$"
     base, _, sub = name.partition("_")
     base = greek.get(base, base)
     return f"${base}_{{{sub}}}$" if sub else f"${base}$"

@@ -146,12 +146,12 @@ def block_diagram(p: MotorParams) -> BlockDiagram:
     """The motor as a Simulink-style diagram of gains, integrators and summing junctions."""
     blocks = (
         summer("sum_u", ["u", "-v_R", "-e_b"], "v_L", pos=(1.0, 0.0)),
-        gain("inv_L", "v_L", "di_dt", 1.0 / p.L, r"$\frac{1}{L}$", pos=(2.2, 0.0)),
+        gain("inv_L", "v_L", "di_dt", 1.0 / p.L, r"$1/L$", pos=(2.2, 0.0)),
         integrator("int_i", "di_dt", "i", pos=(3.5, 0.0)),
         gain("R", "i", "v_R", p.R, r"$R$", pos=(2.8, -1.2), flip=True),
         gain("k_M", "i", "T_m", p.k_M, r"$k_M$", pos=(4.9, 0.0)),
         summer("sum_T", ["T_m", "-T_b"], "T_J", pos=(6.2, 0.0)),
-        gain("inv_J", "T_J", "alpha", 1.0 / p.J, r"$\frac{1}{J}$", pos=(7.4, 0.0)),
+        gain("inv_J", "T_J", "alpha", 1.0 / p.J, r"$1/J$", pos=(7.4, 0.0)),
         integrator("int_w", "alpha", "omega", pos=(8.9, 0.0)),
         gain("b", "omega", "T_b", p.b, r"$b$", pos=(7.4, -1.2), flip=True),
         gain("k_E", "omega", "e_b", p.k_E, r"$k_E$", pos=(5.0, -2.4), flip=True),
@@ -232,10 +232,10 @@ def reduced_block_diagram(p: MotorParams) -> BlockDiagram:
     """The reduced motor as a diagram: the winding is a static gain 1/R."""
     blocks = (
         summer("sum_u", ["u", "-e_b"], "v_R", pos=(1.0, 0.0)),
-        gain("inv_R", "v_R", "i", 1.0 / p.R, r"$\frac{1}{R}$", pos=(2.2, 0.0)),
+        gain("inv_R", "v_R", "i", 1.0 / p.R, r"$1/R$", pos=(2.2, 0.0)),
         gain("k_M", "i", "T_m", p.k_M, r"$k_M$", pos=(3.5, 0.0)),
         summer("sum_T", ["T_m", "-T_b"], "T_J", pos=(4.8, 0.0)),
-        gain("inv_J", "T_J", "alpha", 1.0 / p.J, r"$\frac{1}{J}$", pos=(6.0, 0.0)),
+        gain("inv_J", "T_J", "alpha", 1.0 / p.J, r"$1/J$", pos=(6.0, 0.0)),
         integrator("int_w", "alpha", "omega", pos=(7.3, 0.0)),
         gain("b", "omega", "T_b", p.b, r"$b$", pos=(6.0, -1.2), flip=True),
         gain("k_E", "omega", "e_b", p.k_E, r"$k_E$", pos=(4.2, -2.4), flip=True),
