@@ -64,6 +64,10 @@ math { font-family: "DejaVu Math TeX Gyre", "Latin Modern Math", "STIX Two Math"
 math[display="block"] { margin: 0.4em 0; overflow-wrap: normal; }
 .output math[display="block"] { margin: 0.2em 0; }
 .note { color: #555; }
+/* an answer's key result, as its text form writes it: a reference, not part of the value */
+.nutrunner-answers li > code:last-child { color: #555; font-size: 85%; }
+.nutrunner-answers li > code:last-child::before { content: "["; }
+.nutrunner-answers li > code:last-child::after { content: "]"; }
 .failed { color: #b00020; font-weight: bold; }
 tr.estimate td { background: #fff4e0; }
 tr.changed td { background: #e8f0fe; }
