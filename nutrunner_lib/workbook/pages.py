@@ -479,11 +479,12 @@ def breakable_heads(fragment: str) -> str:
     """``fragment`` with breaks (``<wbr>``) in its column heads after ``.``, ``_``, ``/``, ``·``.
 
     For the PDF: a narrow column breaks a long identifier at its parts instead of inside a word
-    ("deviatio|n"); text inside tags and entities is left as it is.
+    ("deviatio|n"); text inside tags and entities is left as it is, and so is a unit in
+    brackets ("[V·s/rad]" is not printed as "[V·s/ rad]").
     """
     def head(m):
-        parts = re.split(r"(<[^>]*>|&[#\w]+;)", m.group(2))
-        inner = "".join(p if p.startswith(("<", "&")) and p.endswith((">", ";")) and len(p) > 1
+        parts = re.split(r"(<[^>]*>|&[#\w]+;|\[[^\]<>]*\])", m.group(2))
+        inner = "".join(p if len(p) > 1 and (p[0], p[-1]) in (("<", ">"), ("&", ";"), ("[", "]"))
                         else _HEAD_BREAKS.sub("<wbr>", p) for p in parts)
         return m.group(1) + inner + m.group(3)
     return _HEAD_CELL.sub(head, fragment)
