@@ -10,7 +10,7 @@ from scipy.optimize import brentq
 from nutrunner_lib.controllers import limits
 from nutrunner_lib.controllers.pi import LinearRamp, SmoothRamp
 from nutrunner_lib.display import answers
-from nutrunner_lib.display.maths import Equations, equation
+from nutrunner_lib.display.maths import Equations, equation, numeric_matrix, transfer_function
 from nutrunner_lib.models import bolt as boltm
 from nutrunner_lib.models import drivetrain as dtm
 from nutrunner_lib.models import energy, symbolic
@@ -166,3 +166,29 @@ def test_equations_render_as_latex():
     eqs = Equations(equation("A", x ** 2), x + 1)
     assert eqs._repr_latex_().startswith("$") and "&=" in eqs._repr_latex_()
     assert "A" in repr(eqs)
+
+
+def test_numeric_matrices_and_transfer_functions_print_as_mathematics(P):
+    """A printed matrix or transfer function reads as mathematics at 4 significant digits
+    (1.318·10⁴, not numpy's 1.31818e+04 or python-control's ``<TransferFunction …>``): its
+    entries and its frequency response are the numeric model's to that precision."""
+    from nutrunner_lib.models import motor
+
+    A = motor.matrices(P.motor)[0]
+    shown = numeric_matrix("A", A)
+    entries = np.array(shown.rhs.tolist(), dtype=float)
+    np.testing.assert_allclose(entries, A, rtol=5e-4)
+    assert entries[1, 0] == float(f"{A[1, 0]:.4g}")
+    latex = Equations(shown)._repr_latex_()
+    assert "\\cdot 10^{4}" in latex and "e+" not in latex and "7250.0" not in latex
+    assert numeric_matrix("B", [0.0, 2.5]).rhs.shape == (2, 1)       # a vector: a column
+    with pytest.raises(ValueError, match="B = .*finite"):
+        numeric_matrix("B", [0.0, np.nan])
+
+    G = motor.transfer_function(P.motor)
+    eq = transfer_function("G_omega", G)
+    s = symbolic.sp.Symbol("s")
+    for w in (1.0, 1e3, 1e5):
+        value = complex(eq.rhs.subs(s, 1j * w))
+        assert abs(value - complex(G(1j * w))) <= 2e-3 * abs(G(1j * w)), w
+    assert "TransferFunction" not in repr(Equations(eq)) and "G_ω(s)" in repr(Equations(eq))

@@ -6,15 +6,62 @@ has a readable plain-text form (sympy's pretty printer) for nbval and text-only 
 """
 from __future__ import annotations
 
+import numpy as np
 import sympy as sp
 
-__all__ = ["Equations", "equation", "plain"]
+__all__ = ["Equations", "equation", "plain", "numeric_matrix", "transfer_function"]
+
+#: Significant digits of the numbers in :func:`numeric_matrix` and :func:`transfer_function`.
+DIGITS = 4
 
 
 def equation(name, expr) -> sp.Eq:
     """``name = expr`` as an unevaluated equation (``name`` a string or a sympy symbol)."""
     lhs = sp.Symbol(name) if isinstance(name, str) else name
     return sp.Eq(lhs, expr, evaluate=False)
+
+
+def _number(value: float, digits: int):
+    """A number as sympy shows it: an exact zero or integer as such, else ``digits`` digits."""
+    value = float(f"{float(value):.{digits}g}")
+    if value.is_integer() and abs(value) < 10 ** digits:
+        return sp.Integer(int(value))
+    return sp.Float(value, digits)
+
+
+def numeric_matrix(name: str, values, digits: int = DIGITS) -> sp.Eq:
+    """``name = [values]`` as mathematics, each entry to ``digits`` significant digits.
+
+    For a printed matrix a reader can read (``1.318·10⁴``, not numpy's ``1.31818e+04``); a
+    1-D ``values`` is a column.
+    """
+    array = np.asarray(values, dtype=float)
+    if array.ndim == 1:
+        array = array[:, None]
+    if array.ndim != 2 or not np.all(np.isfinite(array)):
+        raise ValueError(f"numeric_matrix: {name} = {values!r}: expected a finite vector or "
+                         f"matrix")
+    return equation(name, sp.Matrix([[_number(v, digits) for v in row] for row in array]))
+
+
+def transfer_function(name: str, G, digits: int = DIGITS, var: str = "s") -> sp.Eq:
+    """``name(s) = num(s)/den(s)`` of a SISO python-control transfer function.
+
+    Its coefficients to ``digits`` significant digits, as a reader reads them (python-control's
+    own display leads with a ``<TransferFunction …>`` line).
+    """
+    if G.ninputs != 1 or G.noutputs != 1:
+        raise ValueError(f"transfer_function: {name}: expected a SISO transfer function, got "
+                         f"{G.noutputs} outputs and {G.ninputs} inputs")
+    s = sp.Symbol(var)
+
+    def poly(coefficients):
+        c = np.atleast_1d(np.asarray(coefficients, dtype=float))
+        n = len(c) - 1
+        return sp.Add(*(_number(a, digits) * s ** (n - k) for k, a in enumerate(c) if a != 0))
+
+    return equation(sp.Function(name)(s), sp.Mul(poly(G.num[0][0]),
+                                                 sp.Pow(poly(G.den[0][0]), -1), evaluate=False))
 
 
 def plain(expr) -> str:
