@@ -153,7 +153,7 @@ def test_answer_lines_and_records():
     lines = repr(a).splitlines()
     assert lines[1] == "Q1. time constant: 3.751 ms — because [task06.tau_mech]"
     assert lines[2].startswith("Q2. overshoot: 0%")
-    assert "not reached" in lines[3] and "[10.87, 1659] Hz" in lines[4]
+    assert "not reached" in lines[3] and lines[4] == "Q4. frequencies: 10.87, 1659 Hz"
     bundle = a._repr_mimebundle_()
     nb = {"cells": [{"cell_type": "code", "outputs": [{"data": bundle}]}]}
     got = answers.collect(json.loads(json.dumps(nb)))

@@ -128,7 +128,8 @@ class Answer:
         if isinstance(v, str):
             return v
         if isinstance(v, (list, tuple, np.ndarray)):
-            text = "[" + ", ".join(self._one(x) for x in v) + "]" if len(v) else "none"
+            # a list as a reader writes it: its values and their unit, no Python brackets
+            text = ", ".join(self._one(x) for x in v) if len(v) else "none"
         else:
             text = self._one(v)
         sep = "" if self.unit in ("°", "%") else " "
