@@ -43,6 +43,10 @@ def test_rundown_energy_balances_the_dampers(P):
     losses = m.R * i ** 2 + m.b * w1 ** 2 + d.d_j * w2 ** 2 + (m.k_E - m.k_M) * i * w1
     assert p.E_rundown / p.t_rundown == pytest.approx(losses, rel=1e-9)
     assert p.omega_rundown == pytest.approx(w2)
+    rd = explorer.rundown_energy(P)             # what task 12 compares with its rule
+    assert (rd.E, rd.t, rd.omega_nut) == (p.E_rundown, p.t_rundown, p.omega_rundown)
+    assert rd.turns == pytest.approx((P.design.task13.turns_low + P.design.task13.turns_high)
+                                     / (4 * np.pi))
 
 
 def test_a_long_acceleration_is_simulated_to_its_target(P):

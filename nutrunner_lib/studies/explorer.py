@@ -33,7 +33,8 @@ from ..models import energy, gearbox, motor
 from ..params import Parameters
 from . import tightening
 
-__all__ = ["gear_variant", "RatioPoint", "explore", "RUNDOWN_FRACTION"]
+__all__ = ["gear_variant", "RatioPoint", "explore", "RUNDOWN_FRACTION", "Rundown",
+           "rundown_energy"]
 
 #: Run-down voltage as a fraction of 24 V: the speed 80 % of the damped maximum (a margin for
 #: load and control).
@@ -80,13 +81,38 @@ class RatioPoint:
         return self.t_rundown + self.t_clamp
 
 
+@dataclass(frozen=True)
+class Rundown:
+    """The run-down of one design in steady state (SI)."""
+
+    u: float                 # motor voltage: RUNDOWN_FRACTION of U_max [V]
+    omega_nut: float         # nut speed [rad/s]
+    current: float           # [A]
+    turns: float             # free turns of the nut (revolutions): the estimates' mean
+    t: float                 # time over the free turns [s]
+    E: float                 # electrical energy u i t [J]
+
+
+def rundown_energy(P: Parameters) -> Rundown:
+    """The run-down of ``P``'s drive, in steady state.
+
+    At :data:`RUNDOWN_FRACTION` of its supply (speeds are linear in the voltage), over the mean
+    number of free turns of the estimates' range; the acceleration's share is neglected.
+    """
+    turns = (P.design.task13.turns_low + P.design.task13.turns_high) / 2
+    u = RUNDOWN_FRACTION * P.U_max
+    w1, w2 = dtm.steady_speeds(P.motor, P.drivetrain, u)
+    i = (u - P.motor.k_E * w1) / P.motor.R
+    t = turns / w2
+    return Rundown(u, float(w2), float(i), turns / (2 * np.pi), float(t), float(u * i * t))
+
+
 def explore(P: Parameters, n_stages) -> list[RatioPoint]:
     """The figures of each stage ratio in ``n_stages``."""
     n_stages = np.atleast_1d(np.asarray(n_stages, float))
     if n_stages.size == 0:
         raise ParameterError("explore: n_stages is empty; expected at least one stage ratio")
     _, omega_free = motor.steady_state(P.motor, P.U_max)
-    turns = (P.design.task13.turns_low + P.design.task13.turns_high) / 2
     out = []
     # the clamping takes well under a second at its reference speed: 2 s, or a few times a
     # student's long acceleration of the reference
@@ -103,17 +129,12 @@ def explore(P: Parameters, n_stages) -> list[RatioPoint]:
         if after is not None:
             theta = max(theta, float(np.max(np.abs(after["theta"]))))
         w_free_nut = float(gearbox.free_speed(Q.gear.n_total, omega_free))
-        # the run-down in steady state at RUNDOWN_FRACTION of 24 V (speeds are linear in u)
-        u_rd = RUNDOWN_FRACTION * P.U_max
-        w1, w2 = dtm.steady_speeds(Q.motor, Q.drivetrain, u_rd)
-        i_rd = (u_rd - Q.motor.k_E * w1) / Q.motor.R
-        t_rd = turns / w2
-        E_rd = u_rd * i_rd * t_rd
+        rd = rundown_energy(Q)
         out.append(RatioPoint(
             n_s, Q.gear.n_total, gains.k_p, gains.k_i,
             float(gearbox.torque_capacity(Q.gear.n_total, Q.ratings.M_H)), w_free_nut,
-            float(w2), run.stop.t, t_rd, led.E_el, float(E_rd),
-            float(energy.tightenings_per_charge(Q.battery, led.E_el + E_rd, 0.0)),
+            rd.omega_nut, run.stop.t, rd.t, led.E_el, rd.E,
+            float(energy.tightenings_per_charge(Q.battery, led.E_el + rd.E, 0.0)),
             float(energy.tightenings_per_charge(Q.battery, led.E_el,
                                                 Q.design.task12.other_phases_share)),
             float(theta), float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
