@@ -272,3 +272,16 @@ def test_the_report_floor_imports_what_a_notebook_loads_only_later(tmp_path):
                           timeout=300)
     assert proc.stdout.strip() == "True", proc.stderr
     assert bench.kernel_floor(1, [path], {path.name: loaded}) > 0
+
+
+def test_a_notebooks_key_table_writes_a_list_as_its_values(P):
+    """Task 4's poles and task 6's damped pairs: their values, joined, without Python's
+    brackets (as the answers and the front page write them)."""
+    from nutrunner_lib.display import tables
+    from nutrunner_lib.studies import results
+
+    poles = results.compute(P, studies=False)["results"]["task04.poles"]
+    assert isinstance(poles, list) and len(poles) == 2
+    rows = {r[0]: r[1:] for r in tables.key_table("task04", P).rows}
+    assert rows["task04.poles"][0] == ", ".join(tables.fmt(p, 5) for p in poles)
+    assert "[" not in rows["task04.poles"][0]

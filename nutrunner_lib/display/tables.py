@@ -153,6 +153,8 @@ def key_table(prefix: str, P: Parameters | None = None) -> Table:
             return results.key_info(k).none()
         if isinstance(v, float) and abs(v) < results.TOLERANCE.get(k, 0.0):
             return "0"
+        if isinstance(v, (list, tuple)):                   # its values, not Python's list
+            return ", ".join(fmt(x, 5) for x in v)
         tiny = isinstance(v, float) and 0 < abs(v) < results.TINY
         return f"< {results.TINY:g}" if tiny else fmt(v, 5)
 
