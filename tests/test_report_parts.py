@@ -419,15 +419,17 @@ ATTACK = ("md:Text <script>document.title = 'PWNED-script';</script>\n\n"
 
 def test_column_heads_break_at_an_identifiers_parts_not_inside_a_word():
     """In print a narrow column broke its head anywhere ("deviatio|n", "sym|bol"); now only
-    after the parts of an identifier, never inside a unit in brackets, and the print CSS no
-    longer allows any other break."""
+    after the parts of an identifier, never inside a unit in brackets nor at a part of one
+    letter ("n_| s", "t_| stop" read badly), and the print CSS no longer allows any other
+    break."""
     table = ("<table><thead><tr><th>deviation [%]</th><th>task16.elasticity &amp; k_p "
-             "[V·s/rad]</th><th><b title='a.b'>E_rundown</b></th></tr></thead><tbody><tr>"
-             "<td>task13.F_min 1.5</td></tr></tbody></table>")
+             "[V·s/rad]</th><th><b title='a.b'>T_stall_nut</b></th><th>n_s</th><th>t_stop</th>"
+             "</tr></thead><tbody><tr><td>task13.F_min 1.5</td></tr></tbody></table>")
     out = pages.breakable_heads(table)
     assert "<th>deviation [%]</th>" in out                       # a word stays whole
-    assert "task16.<wbr>elasticity &amp; k_<wbr>p [V·s/rad]" in out    # a unit stays whole
-    assert "<b title='a.b'>E_<wbr>rundown</b>" in out             # tags and entities kept
+    assert "task16.<wbr>elasticity &amp; k_p [V·s/rad]" in out    # a unit stays whole
+    assert "<b title='a.b'>T_stall_<wbr>nut</b>" in out           # tags and entities kept
+    assert "<th>n_s</th><th>t_stop</th>" in out                  # short parts stay whole
     assert "<td>task13.F_min 1.5</td>" in out                     # cells: numbers never break
     assert re.sub("<wbr>", "", out) == table
     printed = pages.CSS[pages.CSS.index("@media print"):]
@@ -435,7 +437,7 @@ def test_column_heads_break_at_an_identifiers_parts_not_inside_a_word():
         not in printed
     assert report._printed(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
         "x", outputs=[nbformat.v4.new_output("display_data", data={
-            "text/html": table, "text/plain": "t"})])]), "hidden").count("<wbr>") == 3
+            "text/html": table, "text/plain": "t"})])]), "hidden").count("<wbr>") == 2
 
 
 def test_wide_tables_print_as_parts_repeating_their_first_column():

@@ -89,8 +89,10 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
   p:has(+ ul, + ol, + table) { break-after: avoid; }
   div.lead-in, div.lead-in > :last-child { break-after: avoid; }
   tr.group { break-after: avoid; }
-  /* a table's head never ends a page: its first row comes with it */
+  /* a table's head never ends a page: its first row comes with it; a caption is printed
+     whole (keeping short tables whole too took 1-3 pages more than the bound leaves) */
   thead, thead tr { break-after: avoid; }
+  caption { break-inside: avoid; }
   /* a column's head breaks a long identifier at its parts (breakable_heads), not inside a
      word; its numbers never break */
   th { overflow-wrap: break-word; }
@@ -470,9 +472,10 @@ def _split_table(table: str) -> str:
 
 
 _HEAD_CELL = re.compile(r"(<th\b[^>]*>)(.*?)(</th>)", re.S)
-#: Where a column head's identifier may break in print ("task16.elasticity", "E_rundown",
-#: "k_p [V·s/rad]"): after these, and nowhere inside a word.
-_HEAD_BREAKS = re.compile(r"(?<=[._/·])(?=\w)")
+#: Where a column head's identifier may break in print ("task16.elasticity", "T_stall_nut"):
+#: after these, between parts of two letters and of three or more ("n_s", "t_stop", "k_p"
+#: stay whole), and nowhere inside a word.
+_HEAD_BREAKS = re.compile(r"(?<=\w\w[._/·])(?=\w\w\w)")
 
 
 def breakable_heads(fragment: str) -> str:
