@@ -108,7 +108,7 @@ def test_block_diagrams_name_each_sum_clear_of_its_signs(P, figures):
 def test_block_diagrams_print_their_signals_and_blocks_legibly(P, figures):
     """Printed at the report's scale (the text width bounds the widest, task 3's, to 0.56 of
     its size), a diagram's block labels and signal names print at 6.5 and 5.5 pt or more, its
-    blocks' grey names at 3.9 pt: before, task 3's printed at 5.6, 4.5 and 3.4 pt. A
+    blocks' grey names at 4.4 pt: before, task 3's printed at 5.6, 4.5 and 3.4 pt. A
     derivative's name reads as one (i with a dot, not di with a subscript dt)."""
     for diagram in (motor.block_diagram(P.motor), motor.reduced_block_diagram(P.motor),
                     pd_block_diagram(P.motor, P.pd_gains)):
@@ -125,7 +125,7 @@ def test_block_diagrams_print_their_signals_and_blocks_legibly(P, figures):
         assert len(name_pt) == len(diagram.blocks)
         assert min(block_pt) >= 6.5, (diagram.name, min(block_pt))
         assert min(signal_pt) >= 5.5, (diagram.name, min(signal_pt))
-        assert min(name_pt) >= 3.9, (diagram.name, min(name_pt))
+        assert min(name_pt) >= 4.4, (diagram.name, min(name_pt))
     assert "$\\dot{i}$" in [t.get_text() for t in draw(motor.block_diagram(P.motor)).texts]
 
 

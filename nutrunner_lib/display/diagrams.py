@@ -22,9 +22,10 @@ __all__ = ["draw"]
 INCHES_PER_UNIT = 1.0
 #: Font sizes [pt] at the figure's natural size: a block's label (its gain or operator), a
 #: signal's name, a sum's sign, a block's name (small, grey), the title. A diagram prints at
-#: 0.45-0.65 of its natural size (the widest, task 3's, at the text width): signals at
-#: 4.5-6.5 pt, block labels at 5.4-7.8 pt (at 8 and 10 pt they printed at 3.6 and 4.5 pt).
-FONT = {"block": 12, "signal": 10, "sign": 12, "name": 7, "title": 11}
+#: 0.56-0.65 of its natural size (the widest, task 3's, at the text width): signals at
+#: 5.6-6.5 pt, block labels at 6.7-7.8 pt, names at 4.5-5.2 pt (at 8, 10 and 6 pt task 3's
+#: printed at 4.5, 5.6 and 3.4 pt).
+FONT = {"block": 12, "signal": 10, "sign": 12, "name": 8, "title": 11}
 
 
 def draw(diagram: BlockDiagram, ax=None, width=0.9, height=0.6, radius=0.17):
