@@ -192,3 +192,14 @@ def test_numeric_matrices_and_transfer_functions_print_as_mathematics(P):
         value = complex(eq.rhs.subs(s, 1j * w))
         assert abs(value - complex(G(1j * w))) <= 2e-3 * abs(G(1j * w)), w
     assert "TransferFunction" not in repr(Equations(eq)) and "G_ω(s)" in repr(Equations(eq))
+
+
+def test_the_answers_pages_write_an_expression_as_a_reader_does():
+    """In the task pages (HTML) as on the front page: s**2 as s², * as ·, k_M with a subscript;
+    the text form keeps sympy's, for nbval and plain readers."""
+    a = answers.Answers(1)
+    a.add("Q4", "transfer function", "Ω(s)/U(s) = k_M/(J*L*s**2 + R*b)", key="task01.x")
+    page = a._repr_html_()
+    assert "k<sub>M</sub>/(J·L·s² + R·b)" in page and "**" not in page
+    assert "<code>task01.x</code>" in page                          # the key is left as it is
+    assert "k_M/(J*L*s**2 + R*b)" in repr(a)

@@ -464,7 +464,7 @@ def test_wide_tables_print_as_parts_repeating_their_first_column():
 
 
 def test_answers_read_as_mathematics_not_python():
-    from nutrunner_lib.workbook.report import readable
+    from nutrunner_lib.display.answers import readable
 
     assert readable("Ω(s)/U(s) = k_M/(J*L*s**2 + R*b)") == \
         "Ω(s)/U(s) = k<sub>M</sub>/(J·L·s² + R·b)"

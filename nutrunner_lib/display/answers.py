@@ -25,12 +25,14 @@ from __future__ import annotations
 import html
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "collect", "collect_files"]
+__all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "collect", "collect_files",
+           "readable", "SUPERSCRIPT"]
 
 #: The mimetype under which an Answers output carries its records (for tests and the report).
 MIME = "application/vnd.nutrunner.answers+json"
@@ -58,6 +60,25 @@ def number(value: float, digits: int = 4) -> str:
         return np.format_float_positional(v, precision=digits, unique=False, fractional=False,
                                           trim="-")
     return f"{v:.{digits - 1}e}"
+
+
+#: Digits and the minus sign as superscripts (s² for s**2, 10⁻⁶).
+SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+_POWER = re.compile(r"\*\*(\d+)")
+_SUBSCRIPT = re.compile(r"(?<![\w.])([A-Za-zΑ-Ωα-ω])_([A-Za-z0-9]+)\b")
+_LEADING_LIST = re.compile(r"^\[([^\[\]]*)\](?=\s|$)")
+
+
+def readable(text: str) -> str:
+    """An answer's value as a reader writes it, as HTML (task pages and the front page).
+
+    A sympy-style expression's ``s**2`` as s², its ``*`` as ·, ``k_M`` as k with a subscript
+    M (a key such as ``task12.E_tightening`` stays as it is), a leading list without its
+    brackets (``[-12960, -223.3] 1/s`` -> ``-12960, -223.3 1/s``).
+    """
+    out = html.escape(_LEADING_LIST.sub(r"\1", text), quote=False)
+    out = _POWER.sub(lambda m: m.group(1).translate(SUPERSCRIPT), out).replace("*", "·")
+    return _SUBSCRIPT.sub(r"\1<sub>\2</sub>", out)
 
 
 def _round_si(v):
@@ -186,7 +207,7 @@ class Answers:
             key = f" <code>{html.escape(a.key)}</code>" if a.key else ""
             reason = f" — {html.escape(a.reason)}" if a.reason else ""
             rows.append(f"<li><b>{html.escape(a.label)}. {html.escape(a.question)}:</b> "
-                        f"{html.escape(a.shown)}{reason}{key}</li>")
+                        f"{readable(a.shown)}{reason}{key}</li>")
         return (f"<div class='nutrunner-answers'><p><b>{html.escape(self.title)}</b></p>"
                 f"<ul style='list-style:none;padding-left:0'>{''.join(rows)}</ul></div>")
 

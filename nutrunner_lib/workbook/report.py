@@ -99,7 +99,7 @@ class ReportResult:
 
 # --- numbers as an engineer reads them ------------------------------------------------------
 
-_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+_SUPERSCRIPT = answers.SUPERSCRIPT        # 10⁻⁶, as the answers write powers
 
 
 def eng(value, digits: int = 4) -> str:
@@ -220,23 +220,6 @@ def _front_table(rows, table_id: str = "") -> str:
             + "</tbody></table>")
 
 
-_POWER = re.compile(r"\*\*(\d+)")
-_SUBSCRIPT = re.compile(r"(?<![\w.])([A-Za-zΑ-Ωα-ω])_([A-Za-z0-9]+)\b")
-_LEADING_LIST = re.compile(r"^\[([^\[\]]*)\](?=\s|$)")
-
-
-def readable(text: str) -> str:
-    """An answer as a reader writes it, as HTML.
-
-    A sympy-style expression's ``s**2`` as s², its ``*`` as ·, ``k_M`` as k with a subscript
-    M (a key such as ``task12.E_tightening`` stays as it is), a leading list without its
-    brackets (``[-12960, -223.3] 1/s`` -> ``-12960, -223.3 1/s``).
-    """
-    out = html.escape(_LEADING_LIST.sub(r"\1", text), quote=False)
-    out = _POWER.sub(lambda m: m.group(1).translate(_SUPERSCRIPT), out).replace("*", "·")
-    return _SUBSCRIPT.sub(r"\1<sub>\2</sub>", out)
-
-
 def _answers_html(found: list[dict], titles: dict) -> str:
     """The Answers of the task notebooks, task by task.
 
@@ -249,7 +232,7 @@ def _answers_html(found: list[dict], titles: dict) -> str:
         rows.append(f"<tr class='group'><th colspan='3'>{html.escape(title)}</th></tr>")
         for a in rec["answers"]:
             rows.append(f"<tr><td>{html.escape(a['label'])}. {html.escape(a['question'])}</td>"
-                        f"<td>{readable(a['shown'])}</td></tr>")
+                        f"<td>{answers.readable(a['shown'])}</td></tr>")
     return ("<table id='answers' class='front'><colgroup><col style='width:48%'>"
             "<col style='width:52%'></colgroup><thead><tr>"
             "<th>question</th><th>answer</th></tr></thead><tbody>"
