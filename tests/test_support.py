@@ -285,3 +285,14 @@ def test_a_notebooks_key_table_writes_a_list_as_its_values(P):
     rows = {r[0]: r[1:] for r in tables.key_table("task04", P).rows}
     assert rows["task04.poles"][0] == ", ".join(tables.fmt(p, 5) for p in poles)
     assert "[" not in rows["task04.poles"][0]
+
+
+def test_bullets_show_sentences_as_a_list_and_one_line_each():
+    """Generated prose (task 16's findings) reads as a list in the pages and as lines in the
+    text form nbval compares; its text is escaped."""
+    from nutrunner_lib.display.tables import Bullets
+
+    b = Bullets(["k_p < 2 <b>", "the second"])
+    assert b._repr_html_() == ("<ul class='bullets'><li>k_p &lt; 2 &lt;b&gt;</li>"
+                               "<li>the second</li></ul>")
+    assert repr(b) == "k_p < 2 <b>\nthe second"

@@ -13,7 +13,7 @@ from ..studies import results, sensitivity
 
 __all__ = ["Table", "parameter_table", "key_table", "fmt", "as_given", "exactly",
            "pretty_unit", "estimates_table", "elasticity_table", "spread_table",
-           "conclusions_table", "check_table"]
+           "conclusions_table", "check_table", "Bullets"]
 
 
 def fmt(value, digits=4) -> str:
@@ -76,6 +76,23 @@ class Table:
                                                       line(["-" * w for w in widths])]
         notes = [f"[{k}] {n}" for k, n in enumerate(self.notes, 1)]
         return "\n".join(out + [line(r) for r in self.rows] + notes)
+
+
+class Bullets:
+    """Sentences shown as a bulleted list (HTML) and as one line each (text, for nbval).
+
+    For generated prose, such as task 16's findings: read as text, not as a code-font block.
+    """
+
+    def __init__(self, lines):
+        self.lines = [str(line) for line in lines]
+
+    def _repr_html_(self) -> str:
+        items = "".join(f"<li>{html.escape(line)}</li>" for line in self.lines)
+        return f"<ul class='bullets'>{items}</ul>"
+
+    def __repr__(self) -> str:
+        return "\n".join(self.lines)
 
 
 def exactly(value: float) -> str:
