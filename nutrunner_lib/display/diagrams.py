@@ -172,8 +172,7 @@ def _name_sum(ax, b, radius: float, taken: set) -> None:
     free = next((c for c in SUM_NAME_CORNERS if c not in taken), None)
     x, y = b.pos
     if free is None:
-        vertical = "upper" if ("enters", "upper") not in taken else "lower"
-        up = vertical == "upper"
+        up = ("enters", "upper") not in taken
         ax.text(x, y + (radius + 0.08 if up else -radius - 0.08), b.name, ha="center",
                 va="bottom" if up else "top", fontsize=FONT["name"], color="0.5")
         return

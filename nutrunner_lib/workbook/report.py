@@ -99,9 +99,6 @@ class ReportResult:
 
 # --- numbers as an engineer reads them ------------------------------------------------------
 
-_SUPERSCRIPT = answers.SUPERSCRIPT        # 10⁻⁶, as the answers write powers
-
-
 def eng(value, digits: int = 4) -> str:
     """A number to ``digits`` significant digits, as an engineer writes it.
 
@@ -123,7 +120,7 @@ def eng(value, digits: int = 4) -> str:
         text = str(int(v))                    # exact as written: a count, a data sheet's 120000
     elif exponent < -3 or exponent >= digits:
         mantissa = f"{v / 10 ** exponent:.{digits - 1}f}".rstrip("0").rstrip(".")
-        text = f"{mantissa}·10{str(exponent).translate(_SUPERSCRIPT)}"
+        text = f"{mantissa}·10{str(exponent).translate(answers.SUPERSCRIPT)}"
     else:
         text = f"{v:.{max(0, digits - 1 - exponent)}f}"
         if "." in text:
