@@ -665,13 +665,15 @@ def _angle_power(quantity) -> float:
 def _pint_unit(unit: str) -> str:
     """Data-sheet spelling to pint syntax: ``g·cm²`` -> ``g*cm**2``, ``%`` -> ``percent``."""
     text = unit.strip()
-    for old, new in (("·", "*"), ("²", "**2"), ("³", "**3"), ("Ω", "ohm"), ("%", "percent")):
+    for old, new in (("·", "*"), ("²", "**2"), ("³", "**3"), ("Ω", "ohm"), ("%", "percent"),
+                     ("°", "degree")):
         text = text.replace(old, new)
     return text or "dimensionless"
 
 
-#: Characters a unit may be written with: letters (µ, Ω, ...), digits, spaces and ``*/.^()-%·²³``.
-_UNIT_CHARS = re.compile(r"^[\w\s*/.^()\-%·²³]*$")
+#: Characters a unit may be written with: letters (µ, Ω, ...), digits, spaces and
+#: ``*/.^()-%·²³°``.
+_UNIT_CHARS = re.compile(r"^[\w\s*/.^()\-%·²³°]*$")
 
 
 def convert(value, unit: str, si_unit: str, where: str) -> float:

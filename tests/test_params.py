@@ -20,6 +20,7 @@ def test_conversions_match_hand_arithmetic(P):
     assert P.ratings.eta_max == pytest.approx(0.795)
     assert P.battery.Q == pytest.approx(2.6 * 3600)
     assert P.tool.n_free == pytest.approx(375 * RPM)
+    assert P.design.task16.tool_angle_bound == pytest.approx(5 * math.pi / 180, rel=1e-12)  # °
 
 
 

@@ -7,12 +7,14 @@ import matplotlib.pyplot as plt
 import nbformat
 import numpy as np
 import pytest
+import sympy as sp
 from nbformat.v4 import new_code_cell, new_notebook
 
 from nutrunner_lib import ParameterError, load
 from nutrunner_lib.checks import check_kwargs, require
+from nutrunner_lib.display.maths import plain
 from nutrunner_lib.display.plotting import Trace, overlay, plot_signals
-from nutrunner_lib.display.tables import Table, parameter_table
+from nutrunner_lib.display.tables import Table, as_given, parameter_table
 from nutrunner_lib.models import motor
 from nutrunner_lib.models.energy import Battery
 from nutrunner_lib.sim import compare
@@ -28,9 +30,27 @@ def test_parameter_table_is_generated_from_data(P):
     table = parameter_table(P, keys=["motor.k_E", "gear.n_stage", "gear.n_stage_max"])
     text = repr(table)
     assert "4.555 mV/rpm" in text and "0.0435 V·s/rad" in text
-    assert "design choice" in text and "ASSUMPTION" in text
+    # an estimate is named as the report's front names it (not "ASSUMPTION" here, "estimate" there)
+    sources = {row[0]: row[-1] for row in table.rows}
+    assert sources["gear.n_stage"].startswith("design choice [")
+    assert sources["gear.n_stage_max"].startswith("estimate [") and "ASSUMPTION" not in text
     assert "<table>" in table._repr_html_()
     assert len(table.rows) == 3
+
+
+def test_an_angle_as_given_is_written_as_angles_are():
+    """5°, not "5 deg" (pint's name) or "5 °"; other units keep their space."""
+    assert as_given(5.0, "°") == "5°"
+    assert as_given(5.0, "mm") == "5 mm"
+    assert as_given(20261216.0, "1") == "20261216"
+
+
+def test_a_matrix_answer_is_written_row_by_row():
+    """A matrix in an answer line reads as MATLAB writes it, not as Python's nested lists."""
+    R, L, k = sp.symbols("R L k_E")
+    assert plain(sp.Matrix([[-R / L, -k / L], [1, 0]])) == "[-R/L, -k_E/L; 1, 0]"
+    assert plain(sp.Matrix([[1 / L], [0]])) == "[1/L; 0]"
+    assert plain(sp.Eq(sp.Symbol("A"), sp.Matrix([[R]]), evaluate=False)) == "A = [R]"
 
 
 def test_a_seed_and_a_sample_size_are_printed_with_every_digit(P):

@@ -68,10 +68,14 @@ def plain(expr) -> str:
     """A sympy expression or equation as compact one-line text, for an answer line.
 
     Functions of time print as their names (``i`` for ``i(t)``), first derivatives as
-    ``di/dt``, an equation as ``lhs = rhs``.
+    ``di/dt``, an equation as ``lhs = rhs``, a matrix row by row as MATLAB writes it
+    (``[a, b; c, d]``, a column ``[a; b]``), not as Python's nested lists.
     """
     if isinstance(expr, sp.Equality):
         return f"{plain(expr.lhs)} = {plain(expr.rhs)}"
+    if isinstance(expr, sp.MatrixBase):
+        return "[" + "; ".join(", ".join(plain(v) for v in expr.row(k))
+                               for k in range(expr.rows)) + "]"
     reps = {d: sp.Symbol(f"d{d.expr.func.__name__}/dt") for d in expr.atoms(sp.Derivative)
             if isinstance(d.expr, sp.core.function.AppliedUndef) and d.derivative_count == 1}
     out = expr.subs(reps)

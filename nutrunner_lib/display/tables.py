@@ -106,7 +106,9 @@ def as_given(value: float, unit: str) -> str:
     A whole pure number (a seed, a sample size) is printed with every digit: a reader who
     types the printed seed must get the same draws.
     """
-    return f"{fmt(value)} {unit}" if unit.strip() not in ("", "1") else _pure(value)
+    if unit.strip() in ("", "1"):
+        return _pure(value)
+    return f"{fmt(value)}{'' if unit == '°' else ' '}{unit}"       # 5°, as an angle is written
 
 
 def _pure(value: float) -> str:
@@ -144,7 +146,7 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
             source = f"design choice [{len(notes)}]"
         elif e.is_assumption:
             notes.append(f"{e.key}: {e.reasoning}")
-            source = f"ASSUMPTION [{len(notes)}]"
+            source = f"estimate [{len(notes)}]"  # as the report's front marks it
         else:
             source = e.source
         printed = as_given(e.value, e.unit)
