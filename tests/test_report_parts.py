@@ -472,6 +472,9 @@ def test_answers_read_as_mathematics_not_python():
     assert readable("A = [[-R/L], [0]]") == "A = [[-R/L], [0]]"          # a matrix keeps them
     assert readable("13.54 J [task12.E_tightening] <b>") == \
         "13.54 J [task12.E_tightening] &lt;b&gt;"                       # keys as they are
+    # a dotted letter's subscript, a subscript ending in a decimal (questions read the same)
+    assert readable("speed ratio φ̇_1/φ̇_2") == "speed ratio φ̇<sub>1</sub>/φ̇<sub>2</sub>"
+    assert readable("σ = 0.9·R_p0.2 at k_d") == "σ = 0.9·R<sub>p0.2</sub> at k<sub>d</sub>"
 
 
 def test_formulas_inside_an_html_output_are_mathml():

@@ -53,6 +53,16 @@ def test_a_matrix_answer_is_written_row_by_row():
     assert plain(sp.Eq(sp.Symbol("A"), sp.Matrix([[R]]), evaluate=False)) == "A = [R]"
 
 
+def test_an_answers_expression_writes_greek_names_as_letters():
+    """sympy's plain text spells a symbol omega as "omega": an answer writes ω (dω/dt)."""
+    t, b, J = sp.symbols("t b J")
+    omega, i = sp.Function("omega")(t), sp.Function("i")(t)
+    assert plain(sp.Eq(omega.diff(t), -b * omega / J + i / J)) == "dω/dt = -b*ω/J + i/J"
+    assert plain(sp.Symbol("phi_1") * sp.Symbol("tau")) == "τ*φ_1"
+    assert plain(sp.Symbol("omega_ss") * b) == "b*ω_ss"
+    assert plain(sp.Symbol("k_E")) == "k_E"          # not a Greek name: as it is
+
+
 def test_a_seed_and_a_sample_size_are_printed_with_every_digit(P):
     """A reader who types the printed seed gets the same draws: whole pure numbers keep every
     digit (4 significant digits printed the seed 20261213 as 2.026e+07); others keep 4."""

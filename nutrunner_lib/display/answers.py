@@ -65,7 +65,8 @@ def number(value: float, digits: int = 4) -> str:
 #: Digits and the minus sign as superscripts (s² for s**2, 10⁻⁶).
 SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 _POWER = re.compile(r"\*\*(\d+)")
-_SUBSCRIPT = re.compile(r"(?<![\w.])([A-Za-zΑ-Ωα-ω])_([A-Za-z0-9]+)\b")
+#: A letter (a dotted one: φ̇) and its subscript, which may end in a decimal (R_p0.2).
+_SUBSCRIPT = re.compile(r"(?<![\w.])([A-Za-zΑ-Ωα-ω]\u0307?)_([A-Za-z0-9]+(?:\.\d+)?)\b")
 _LEADING_LIST = re.compile(r"^\[([^\[\]]*)\](?=\s|$)")
 
 
@@ -73,8 +74,9 @@ def readable(text: str) -> str:
     """An answer's value as a reader writes it, as HTML (task pages and the front page).
 
     A sympy-style expression's ``s**2`` as s², its ``*`` as ·, ``k_M`` as k with a subscript
-    M (a key such as ``task12.E_tightening`` stays as it is), a leading list without its
-    brackets (``[-12960, -223.3] 1/s`` -> ``-12960, -223.3 1/s``).
+    M (``φ̇_1`` and ``R_p0.2`` too; a key such as ``task12.E_tightening`` stays as it is), a
+    leading list without its brackets (``[-12960, -223.3] 1/s`` -> ``-12960, -223.3 1/s``).
+    Questions are written the same way (``k_d with …``).
     """
     out = html.escape(_LEADING_LIST.sub(r"\1", text), quote=False)
     out = _POWER.sub(lambda m: m.group(1).translate(SUPERSCRIPT), out).replace("*", "·")
@@ -206,7 +208,7 @@ class Answers:
         for a in self.items:
             key = f" <code>{html.escape(a.key)}</code>" if a.key else ""
             reason = f" — {html.escape(a.reason)}" if a.reason else ""
-            rows.append(f"<li><b>{html.escape(a.label)}. {html.escape(a.question)}:</b> "
+            rows.append(f"<li><b>{html.escape(a.label)}. {readable(a.question)}:</b> "
                         f"{readable(a.shown)}{reason}{key}</li>")
         return (f"<div class='nutrunner-answers'><p><b>{html.escape(self.title)}</b></p>"
                 f"<ul style='list-style:none;padding-left:0'>{''.join(rows)}</ul></div>")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import sympy as sp
+from sympy.printing.pretty.pretty_symbology import greek_unicode
 
 __all__ = ["Equations", "equation", "plain", "numeric_matrix", "transfer_function"]
 
@@ -68,20 +69,30 @@ def plain(expr) -> str:
     """A sympy expression or equation as compact one-line text, for an answer line.
 
     Functions of time print as their names (``i`` for ``i(t)``), first derivatives as
-    ``di/dt``, an equation as ``lhs = rhs``, a matrix row by row as MATLAB writes it
-    (``[a, b; c, d]``, a column ``[a; b]``), not as Python's nested lists.
+    ``di/dt``, Greek names as their letters (``dω/dt``, ``φ_1``), an equation as
+    ``lhs = rhs``, a matrix row by row as MATLAB writes it (``[a, b; c, d]``, a column
+    ``[a; b]``), not as Python's nested lists.
     """
     if isinstance(expr, sp.Equality):
         return f"{plain(expr.lhs)} = {plain(expr.rhs)}"
     if isinstance(expr, sp.MatrixBase):
         return "[" + "; ".join(", ".join(plain(v) for v in expr.row(k))
                                for k in range(expr.rows)) + "]"
-    reps = {d: sp.Symbol(f"d{d.expr.func.__name__}/dt") for d in expr.atoms(sp.Derivative)
+    reps = {d: sp.Symbol(f"d{_greek(d.expr.func.__name__)}/dt")
+            for d in expr.atoms(sp.Derivative)
             if isinstance(d.expr, sp.core.function.AppliedUndef) and d.derivative_count == 1}
     out = expr.subs(reps)
-    out = out.subs({f: sp.Symbol(f.func.__name__)
+    out = out.subs({f: sp.Symbol(_greek(f.func.__name__))
                     for f in out.atoms(sp.core.function.AppliedUndef)})
+    out = out.subs({x: sp.Symbol(_greek(x.name)) for x in out.free_symbols
+                    if _greek(x.name) != x.name})
     return sp.sstr(out)
+
+
+def _greek(name: str) -> str:
+    """``omega`` as ω, ``phi_1`` as φ_1 (sympy's plain text keeps the names)."""
+    head, sep, rest = name.partition("_")
+    return greek_unicode.get(head, head) + sep + rest
 
 
 #: Longest row of an equation, in characters of sympy's plain form (which is longer than what

@@ -228,7 +228,7 @@ def _answers_html(found: list[dict], titles: dict) -> str:
         title = titles.get(rec["task"], rec["title"])
         rows.append(f"<tr class='group'><th colspan='3'>{html.escape(title)}</th></tr>")
         for a in rec["answers"]:
-            rows.append(f"<tr><td>{html.escape(a['label'])}. {html.escape(a['question'])}</td>"
+            rows.append(f"<tr><td>{html.escape(a['label'])}. {answers.readable(a['question'])}</td>"
                         f"<td>{answers.readable(a['shown'])}</td></tr>")
     return ("<table id='answers' class='front'><colgroup><col style='width:48%'>"
             "<col style='width:52%'></colgroup><thead><tr>"
