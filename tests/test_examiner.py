@@ -1,6 +1,7 @@
 """The keys and helpers added with the examiner's pass (issue 16), against closed forms."""
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -203,3 +204,19 @@ def test_the_answers_pages_write_an_expression_as_a_reader_does():
     assert "k<sub>M</sub>/(J·L·s² + R·b)" in page and "**" not in page
     assert "<code>task01.x</code>" in page                          # the key is left as it is
     assert "k_M/(J*L*s**2 + R*b)" in repr(a)
+
+
+def test_the_front_tables_write_subscripts_in_descriptions_and_questions(P):
+    """The front page's descriptions and questions read as the symbols beside them do:
+    "stall current at U_N" with N as a subscript, a question's k_p too."""
+    from nutrunner_lib.workbook import report
+
+    keys = report._key_results_html(results.compute(P, drivetrain=False), {}, extras=False)
+    row = re.search(r"<tr data-key='task02.i_stall'><td>(.*?)</td>", keys).group(1)
+    assert row == "stall current at U<sub>N</sub>"
+    params = report._parameter_html(P)
+    row = re.search(r"<tr[^>]*data-key='gear.C_gr'><td>(.*?)</td>", params).group(1)
+    assert "r<sub>g</sub>/r<sub>gr</sub>" in row and "_" not in row
+    found = [{"task": 9, "title": "Task 9", "answers": [
+        {"label": "Q4", "question": "PI gains: k_p", "shown": "0.1 V·s/rad"}]}]
+    assert "PI gains: k<sub>p</sub>" in report._answers_html(found, {})

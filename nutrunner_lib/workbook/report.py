@@ -190,7 +190,7 @@ def _key_results_html(data: dict, titles: dict, extras: bool, given=(),
         for key in groups[task]:
             value, unit = _value_cells(key, data["results"][key])
             info = keyres.key_info(key)
-            rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(_said(info))}"
+            rows.append(f"<tr data-key='{html.escape(key)}'><td>{answers.readable(_said(info))}"
                         f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
                         f"<td>{html.escape(unit)}</td></tr>")
     if part == "extras":
@@ -202,7 +202,7 @@ def _key_results_html(data: dict, titles: dict, extras: bool, given=(),
             continue
         value, unit = _value_cells(key, v)
         info = keyres.key_info(key)
-        rows.append(f"<tr data-key='{html.escape(key)}'><td>{html.escape(_said(info))}"
+        rows.append(f"<tr data-key='{html.escape(key)}'><td>{answers.readable(_said(info))}"
                     f"</td><td>{_symbol_html(info.symbol)}</td><td class='num'>{value}</td>"
                     f"<td>{html.escape(unit)}</td></tr>")
     return _front_table(rows, "key-results")
@@ -284,7 +284,7 @@ def _parameter_html(P) -> str:
                 base, detail = (m["base"], f", {m['detail']}") if m else (e.source, "")
                 source = f"[{sources.setdefault(base, len(sources) + 1)}]{detail}"
             rows.append(f"<tr{cls} data-key='{html.escape(e.key)}'><td>"
-                        f"{html.escape(e.description)}</td><td>{_symbol_html(e.symbol)}</td>"
+                        f"{answers.readable(e.description)}</td><td>{_symbol_html(e.symbol)}</td>"
                         f"<td class='num'>{eng(e.value)}</td><td>{html.escape(unit)}</td>"
                         f"<td>{html.escape(source)}</td></tr>")
         small = " class='keep'" if len(rows) <= 8 else ""
