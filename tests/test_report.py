@@ -338,6 +338,20 @@ def test_pdf_figures_print_at_one_legible_scale(pdf):
     assert scales[len(scales) // 2] >= PRINT_SCALE * 0.99       # most at the one scale
 
 
+@needs_browser
+def test_every_figure_prints_with_its_number(pdf):
+    """Each figure prints with "Fig. <task>.<k>" on its page, for a grader to cite: one number
+    per figure, 1, 2, ... within each task (its part beyond the exercise continuing them)."""
+    seen = {}
+    for p in pdf["pages"]:
+        labels = re.findall(r"Fig\.\s*(\d+)\.(\d+)", p.body_text)
+        assert len(labels) == len(p.figures), (p.number, labels, len(p.figures))
+        for task, k in labels:
+            seen.setdefault(int(task), []).append(int(k))
+    assert sum(map(len, seen.values())) >= 30, seen
+    assert all(ks == list(range(1, len(ks) + 1)) for ks in seen.values()), seen
+
+
 def test_figures_are_drawn_at_the_workbook_dpi(report):
     """The scale above assumes the workbook's dpi: every figure of the pages declares it."""
     pngs = [b64 for page in sorted(report["out"].glob("task*.html"))

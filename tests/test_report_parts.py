@@ -463,6 +463,22 @@ def test_wide_tables_print_as_parts_repeating_their_first_column():
     assert pages.split_wide_tables(spanned) == spanned
 
 
+def test_figures_are_numbered_within_their_task():
+    """Figures take their task's numbers in order, its part beyond the task continuing them;
+    one as wide as the text gets its number above it (no room beside it)."""
+    img = "<img src='data:image/png;base64,AAAA' alt='figure' style='--print-width: {}mm'>"
+    body = ("<section class='task' id='task07_x'>" + img.format(110) + img.format(180)
+            + "</section><section class='task' id='task12_y'>" + img.format(100)
+            + "</section><section class='task' id='beyond-the-exercise'>"
+            "<div class='beyond' id='task07_x-beyond'>" + img.format(120) + "</div></section>")
+    out = pages.number_figures(body)
+    assert re.findall(r"<span class='(fig[^']*)' data-n='([0-9.]+)'><img", out) == [
+        ("fig", "7.1"), ("fig wide", "7.2"), ("fig", "12.1"), ("fig", "7.3")]
+    assert re.sub(r"</?span[^>]*>", "", out) == body          # nothing else changes
+    assert pages.number_figures("<p>no task</p>" + img.format(90)) == \
+        "<p>no task</p>" + img.format(90)
+
+
 def test_answers_read_as_mathematics_not_python():
     from nutrunner_lib.display.answers import readable
 

@@ -97,6 +97,14 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
      word; its numbers never break */
   th { overflow-wrap: break-word; }
   img { width: var(--print-width, auto); max-height: 120mm; break-inside: avoid; }
+  /* a figure's number (number_figures), for a grader to cite: beside its top right, where
+     it takes no line of the page; above a figure as wide as the text, at its right */
+  span.fig { position: relative; display: inline-block; padding-right: 16mm; }  /* LABEL_MM */
+  span.fig::before { content: "Fig. " attr(data-n); position: absolute; top: 0.5mm;
+                     right: 0; white-space: nowrap; font-size: 8pt; color: #555; }
+  span.fig.wide { display: block; break-inside: avoid; padding-right: 0; }
+  span.fig.wide::before { position: static; display: block; text-align: right;
+                          line-height: 1.1; }
   tr, math[display="block"] { break-inside: avoid; }
   pre { break-inside: auto; } pre.short { break-inside: avoid; }
   details.code { display: none; }
@@ -499,6 +507,41 @@ def split_wide_tables(fragment: str) -> str:
     The PDF's text width holds about eight columns of 10 pt numbers without breaking one.
     """
     return _TABLE.sub(lambda m: _split_table(m.group(0)), fragment)
+
+
+_FIGURE = re.compile(r"<img src='data:image/[^']*'[^>]*>")
+_PRINT_WIDTH = re.compile(r"--print-width: ([0-9.]+)mm")
+#: The width beside a figure its number needs ("Fig. 16.3" at 8 pt, and the gap) [mm].
+LABEL_MM = 16.0
+_FIGURE_SCOPE = re.compile(r"<(?:section|div) class='(?:task|beyond)' id='task(\d+)_[^']*'>")
+
+
+def number_figures(body: str) -> str:
+    """Each figure of the printed ``body`` numbered within its task (Fig. 7.1, Fig. 7.2).
+
+    A figure belongs to the task whose section (or "beyond the task" part, which continues its
+    numbering) it follows; figures outside any task's are not numbered. The print style shows
+    the number beside the figure, or above it where the figure leaves no room beside it (the
+    page's margins are not printed on).
+    """
+    counts: dict[int, int] = {}
+    out, at, task = [], 0, None
+    scopes = [(m.start(), int(m.group(1))) for m in _FIGURE_SCOPE.finditer(body)]
+    for m in _FIGURE.finditer(body):
+        while scopes and scopes[0][0] < m.start():
+            task = scopes.pop(0)[1]
+        out.append(body[at:m.start()])
+        if task is None:
+            out.append(m.group(0))
+        else:
+            counts[task] = counts.get(task, 0) + 1
+            width = _PRINT_WIDTH.search(m.group(0))
+            room = width is not None and float(width.group(1)) <= PRINT_TEXT_WIDTH_MM - LABEL_MM
+            out.append(f"<span class='fig{'' if room else ' wide'}' "
+                       f"data-n='{task}.{counts[task]}'>{m.group(0)}</span>")
+        at = m.end()
+    out.append(body[at:])
+    return "".join(out)
 
 
 def render_notebook(nb, code: str = "collapsed") -> str:

@@ -985,13 +985,14 @@ def _build_with(new, out, paths, result, *, in_place, pdf, printer, no_browser, 
     if not pdf:
         return
     t3 = time.perf_counter()
+    body = pages.number_figures("".join(bodies))
     if printer is None:
         # the printable whole is still written: any browser's print dialog makes a PDF of it
         # (without the contents' page numbers)
-        _write_printable(new / "appendix.html", front, "".join(bodies), front_entries, None)
+        _write_printable(new / "appendix.html", front, body, front_entries, None)
         result.pdf_note = f"PDF skipped: {no_browser}"
         return
-    result.pdf_pages = _print_pdf(new, front, "".join(bodies), front_entries, printer,
+    result.pdf_pages = _print_pdf(new, front, body, front_entries, printer,
                                   kind=pdf_kind(paper, code, extras))
     result.pdf = new / "appendix.pdf"
     result.seconds["pdf"] = time.perf_counter() - t3     # the browser started before the notebooks
