@@ -27,7 +27,13 @@ from nutrunner_lib.studies import results as keyres
 from nutrunner_lib.workbook import pages as pg
 from nutrunner_lib.workbook.browser import BrowserNotFound, find_browser
 from nutrunner_lib.workbook.pages import PRINT_SCALE
-from nutrunner_lib.workbook.report import EXTRAS_FROM, PART_ID, _destinations, pdf_kind
+from nutrunner_lib.workbook.report import (
+    BEYOND_NOTE,
+    EXTRAS_FROM,
+    PART_ID,
+    _destinations,
+    pdf_kind,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import pdf_pages  # noqa: E402
@@ -154,6 +160,17 @@ def test_every_task_page_has_its_title_and_figures(report):
         assert "<details class='code'>" in text          # code collapsible
     first = (out / "task01_dc_motor_models.html").read_text(encoding="utf-8")
     assert first.count("<math") > 10 and "$\\omega$" not in first
+
+
+def test_each_task_printed_after_the_exercise_says_where_its_above_points(report):
+    """A task's "Beyond the task" section is printed in the second part, pages after the task:
+    it says so first, naming the task its "above" points back to."""
+    text = (report["out"] / "appendix.html").read_text(encoding="utf-8")
+    parts = re.findall(r"<div class='beyond' id='task(\d+)_[^']*'><h2>[^<]*</h2><p class='note'>"
+                       r"([^<]*)</p>", text)
+    assert len(parts) >= 5, parts
+    for task, note in parts:
+        assert unescape(note) == BEYOND_NOTE.format(task=int(task)), note
 
 
 def test_sympy_results_are_mathematics_not_tuples(report):

@@ -604,6 +604,11 @@ def _print_pdf(out: Path, front_for, body: str, entries, printer: Printer,
 
 # --- the build -------------------------------------------------------------------------------
 
+#: What a task's "Beyond the task" section, printed in the part after the exercise, says first.
+BEYOND_NOTE = ("The end of task {task}'s notebook, printed after the exercise: where it says "
+               "\u201cabove\u201d, it points back to task {task}'s own sections.")
+
+
 def _printed(nb, mode: str) -> str:
     """A notebook's body for the PDF.
 
@@ -896,8 +901,10 @@ def _build_with(new, out, paths, result, *, in_place, pdf, printer, no_browser, 
         bodies.append(f"<section class='task' id='{o.path.stem}'>"
                       f"{_printed(own, mode)}</section>")
         if rest is not None and extras:
+            # printed pages away from the task: its "above" and "the table above" point back
             beyond.append(f"<div class='beyond' id='{o.path.stem}-beyond'><h2>"
                           f"{html.escape(title)}: beyond the task</h2>"
+                          f"<p class='note'>{BEYOND_NOTE.format(task=task)}</p>"
                           f"{_printed(rest, mode)}</div>")
     if extras and (beyond or extras_bodies):
         if not part_done:
