@@ -546,7 +546,8 @@ KEY_INFO = {
     "task10.stress_reduced": _I("tensile stress at the reduced target", "σ_red", "MPa"),
     "task10.equivalent_stress_reduced": _I("equivalent (tension + torsion) stress at the "
                                            "reduced target", "σ_eq", "MPa"),
-    "task10.overrun_angle": _I("nut overrun after switch-off", "Δφ", "°"),
+    "task10.overrun_angle": _I("nut overrun after switch-off, winding open (no braking: the "
+                               "larger)", "Δφ", "°"),
     "task10.twist_load": _I("transmission twist at switch-off, load side", "Δφ_2", "°"),
     "task10.twist_motor": _I("transmission twist at switch-off, motor side", "Δφ_1", "°"),
     "task10.friction.reached": _I("25 N·m reached with thread friction (1) or not (0)", "", "-"),
