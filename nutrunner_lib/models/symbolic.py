@@ -311,13 +311,15 @@ def lagrange_matrices(q, T, V, F, Q, u):
     return M, D, K, B
 
 
-HOLD = sp.symbols("J k_o d_o", positive=True)
+#: The held tool about the nut axis: inertia with the operator's mass, the operator's stiffness
+#: and damping as rotational ones (k_o r², c_o r²).
+HOLD = sp.symbols("J_θ k_θ d_θ", positive=True)
 
 
 def hold_energies():
     """Energies of the 6th-order model, ``q = (theta, phi_m, phi_n)``.
 
-    Kinetic: the tool with the operator's mass (``J``), the rotor relative to the tool
+    Kinetic: the tool with the operator's mass (``J_θ``), the rotor relative to the tool
     (its axis is orthogonal to theta), the load side absolute. Potential: the operator's spring
     on theta, the transmission spring on the twist ``theta + phi_m/n - phi_n``, the bolt on
     phi_n. Rayleigh: the operator's damper, the motor's damping on phi_m', the transmission damper

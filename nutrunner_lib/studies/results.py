@@ -474,7 +474,7 @@ KEY_INFO = {
     "bolt.R_p02": _I("yield strength", "R_p0.2", "MPa"),
     "operator.m": _I("operator hand-arm mass", "m_o", "kg"),
     "operator.k": _I("operator hand-arm stiffness", "k_o", "N/m"),
-    "operator.d": _I("operator hand-arm damping", "d_o", "N·s/m"),
+    "operator.d": _I("operator hand-arm damping", "c_o", "N·s/m"),
     "operator.r": _I("lever arm of the operator's force", "r_o", "mm"),
     "tool.J_T": _I("tool and battery inertia about the nut axis", "J_T", "kg·m²"),
     # task 2
