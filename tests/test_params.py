@@ -221,3 +221,22 @@ def test_friction_cases_are_the_ends_and_the_design_each_once(P):
     assert r.cases(r.high) == (r.low, r.high)                       # a design at an end
     assert r.cases(r.low) == (r.low, r.high)
     assert r.cases((r.low + r.high) / 2) == tuple(sorted(r.cases((r.low + r.high) / 2)))
+
+
+def test_no_symbol_names_two_quantities_of_the_plant(P):
+    """Across the entries of data/ and the parameters computed from them (the report's front
+    tables), one symbol is one quantity of the plant: the gears' face width is b_w, not the
+    linear motor model's viscous friction b. The design choices repeat theirs per task (each
+    task's k_p), under the task's heading."""
+    from nutrunner_lib.studies import results
+
+    ents = P.entries() if callable(P.entries) else P.entries
+    seen = {}
+    named = [(e.key, e.symbol) for e in (ents.values() if isinstance(ents, dict) else ents)]
+    named += [(k, results.key_info(k).symbol) for k in results.compute(P, studies=False)[
+        "parameters"] if k not in dict(named)]
+    for key, symbol in named:
+        if not key.startswith("task") and symbol:
+            assert symbol not in seen, (symbol, seen.get(symbol), key)
+            seen[symbol] = key
+    assert seen["b"] == "motor.b" and seen["b_w"] == "gear.b"

@@ -466,7 +466,7 @@ KEY_INFO = {
     "drivetrain.k_t": _I("transmission stiffness, load side", "k_t", "N·m/rad"),
     "drivetrain.d_t": _I("transmission damping, load side", "d_t", "N·m·s/rad"),
     "drivetrain.d_j": _I("nut damping", "d_j", "N·m·s/rad"),
-    "bolt.k_axial": _I("axial stiffness of the bolt", "k_b", "kN/mm"),
+    "bolt.k_axial": _I("axial stiffness of the bolt", "k_ax", "kN/mm"),
     "bolt.pitch": _I("thread pitch", "P", "mm"),
     "bolt.mu": _I("thread friction coefficient", "μ"),
     "bolt.r_s": _I("thread radius of the friction torque", "r_s", "mm"),
