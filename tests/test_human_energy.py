@@ -69,6 +69,9 @@ def test_ledger_closes(P, held):
     assert led.relative_residual < 1e-6
     fixed = tightening.final_clamp_run(P, energy=True).ledger()
     assert fixed.relative_residual < 1e-6
+    # each row reads as words: the k_E/k_M rounding row is named, not its state "kE kM mismatch"
+    names = [name for name, _ in led.rows]
+    assert "k_E ≠ k_M (the sheet's rounding)" in names and not any("kE" in n for n in names)
 
 
 def test_energy_against_independent_figures(P, held):

@@ -35,6 +35,10 @@ class Battery:
         return self.V * self.Q
 
 
+#: A ledger row's name where the energy state's own does not read as words.
+LEDGER_ROWS = {"E_kE_kM_mismatch": "k_E ≠ k_M (the sheet's rounding)"}
+
+
 @dataclass(frozen=True)
 class EnergyModel:
     """The energy ledger of a multi-mass model driven by the reduced motor.
@@ -119,7 +123,8 @@ class EnergyModel:
         plant state there, for the kinetic and elastic energies still stored.
         """
         E = {name: float(energies[name]) for name in self.names}
-        rows = [(name[2:].replace("_", " "), E[name]) for name in self.names if name != "E_el"]
+        rows = [(LEDGER_ROWS.get(name, name[2:].replace("_", " ")), E[name])
+                for name in self.names if name != "E_el"]
         rows += list(self.stored(np.asarray(x_plant, float)).items())
         total = sum(v for _, v in rows)
         return Ledger(tuple(rows), E["E_el"], E["E_el"] - total)
