@@ -38,6 +38,17 @@ def test_parameter_table_is_generated_from_data(P):
     assert len(table.rows) == 3
 
 
+def test_table_numbers_are_written_out_where_a_reader_writes_them_so():
+    """1.1366e+05 rad/s² reads as 113660; magnitudes outside 1e-4 to 1e7 keep the exponent."""
+    from nutrunner_lib.display.tables import fmt
+
+    assert fmt(113660.3, 5) == "113660" and fmt(1.2e5, 2) == "120000"
+    assert fmt(-440860.0, 5) == "-440860" and fmt(-242.23 - 68.265j, 5) == "-242.23 - 68.265j"
+    assert fmt(0.00012345, 3) == "0.000123" and fmt(1.5) == "1.5" and fmt(2.0) == "2"
+    assert fmt(3.619e8) == "3.619e+08" and fmt(1e-5) == "1e-05"
+    assert float(fmt(113660.3, 5)) == pytest.approx(113660.3, rel=1e-5)
+
+
 def test_an_angle_as_given_is_written_as_angles_are():
     """5°, not "5 deg" (pint's name) or "5 °"; other units keep their space."""
     assert as_given(5.0, "°") == "5°"

@@ -19,7 +19,9 @@ __all__ = ["Table", "parameter_table", "key_table", "fmt", "as_given", "exactly"
 def fmt(value, digits=4) -> str:
     """A number with ``digits`` significant digits (lists element-wise).
 
-    A truth value as yes or no: a report reads "yes", not Python's ``True``.
+    Magnitudes from 1e-4 to 1e7 are written out (``113660``, not ``1.1366e+05``), as the
+    answers write them; others in scientific notation. A truth value as yes or no: a report
+    reads "yes", not Python's ``True``.
     """
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(fmt(v, digits) for v in value) + "]"
@@ -30,9 +32,17 @@ def fmt(value, digits=4) -> str:
     if isinstance(value, (complex, np.complexfloating)):
         re_, im = float(value.real), float(value.imag)
         if im == 0.0:                                   # a real pole, written as one
-            return f"{re_:.{digits}g}"
-        return f"{re_:.{digits}g} {'+' if im > 0 else '-'} {abs(im):.{digits}g}j"
-    return f"{value:.{digits}g}"
+            return _g(re_, digits)
+        return f"{_g(re_, digits)} {'+' if im > 0 else '-'} {_g(abs(im), digits)}j"
+    return _g(value, digits)
+
+
+def _g(value, digits: int) -> str:
+    """``value`` to ``digits`` significant digits, positional from 1e-4 to 1e7."""
+    text = f"{value:.{digits}g}"
+    if "e" in text and 1e-4 <= abs(float(value)) < 1e7:
+        text = np.format_float_positional(float(f"{float(value):.{digits}g}"), trim="-")
+    return text
 
 
 
