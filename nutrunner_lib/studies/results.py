@@ -519,7 +519,7 @@ KEY_INFO = {
     "task07.ss_error": _I("steady-state nut-speed error", "e_ss", "rad/s"),
     "task07.u_max": _I("largest voltage", "u_max", "V"),
     # task 8
-    "task08.k_rot": _I("bolt stiffness as rotational stiffness at the nut", "k_nut", "N·m/rad"),
+    "task08.k_rot": _I("bolt stiffness as rotational stiffness at the nut", "k_rot", "N·m/rad"),
     "task08.T_nut_24V": _I("steady nut torque with 24 V in the clamping phase", "T_24V", "N·m"),
     "task08.angle_nut_24V": _I("steady nut angle with 24 V in the clamping phase", "φ_24V",
                                "°"),
