@@ -463,6 +463,16 @@ def test_wide_tables_print_as_parts_repeating_their_first_column():
     assert pages.split_wide_tables(spanned) == spanned
 
 
+def test_a_tables_number_keeps_its_unit_on_its_line():
+    """In a printed table cell "6.82 A" never wraps as "6.82 / A"; words and compound units
+    that are not a number's (N·m/rad, "10 checks") and text outside cells are left alone."""
+    cell = "<td>16.8 V, 4.33 A; 0.18 s to stop; 7 N·m, 3 mm, 90 %, 5°; 9 N·m/rad; 10 checks</td>"
+    out = pages.units_with_numbers(f"<p>6.82 A</p><table><tr>{cell}</tr></table>")
+    assert out == ("<p>6.82 A</p><table><tr><td>16.8\u00a0V, 4.33\u00a0A; 0.18\u00a0s to "
+                   "stop; 7\u00a0N·m, 3\u00a0mm, 90\u00a0%, 5°; 9 N·m/rad; 10 checks</td>"
+                   "</tr></table>")
+
+
 def test_figures_are_numbered_within_their_task():
     """Figures take their task's numbers in order, its part beyond the task continuing them;
     one as wide as the text gets its number above it (no room beside it)."""

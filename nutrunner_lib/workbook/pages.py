@@ -501,6 +501,24 @@ def breakable_heads(fragment: str) -> str:
     return _HEAD_CELL.sub(head, fragment)
 
 
+_DATA_CELL = re.compile(r"(<td\b[^>]*>)(.*?)(</td>)", re.S)
+#: A number and the unit after it ("6.82 A", "0.18 s", "16.8 V,"): kept on one line.
+_NUMBER_UNIT = re.compile(r"(?<=\d) (?=(?:[µmkM]?(?:V|A|N·m|N|W|J|Hz|Pa|s|m|rad/s|rad|rpm)|°|%)"
+                          r"(?![\w·/]))")
+
+
+def units_with_numbers(fragment: str) -> str:
+    """``fragment`` with each table cell's number and unit joined by a no-break space.
+
+    For the PDF: a narrow column wraps between values, never between "6.82" and its "A".
+    """
+    def cell(m):
+        parts = re.split(r"(<[^>]*>)", m.group(2))
+        inner = "".join(p if p.startswith("<") else _NUMBER_UNIT.sub("\u00a0", p) for p in parts)
+        return m.group(1) + inner + m.group(3)
+    return _DATA_CELL.sub(cell, fragment)
+
+
 def split_wide_tables(fragment: str) -> str:
     """Every table of ``fragment`` wider than :data:`MAX_PRINT_COLUMNS`, as parts.
 

@@ -615,7 +615,8 @@ def _printed(nb, mode: str) -> str:
     Its wide tables in parts the text width holds, their column heads breakable at an
     identifier's parts.
     """
-    return pages.breakable_heads(pages.split_wide_tables(pages.render_notebook(nb, mode)))
+    return pages.units_with_numbers(pages.breakable_heads(pages.split_wide_tables(
+        pages.render_notebook(nb, mode))))
 
 
 def _order(paths, out: Path) -> list[Path]:
