@@ -507,7 +507,7 @@ KEY_INFO = {
     "task06.tau_mech_nut": _I("63 % time of the nut speed after the 1 V step", "τ_nut", "ms"),
     "task06.tau_twist": _I("relaxation time of the twist, (d_t + d_j)/k_t", "τ_tw", "ms"),
     "task06.f_osc": _I("visibly oscillating modes", "f_osc", "Hz",
-                       empty="no mode is damped less than ζ = 1/√2"),
+                       empty="no mode is damped less than ζ = 0.7071, one over √2"),
     "task06.f_damped_pairs": _I("damped frequencies of all complex pole pairs", "f_d", "Hz",
                                 empty="all poles are real"),
     "task06.f_torsion_undamped": _I("undamped torsion frequency of the transmission", "f_t",
