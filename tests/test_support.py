@@ -161,7 +161,15 @@ def test_plot_signals_labels_units(P):
     assert axes[0].get_ylabel() == "speed [rad/s]" and axes[-1].get_xlabel() == "time [ms]"
     np.testing.assert_allclose(lines[1].get_ydata(), res["i"] * 1e3)
     np.testing.assert_allclose(lines[0].get_xdata(), res.time * 1e3)
-    fig2, _ = overlay({"a": res, "b": res}, [Trace("omega", "speed", "rad/s")])
+    fig2, axes2 = overlay({"a": res, "b": res}, [Trace("omega", "speed", "rad/s"),
+                                                 Trace("i", "current", "A")])
+    # one legend for the panels, beside them: it covers no curve
+    legends = [ax.get_legend() for ax in axes2 if ax.get_legend() is not None]
+    assert len(legends) == 1 and [t.get_text() for t in legends[0].get_texts()] == ["a", "b"]
+    fig2.draw_without_rendering()
+    renderer = fig2.canvas.get_renderer()
+    box = legends[0].get_window_extent(renderer)
+    assert all(box.x0 > ax.get_window_extent(renderer).x1 for ax in axes2)
     with pytest.raises(ValueError, match="time_unit = 'h'"):
         plot_signals(res, [Trace("omega", "speed", "rad/s")], "h")
     plt.close("all")

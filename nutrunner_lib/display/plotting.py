@@ -294,7 +294,8 @@ def overlay(results: dict, traces, time_unit="ms", title=None, t_max=None, style
             columns=1):
     """Overlay several results (``{legend label: SimResult}``) on shared axes.
 
-    ``columns`` as for :func:`plot_signals`.
+    ``columns`` as for :func:`plot_signals`. One legend names the results for every panel,
+    beside the top row (as the tuners have it), where it covers no curve.
     """
     axes = None
     fig = None
@@ -304,7 +305,10 @@ def overlay(results: dict, traces, time_unit="ms", title=None, t_max=None, style
                                     label=name, style=styles.get(name), t_max=t_max,
                                     columns=columns)
     for ax in axes:
-        ax.legend(loc="best")
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+    axes[min(columns, len(axes)) - 1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                                             borderaxespad=0)
     return fig, axes
 
 
