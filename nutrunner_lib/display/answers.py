@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "collect", "collect_files",
-           "readable", "SUPERSCRIPT"]
+__all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "positional", "collect",
+           "collect_files", "readable", "SUPERSCRIPT"]
 
 #: The mimetype under which an Answers output carries its records (for tests and the report).
 MIME = "application/vnd.nutrunner.answers+json"
@@ -57,9 +57,14 @@ def number(value: float, digits: int = 4) -> str:
     if v == round(v) and abs(v) < 1e7:
         return str(int(round(v)))
     if 1e-4 <= abs(v) < 1e7:
-        return np.format_float_positional(v, precision=digits, unique=False, fractional=False,
-                                          trim="-")
+        return positional(v, digits)
     return f"{v:.{digits - 1}e}"
+
+
+def positional(value: float, digits: int) -> str:
+    """``value`` to ``digits`` significant digits, written out (``113660``, ``0.003751``)."""
+    return np.format_float_positional(float(value), precision=digits, unique=False,
+                                      fractional=False, trim="-")
 
 
 #: Digits and the minus sign as superscripts (s² for s**2, 10⁻⁶).

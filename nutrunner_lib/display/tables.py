@@ -10,6 +10,7 @@ import numpy as np
 
 from ..params import Parameters
 from ..studies import results, sensitivity
+from .answers import positional
 
 __all__ = ["Table", "parameter_table", "key_table", "fmt", "as_given", "exactly",
            "pretty_unit", "estimates_table", "elasticity_table", "spread_table",
@@ -38,10 +39,10 @@ def fmt(value, digits=4) -> str:
 
 
 def _g(value, digits: int) -> str:
-    """``value`` to ``digits`` significant digits, positional from 1e-4 to 1e7."""
+    """``value`` to ``digits`` significant digits, positional from 1e-4 to 1e7 (as answers)."""
     text = f"{value:.{digits}g}"
     if "e" in text and 1e-4 <= abs(float(value)) < 1e7:
-        text = np.format_float_positional(float(f"{float(value):.{digits}g}"), trim="-")
+        text = positional(value, digits)
     return text
 
 

@@ -613,7 +613,7 @@ def _printed(nb, mode: str) -> str:
     """A notebook's body for the PDF.
 
     Its wide tables in parts the text width holds, their column heads breakable at an
-    identifier's parts.
+    identifier's parts, each cell's numbers kept with their units.
     """
     return pages.units_with_numbers(pages.breakable_heads(pages.split_wide_tables(
         pages.render_notebook(nb, mode))))
