@@ -238,6 +238,23 @@ def test_conclusions_and_flips_follow_their_definitions(P, small):
     assert ("stage_ratio_practical", "low", False) in small.oat.flips("gear.n_stage_max")
     for c in sens.CONCLUSIONS:
         assert small.oat.nominal.conclusions[c.name][0]
+    # task 10's utilisation rule, judged on the same stress as the yield: it is the stricter
+    held, nu = ev.reached["task11"], P.design.task10.yield_fraction
+    np.testing.assert_array_equal(ev.conclusions["within_utilisation"],
+                                  held & (ev.stress_final <= nu * P.bolt.R_p02))
+    assert not np.any(ev.conclusions["within_utilisation"] & ~ev.conclusions["below_yield"])
+
+
+def test_a_utilisation_below_the_bolts_stress_fails_that_conclusion_alone(P):
+    """Task 10's rule with ν set below the nominal design's stress after the overrun (held by
+    the operator): that conclusion fails, the bolt is still below yield."""
+    ev = sens.evaluate([P])
+    ratio = ev.stress_final[0] / P.bolt.R_p02
+    assert 0.5 < ratio < P.design.task10.yield_fraction
+    Q = variant(P, {"task10.yield_fraction": 0.98 * ratio})
+    cq = sens.evaluate([Q]).conclusions
+    assert not cq["within_utilisation"][0] and cq["below_yield"][0]
+    assert ev.conclusions["within_utilisation"][0]
 
 
 def test_findings_name_the_top_drivers_from_the_values(small):

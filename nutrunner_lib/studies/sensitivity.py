@@ -125,6 +125,10 @@ CONCLUSIONS = (
     Conclusion("below_yield", "with the recommended target and the operator holding the tool, "
                               "the bolt ends below yield (equivalent stress after the overrun "
                               "below R_p0.2)"),
+    Conclusion("within_utilisation", "with the recommended target and the operator holding the "
+                                     "tool, the bolt's equivalent stress after the overrun stays "
+                                     "within task 10's utilisation of the yield strength, "
+                                     "ν·R_p0.2 (design.toml task10.yield_fraction)"),
     Conclusion("within_limits", "every run stays below the voltage limit (no saturation) and "
                                 "within the current limit"),
     Conclusion("tool_angle_bound", "the largest tool angle stays under the stated bound "
@@ -576,11 +580,14 @@ def _conclusions(ev: Evaluation, designs) -> dict:
         within &= ~np.asarray(limits.current_exceeded(ev.i_max[run], I_lim), bool)
         within &= np.array([o != "saturated" for o in ev.outcome[run]])
     bound = np.array([Q.design.task16.tool_angle_bound for Q in designs])
+    nu = np.array([Q.design.task10.yield_fraction for Q in designs])
     with np.errstate(invalid="ignore"):
         below = held & (ev.stress_final < R_p02)
+        utilised = held & (ev.stress_final <= nu * R_p02)
         angle_ok = held & (ev.values["tool_angle_max"] <= bound)
     ratio_ok = np.array([Q.gear.practical for Q in designs])
-    return {"reaches_target": all_reached, "below_yield": below, "within_limits": within,
+    return {"reaches_target": all_reached, "below_yield": below,
+            "within_utilisation": utilised, "within_limits": within,
             "tool_angle_bound": angle_ok, "stage_ratio_practical": ratio_ok}
 
 
