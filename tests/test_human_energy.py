@@ -74,6 +74,28 @@ def test_ledger_closes(P, held):
     assert "k_E ≠ k_M (the sheet's rounding)" in names and not any("kE" in n for n in names)
 
 
+def test_the_balance_holds_along_the_run_not_only_at_its_end(P, held):
+    """The ledger's rows at every sample: at the stop they are the ledger's; their sum meets
+    the input at each sample (the solver keeps the balance all along); the bolt's stored energy
+    follows its force at each sample."""
+    E_in, rows = held.energy_over_time()
+    led = held.ledger()
+    assert list(rows) == [name for name, _ in led.rows]
+    assert held.result.time[-1] == pytest.approx(held.stop.t)
+    for name, value in led.rows:
+        assert rows[name][-1] == pytest.approx(value, rel=1e-9, abs=1e-12)
+    gap = E_in - sum(rows.values())
+    assert np.max(np.abs(gap)) / E_in[-1] < 1e-6
+    assert E_in[0] == 0.0 and np.all(np.diff(E_in) > -1e-12 * E_in[-1])
+    b = P.bolt
+    for k in (len(E_in) // 3, 2 * len(E_in) // 3):
+        F = boltm.force_from_angle(b, held["phi_n"][k])
+        assert rows["elastic, bolt"][k] == pytest.approx(F ** 2 / (2 * boltm.axial_stiffness(b)),
+                                                         rel=1e-9, abs=1e-12)
+    with pytest.raises(ValueError, match="energy_over_time: the run was made without"):
+        tightening.final_clamp_run(P).energy_over_time()
+
+
 def test_energy_against_independent_figures(P, held):
     led = held.ledger()
     rows = dict(led.rows)

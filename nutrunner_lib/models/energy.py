@@ -130,12 +130,35 @@ class EnergyModel:
         return Ledger(tuple(rows), E["E_el"], E["E_el"] - total)
 
     def stored(self, x) -> dict:
-        """Kinetic and elastic energies [J] of the plant state ``x``."""
+        """Kinetic and elastic energies [J] of the plant state ``x``.
+
+        ``x`` is one state (floats) or states by column (``(states, times)``: arrays over time).
+        """
+        x = np.asarray(x, float)
         n = self.n_q
         q, v = x[:n], x[n:2 * n]
-        out = {"kinetic": 0.5 * v @ self.M @ v}
-        out.update({f"elastic, {k}": 0.5 * q @ Kk @ q for k, Kk in self.K_parts.items()})
+        if x.ndim == 1:
+            out = {"kinetic": 0.5 * v @ self.M @ v}
+            out.update({f"elastic, {k}": 0.5 * q @ Kk @ q for k, Kk in self.K_parts.items()})
+            return out
+        half_quadratic = "i...,ij,j...->..."
+        out = {"kinetic": 0.5 * np.einsum(half_quadratic, v, self.M, v)}
+        out.update({f"elastic, {k}": 0.5 * np.einsum(half_quadratic, q, Kk, q)
+                    for k, Kk in self.K_parts.items()})
         return out
+
+    def rows_over_time(self, energies: dict, X) -> tuple:
+        """The ledger's rows along a run: ``(input, {row name: energy [J]})`` over time.
+
+        ``energies`` maps the names of :attr:`names` to their states over time [J], ``X`` holds
+        the plant states by column. The rows are those of :meth:`ledger`, in its order; their sum
+        equals the input at every sample, where the solver kept the balance.
+        """
+        rows = {LEDGER_ROWS.get(name, name[2:].replace("_", " ")): np.asarray(energies[name],
+                                                                               float)
+                for name in self.names if name != "E_el"}
+        rows.update(self.stored(np.asarray(X, float)))
+        return np.asarray(energies["E_el"], float), rows
 
 
 @dataclass(frozen=True)

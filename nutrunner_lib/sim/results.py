@@ -146,3 +146,17 @@ class LoopRun:
             raise ValueError("ledger: the run was made without an energy model (energy=True)")
         state = self.stop.state
         return em.ledger(state, [state[n] for n in self.loop.state_names])
+
+    def energy_over_time(self) -> tuple:
+        """The ledger's rows at every sample: ``(input, {row name: energy [J]})``, over time.
+
+        What :meth:`ledger` says at the stop, along the whole run (made with ``energy=True``):
+        the dissipated energies are states of the run, the stored ones follow from its plant
+        states. The rows' sum matches the input at each sample.
+        """
+        em = self.loop.energy
+        if em is None:
+            raise ValueError("energy_over_time: the run was made without an energy model "
+                             "(energy=True)")
+        return em.rows_over_time({n: self.result[n] for n in em.names},
+                                 [self.result[n] for n in self.loop.state_names])
