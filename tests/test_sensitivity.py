@@ -353,3 +353,33 @@ def test_a_held_stop_within_a_long_ramp_matches_the_scalar_routes(P):
         # the energy: the second pass's quadrature over the 5 s ramp, to 1e-7
         tol = 1e-4 if r.name == "tool_angle_max" else 1e-7
         assert ev.values[r.name][0] == pytest.approx(ref["values"][r.name], rel=tol), r.name
+
+
+def test_tornados_chart_only_the_results_an_estimate_moves(small):
+    """A chart per moved result (with a bar per end of each estimate shown), the others named
+    with the reason; at most ``per_figure`` charts per figure."""
+    import matplotlib.pyplot as plt
+
+    from nutrunner_lib.display.plotting import tornados
+
+    oat = small.oat
+    figures, left = tornados(oat, per_figure=4)
+    try:
+        charted = [ax.get_title() for fig in figures for ax in fig.axes if ax.axison]
+        labels = {r.label: r for r in sens.RESULTS}
+        assert set(charted) | {r.label for r, _ in left} == set(labels)
+        assert not set(charted) & {r.label for r, _ in left}
+        for r, why in left:
+            assert why == "no estimate moves it"
+            assert all(np.isnan(e) or abs(e) <= sens.NEGLIGIBLE for _, e in oat.ranking(r.name))
+        for fig in figures:
+            assert sum(ax.axison for ax in fig.axes) <= 4
+            for ax in (a for a in fig.axes if a.axison):
+                moved = [k for k, e in oat.ranking(labels[ax.get_title()].name)
+                         if not np.isnan(e) and abs(e) > sens.NEGLIGIBLE]
+                assert 0 < len(ax.patches) <= 2 * min(len(moved), 6)
+        assert len(figures) == -(-len(charted) // 4)
+        assert left and charted             # the real data have both kinds
+    finally:
+        for fig in figures:
+            plt.close(fig)

@@ -10,7 +10,8 @@ from matplotlib.backend_bases import FigureCanvasBase
 
 from ..checks import require
 
-__all__ = ["Trace", "apply_style", "plot_signals", "overlay", "tornado", "TIME_UNITS",
+__all__ = ["Trace", "apply_style", "plot_signals", "overlay", "tornado", "tornados",
+           "TIME_UNITS",
            "FIGURE_CHECK_ENV", "FigureLayoutError", "overlapping_texts", "check_figure",
            "figure_check"]
 
@@ -337,15 +338,14 @@ def tornado(ax, oat, result: str, top: int = 6, label: str | None = None):
     from ..studies import sensitivity
 
     r = next(x for x in sensitivity.RESULTS if x.name == result)
-    ranked = [(k, e) for k, e in oat.ranking(result)
-              if not np.isnan(e) and abs(e) > sensitivity.NEGLIGIBLE][:top]
+    ranked = _movers(oat, result)[:top]
     y0 = oat.nominal.values[result][0]
-    ax.set_title(label or r.label, fontsize=9)
+    ax.set_title(label or r.label)
     ax.axvline(0.0, color="k", lw=0.8)
     if not ranked or np.isnan(y0):
         ax.text(0.5, 0.5, "no estimate moves it" if not np.isnan(y0) else
                 "not reached at the nominal design", ha="center", va="center",
-                transform=ax.transAxes, fontsize=8)
+                transform=ax.transAxes)
         ax.set_xticks([])
         ax.set_yticks([])
         ax.grid(False)
@@ -359,8 +359,62 @@ def tornado(ax, oat, result: str, top: int = 6, label: str | None = None):
                 continue
             ax.barh(row, 100 * (value - y0) / y0, color=colour, height=0.6,
                     label=name if row == len(keys) - 1 else None)
-    ax.set_yticks(range(len(keys)), keys, fontsize=8)
+    ax.set_yticks(range(len(keys)), keys)
+    span = max(len(keys), 4)             # one or two bars stay bars, centred, not blocks
+    ax.set_ylim((len(keys) - 1 - span) / 2, (len(keys) - 1 + span) / 2)
     unit = "" if r.unit == "-" else f" {r.unit}"
     # on two lines: the labels of charts side by side stay apart
     ax.set_xlabel(f"change of {result} [%]\n(nominal {y0:.4g}{unit})")
     return keys[::-1]
+
+
+def _movers(oat, result: str) -> list:
+    """``[(estimate, elasticity)]`` of the estimates that move ``result``, largest first."""
+    from ..studies import sensitivity
+
+    return [(k, e) for k, e in oat.ranking(result)
+            if not np.isnan(e) and abs(e) > sensitivity.NEGLIGIBLE]
+
+
+def tornados(oat, per_figure: int = 6, top: int = 6):
+    """A :func:`tornado` chart per headline result that some estimate moves; the rest named.
+
+    Charts that would only say "no estimate moves it" take a page's room and show nothing, so
+    such results get no chart: they are returned with the reason, for a line of text. The
+    charts go two per row, at most ``per_figure`` per figure, each figure with one legend.
+
+    Returns
+    -------
+    (list of Figure, list of (Result, str))
+        The figures, and the results without a chart with why: "no estimate moves it" or "not
+        reached at the nominal design".
+    """
+    from ..studies import sensitivity
+
+    per_figure = int(require("per_figure", per_figure, "count", "tornados"))
+    charted, left = [], []
+    for r in sensitivity.RESULTS:
+        if np.isnan(oat.nominal.values[r.name][0]):
+            left.append((r, "not reached at the nominal design"))
+        elif not _movers(oat, r.name):
+            left.append((r, "no estimate moves it"))
+        else:
+            charted.append(r)
+    parts = [charted[k:k + per_figure] for k in range(0, len(charted), per_figure)]
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in ("tab:blue", "tab:orange")]
+    ends = ["estimate at the low end of its range", "estimate at the high end of its range"]
+    figures = []
+    for k, part in enumerate(parts, 1):
+        rows = (len(part) + 1) // 2
+        fig, axes = plt.subplots(rows, 2, figsize=(8.6, 2.5 * rows + 0.8), squeeze=False,
+                                 layout="constrained")
+        for ax, r in zip(axes.ravel(), part, strict=False):
+            tornado(ax, oat, r.name, top=top)
+        for ax in axes.ravel()[len(part):]:
+            ax.axis("off")
+        fig.legend(handles, ends, loc="outside lower center", ncol=2)
+        more = f", {k} of {len(parts)}" if len(parts) > 1 else ""
+        fig.suptitle("Change of each headline result across the range of each estimate (one "
+                     f"at a time){more}")
+        figures.append(fig)
+    return figures, left
