@@ -465,6 +465,39 @@ def test_no_page_ends_with_a_tables_head(report, pdf):
     assert not ends, ends
 
 
+def _last_rows_alone(printed: str, pages) -> list:
+    """The tables whose last row starts a page alone: ``[(page, the row's text)]``.
+
+    Such a row follows its table's second-to-last row at the foot of the page before; the
+    continued table may repeat its head first.
+    """
+    bodies = [_squeezed(p.body_text) for p in pages]
+    alone = []
+    for table in re.findall(r"<table[ >].*?</table>", printed, re.S):
+        head = re.search(r"<thead>(.*?)</thead>", table, re.S)
+        head = _html_text(head.group(1)) if head else ""
+        body = re.search(r"<tbody>(.*?)</tbody>", table, re.S)
+        rows = [_html_text(r) for r in re.findall(r"<tr[ >].*?</tr>", body.group(1), re.S)] \
+            if body else []
+        if len(rows) < 2 or not rows[-1] or not rows[-2]:
+            continue
+        for k in range(len(bodies) - 1):
+            nxt = bodies[k + 1]
+            nxt = nxt[len(head):] if head and nxt.startswith(head) else nxt
+            if bodies[k].endswith(rows[-2]) and nxt.startswith(rows[-1]):
+                alone.append((pages[k + 1].number, rows[-1][:60]))
+    return alone
+
+
+@needs_browser
+def test_no_tables_last_row_starts_a_page_alone(report, pdf):
+    """A table's last row is never carried alone to the next page (the reader turns the page
+    for one row). Without the rule, six tables did so (tasks 10, 11, 13, 14 and the extras'
+    front tables)."""
+    printed = (report["out"] / "appendix.html").read_text(encoding="utf-8")
+    assert not _last_rows_alone(printed, pdf["pages"])
+
+
 @needs_browser
 def test_a_short_output_prints_on_one_page(report, pdf):
     """An output of a few lines (a matrix, a list of poles) is read whole: it is never split

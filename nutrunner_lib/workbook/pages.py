@@ -92,6 +92,8 @@ td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-n
   /* a table's head never ends a page: its first row comes with it; a caption is printed
      whole (keeping short tables whole too took 1-3 pages more than the bound leaves) */
   thead, thead tr { break-after: avoid; }
+  /* nor does a table's last row start a page alone */
+  tbody tr:last-child:not(:first-child) { break-before: avoid; }
   caption { break-inside: avoid; }
   /* a column's head breaks a long identifier at its parts (breakable_heads), not inside a
      word; its numbers never break */
