@@ -151,14 +151,17 @@ def test_answer_lines_and_records():
     a.add("Q2", "overshoot", 2e-13, "%", "none", zero_below=limits.OVERSHOOT_TOL_PCT)
     a.add("Q3", "switch-off", None, "s", "the drive stalls", missing="not reached")
     a.add("Q4", "frequencies", [10.865, 1659.1], "Hz")
+    a.add("Q5", "angle", np.radians(5.0), "°")                    # SI in, degrees out
     lines = repr(a).splitlines()
+    assert lines[5] == "Q5. angle: 5°"                             # but none before °
     assert lines[1] == "Q1. time constant: 3.751 ms — because [task06.tau_mech]"
-    assert lines[2].startswith("Q2. overshoot: 0%")
+    assert lines[2].startswith("Q2. overshoot: 0 % —")         # a space before %, as SI has it
     assert "not reached" in lines[3] and lines[4] == "Q4. frequencies: 10.87, 1659 Hz"
     bundle = a._repr_mimebundle_()
     nb = {"cells": [{"cell_type": "code", "outputs": [{"data": bundle}]}]}
     got = answers.collect(json.loads(json.dumps(nb)))
-    assert got["task"] == 6 and [r["label"] for r in got["answers"]] == ["Q1", "Q2", "Q3", "Q4"]
+    assert got["task"] == 6 and [r["label"] for r in got["answers"]] == ["Q1", "Q2", "Q3", "Q4",
+                                                                         "Q5"]
     assert got["answers"][0]["value_si"] == 0.0037511 and got["answers"][0]["scale"] == 1e3
 
 

@@ -160,7 +160,7 @@ class Answer:
             text = ", ".join(self._one(x) for x in v) if len(v) else "none"
         else:
             text = self._one(v)
-        sep = "" if self.unit in ("°", "%") else " "
+        sep = "" if self.unit == "°" else " "          # 5°, but 5 % as 5 V (SI)
         return f"{text}{sep}{self.unit}".strip() if self.unit else text
 
     @property
