@@ -711,6 +711,10 @@ def test_display_units_agree_with_pint():
 
 def test_every_result_key_has_a_description():
     assert set(keyres.UNITS) <= set(keyres.KEY_INFO)
+    # and every description is of a key that exists (a result of the contract or a parameter):
+    # a renamed key's old entry once stayed behind, with the same symbol as the new one
+    from nutrunner_lib.params import SCHEMA
+    assert set(keyres.KEY_INFO) <= set(keyres.UNITS) | set(SCHEMA)
     unknown = keyres.key_info("task99.new_stress")
     assert unknown.description and unknown.unit == "-"
     assert json.loads(keyres.as_json({"parameters": {}, "results": {"a": 1.5}})) == {

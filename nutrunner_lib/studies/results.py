@@ -562,7 +562,6 @@ KEY_INFO = {
     "task11.reached": _I("target reached with the operator holding the tool (1) or not (0)",
                          "", "-"),
     "task11.tool_angle_max": _I("largest tool rotation (with the rebound)", "θ_max", "°"),
-    "task11.tool_angle_at_switch_off": _I("tool rotation at switch-off", "θ_stop", "°"),
     "task11.tool_angle_switch_off": _I("tool rotation at switch-off", "θ_stop", "°"),
     "task11.twist_load": _I("largest load-side transmission twist, tool held", "Δφ_2", "°"),
     "task11.twist_load_tool_fixed": _I("largest load-side transmission twist, tool fixed",
