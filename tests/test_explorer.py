@@ -49,6 +49,26 @@ def test_rundown_energy_balances_the_dampers(P):
                                      / (4 * np.pi))
 
 
+def test_rundown_at_a_given_nut_speed(P):
+    """At task 7's run-down reference (what task 12 compares with its rule): that nut speed,
+    the same power balance, and the energy's nut-damping part d_j ω t per turned angle; a
+    speed beyond the supply is refused, naming it."""
+    from nutrunner_lib.models import drivetrain as dtm
+    w_ref = P.design.task07.omega_ref          # at the nut (task07.omega_nut_ref)
+    rd = explorer.rundown_energy(P, w_ref)
+    m, d = P.motor, P.drivetrain
+    w1, w2 = dtm.steady_speeds(m, d, rd.u)
+    assert w2 == pytest.approx(w_ref, rel=1e-12) and rd.omega_nut == pytest.approx(w_ref)
+    losses = m.R * rd.current ** 2 + m.b * w1 ** 2 + d.d_j * w2 ** 2 + \
+        (m.k_E - m.k_M) * rd.current * w1
+    assert rd.E / rd.t == pytest.approx(losses, rel=1e-9)
+    assert rd.t == pytest.approx(2 * np.pi * rd.turns / w_ref, rel=1e-12)
+    fast = explorer.rundown_energy(P)
+    assert rd.u < fast.u and rd.t > fast.t
+    with pytest.raises(ParameterError, match=r"omega_nut = 50 rad/s needs .* U_max = 24 V"):
+        explorer.rundown_energy(P, 50.0)
+
+
 def test_a_long_acceleration_is_simulated_to_its_target(P):
     # a student's task07.t_acc of 8 s: the clamping reference still ramps up at 2 s, the
     # explorer's fixed horizon; it simulates HORIZON_RAMPS ramps instead, and the target is

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..checks import ParameterError
+from ..checks import ParameterError, require
 from ..controllers.limits import HORIZON_RAMPS
 from ..controllers.pi import pi_by_cancellation
 from ..models import drivetrain as dtm
@@ -85,7 +85,7 @@ class RatioPoint:
 class Rundown:
     """The run-down of one design in steady state (SI)."""
 
-    u: float                 # motor voltage: RUNDOWN_FRACTION of U_max [V]
+    u: float                 # motor voltage [V]: RUNDOWN_FRACTION of U_max, or a given speed's
     omega_nut: float         # nut speed [rad/s]
     current: float           # [A]
     turns: float             # free turns of the nut (revolutions): the estimates' mean
@@ -93,14 +93,24 @@ class Rundown:
     E: float                 # electrical energy u i t [J]
 
 
-def rundown_energy(P: Parameters) -> Rundown:
+def rundown_energy(P: Parameters, omega_nut: float | None = None) -> Rundown:
     """The run-down of ``P``'s drive, in steady state.
 
-    At :data:`RUNDOWN_FRACTION` of its supply (speeds are linear in the voltage), over the mean
-    number of free turns of the estimates' range; the acceleration's share is neglected.
+    At the nut speed ``omega_nut`` [rad/s] (the tool's run-down reference, task 7's), or by
+    default at :data:`RUNDOWN_FRACTION` of its supply (the explorer's run-down at every ratio),
+    over the mean number of free turns of the estimates' range; the acceleration's share is
+    neglected. Speeds are linear in the voltage.
     """
     turns = (P.design.task13.turns_low + P.design.task13.turns_high) / 2
-    u = RUNDOWN_FRACTION * P.U_max
+    if omega_nut is None:
+        u = RUNDOWN_FRACTION * P.U_max
+    else:
+        omega_nut = require("omega_nut", omega_nut, "positive", "rundown_energy")
+        u = omega_nut / dtm.steady_speeds(P.motor, P.drivetrain, 1.0)[1]
+        if u > P.U_max:
+            raise ParameterError(f"rundown_energy: omega_nut = {omega_nut:g} rad/s needs "
+                                 f"{u:.4g} V: expected a nut speed the supply U_max = "
+                                 f"{P.U_max:g} V reaches")
     w1, w2 = dtm.steady_speeds(P.motor, P.drivetrain, u)
     i = (u - P.motor.k_E * w1) / P.motor.R
     t = turns / w2
