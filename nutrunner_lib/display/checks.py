@@ -4,7 +4,7 @@ A task notebook is a student's live document: with their own design from ``data/
 a limit may be broken, or the design may depart from the rule the notebook derives. Each such
 check is a line with its numbers (``peak voltage 24 V <= 24 V``), shown as passed or failed —
 never a bare ``AssertionError`` that stops the notebook. A departure from a rule is shown as
-"your design against the rule", with what it means.
+"the design against the rule", with what it means.
 
 Under the test suite the checks are strict (``NUTRUNNER_STRICT=1``, set by ``tests/conftest.py``
 for every kernel nbval starts): a failed check raises, so the committed design must pass every
@@ -130,14 +130,14 @@ class Checks:
 
         ``design`` within ``rel_tol`` of ``rule`` (or, with ``low``/``high``, within
         ``[low, high]`` times the rule). A departure is not an error of the workbook: it is
-        the student's design, shown as "your design against the rule" with ``consequence``,
+        the student's design, shown as "the design against the rule" with ``consequence``,
         what departing means.
         """
         lo = 1 - rel_tol if low is None else low
         hi = 1 + rel_tol if high is None else high
         ratio = design / rule if rule else np.inf
         ok = bool(lo <= ratio <= hi)
-        detail = (f"your design {_num(design, unit)}, the rule {_num(rule, unit)} "
+        detail = (f"the design {_num(design, unit)}, the rule {_num(rule, unit)} "
                   f"(ratio {ratio:.3g}, {'within' if ok else 'outside'} [{lo:.3g}, {hi:.3g}])")
         return self._add(Check(name, ok, detail, "rule", consequence))
 
