@@ -501,6 +501,16 @@ def test_answers_read_as_mathematics_not_python():
     # a dotted letter's subscript, a subscript ending in a decimal (questions read the same)
     assert readable("speed ratio φ̇_1/φ̇_2") == "speed ratio φ̇<sub>1</sub>/φ̇<sub>2</sub>"
     assert readable("σ = 0.9·R_p0.2 at k_d") == "σ = 0.9·R<sub>p0.2</sub> at k<sub>d</sub>"
+    # a reason reads like its value (G(s) = k_M/(J*R*s ...) once printed with "*"), keeping a
+    # leading bracket and its keys
+    assert readable("[1/L; 0] for k_M*u/R", value=False) == "[1/L; 0] for k<sub>M</sub>·u/R"
+    from nutrunner_lib.display.answers import Answers
+
+    a = Answers(4)
+    a.add("Q5", "pole", -219.6, "1/s", "G(s) = k_M/(J*R*s + R*b); [task12.E_tightening]")
+    assert ("— G(s) = k<sub>M</sub>/(J·R·s + R·b); [task12.E_tightening]"
+            in a._repr_html_())
+    assert "k_M/(J*R*s + R*b)" in repr(a)                # the text keeps what nbval compares
 
 
 def test_formulas_inside_an_html_output_are_mathml():

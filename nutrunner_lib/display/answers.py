@@ -75,15 +75,16 @@ _SUBSCRIPT = re.compile(r"(?<![\w.])([A-Za-zΑ-Ωα-ω]\u0307?)_([A-Za-z0-9]+(?:
 _LEADING_LIST = re.compile(r"^\[([^\[\]]*)\](?=\s|$)")
 
 
-def readable(text: str) -> str:
+def readable(text: str, value: bool = True) -> str:
     """An answer's value as a reader writes it, as HTML (task pages and the front page).
 
     A sympy-style expression's ``s**2`` as s², its ``*`` as ·, ``k_M`` as k with a subscript
     M (``φ̇_1`` and ``R_p0.2`` too; a key such as ``task12.E_tightening`` stays as it is), a
     leading list without its brackets (``[-12960, -223.3] 1/s`` -> ``-12960, -223.3 1/s``).
-    Questions are written the same way (``k_d with …``).
+    Questions and reasons are written the same way (``k_d with …``), with ``value=False``:
+    their leading brackets are kept.
     """
-    out = html.escape(_LEADING_LIST.sub(r"\1", text), quote=False)
+    out = html.escape(_LEADING_LIST.sub(r"\1", text) if value else text, quote=False)
     out = _POWER.sub(lambda m: m.group(1).translate(SUPERSCRIPT), out).replace("*", "·")
     return _SUBSCRIPT.sub(r"\1<sub>\2</sub>", out)
 
@@ -212,8 +213,8 @@ class Answers:
         rows = []
         for a in self.items:
             key = f" <code>{html.escape(a.key)}</code>" if a.key else ""
-            reason = f" — {html.escape(a.reason)}" if a.reason else ""
-            rows.append(f"<li><b>{html.escape(a.label)}. {readable(a.question)}:</b> "
+            reason = f" — {readable(a.reason, value=False)}" if a.reason else ""
+            rows.append(f"<li><b>{html.escape(a.label)}. {readable(a.question, value=False)}:</b> "
                         f"{readable(a.shown)}{reason}{key}</li>")
         return (f"<div class='nutrunner-answers'><p><b>{html.escape(self.title)}</b></p>"
                 f"<ul style='list-style:none;padding-left:0'>{''.join(rows)}</ul></div>")

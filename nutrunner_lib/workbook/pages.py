@@ -73,6 +73,8 @@ tr.estimate td { background: #fff4e0; }
 tr.changed td { background: #e8f0fe; }
 tr.group th { background: #eef2f6; border-bottom: 1px solid #999; padding-top: 4px; }
 td.num { white-space: nowrap; text-align: right; font-variant-numeric: tabular-nums; }
+/* a subscript (k_M as k with M below) leaves the line's height as it is */
+sub, sup { line-height: 0; }
 .part { font-size: 12pt; text-transform: uppercase; letter-spacing: 0.08em; color: #555;
         border-bottom: 2px solid #555; margin-bottom: 0.8em; }
 @media print {
