@@ -338,7 +338,7 @@ def tornado(ax, oat, result: str, top: int = 6, label: str | None = None):
     from ..studies import sensitivity
 
     r = next(x for x in sensitivity.RESULTS if x.name == result)
-    ranked = _movers(oat, result)[:top]
+    ranked = oat.movers(result)[:top]
     y0 = oat.nominal.values[result][0]
     ax.set_title(label or r.label)
     ax.axvline(0.0, color="k", lw=0.8)
@@ -368,14 +368,6 @@ def tornado(ax, oat, result: str, top: int = 6, label: str | None = None):
     return keys[::-1]
 
 
-def _movers(oat, result: str) -> list:
-    """``[(estimate, elasticity)]`` of the estimates that move ``result``, largest first."""
-    from ..studies import sensitivity
-
-    return [(k, e) for k, e in oat.ranking(result)
-            if not np.isnan(e) and abs(e) > sensitivity.NEGLIGIBLE]
-
-
 def tornados(oat, per_figure: int = 6, top: int = 6):
     """A :func:`tornado` chart per headline result that some estimate moves; the rest named.
 
@@ -396,7 +388,7 @@ def tornados(oat, per_figure: int = 6, top: int = 6):
     for r in sensitivity.RESULTS:
         if np.isnan(oat.nominal.values[r.name][0]):
             left.append((r, "not reached at the nominal design"))
-        elif not _movers(oat, r.name):
+        elif not oat.movers(r.name):
             left.append((r, "no estimate moves it"))
         else:
             charted.append(r)

@@ -122,12 +122,11 @@ class EnergyModel:
         ``energies`` maps the names of :attr:`names` to their values [J]; ``x_plant`` is the
         plant state there, for the kinetic and elastic energies still stored.
         """
-        E = {name: float(energies[name]) for name in self.names}
-        rows = [(LEDGER_ROWS.get(name, name[2:].replace("_", " ")), E[name])
-                for name in self.names if name != "E_el"]
-        rows += list(self.stored(np.asarray(x_plant, float)).items())
+        E_el, rows = self.rows_over_time({name: float(energies[name]) for name in self.names},
+                                         x_plant)
+        rows = tuple((name, float(v)) for name, v in rows.items())
         total = sum(v for _, v in rows)
-        return Ledger(tuple(rows), E["E_el"], E["E_el"] - total)
+        return Ledger(rows, float(E_el), float(E_el) - total)
 
     def stored(self, x) -> dict:
         """Kinetic and elastic energies [J] of the plant state ``x``.
@@ -151,8 +150,9 @@ class EnergyModel:
         """The ledger's rows along a run: ``(input, {row name: energy [J]})`` over time.
 
         ``energies`` maps the names of :attr:`names` to their states over time [J], ``X`` holds
-        the plant states by column. The rows are those of :meth:`ledger`, in its order; their sum
-        equals the input at every sample, where the solver kept the balance.
+        the plant states by column (or one state, with the energies at that instant: what
+        :meth:`ledger` reads). Their sum equals the input at every sample, where the solver kept
+        the balance.
         """
         rows = {LEDGER_ROWS.get(name, name[2:].replace("_", " ")): np.asarray(energies[name],
                                                                                float)

@@ -683,6 +683,15 @@ class OneAtATime:
             return float("nan")
         return float((hi - lo) / y0 / inp.relative_span)
 
+    def movers(self, result: str) -> list:
+        """``[(key, elasticity)]`` of the inputs that move ``result``, largest first.
+
+        Those whose elasticity is :data:`NEGLIGIBLE` (or not computed) are left out: the list is
+        empty for a result no estimate moves.
+        """
+        return [(k, e) for k, e in self.ranking(result)
+                if not np.isnan(e) and abs(e) > NEGLIGIBLE]
+
     def ranking(self, result: str) -> list:
         """``[(key, elasticity)]`` by decreasing magnitude; inputs without a value last."""
         pairs = [(inp.key, self.elasticity(result, inp.key)) for inp in self.inputs]
@@ -827,8 +836,7 @@ class Study:
         Inputs whose elasticity is :data:`NEGLIGIBLE` are left out, so the list may be shorter
         (empty for a result no estimate moves).
         """
-        return [(k, e) for k, e in self.oat.ranking(result)
-                if not np.isnan(e) and abs(e) > NEGLIGIBLE][:count]
+        return self.oat.movers(result)[:count]
 
 
 @functools.lru_cache(maxsize=2)
