@@ -487,6 +487,8 @@ def test_figures_are_numbered_within_their_task():
     assert re.sub(r"</?span[^>]*>", "", out) == body          # nothing else changes
     assert pages.number_figures("<p>no task</p>" + img.format(90)) == \
         "<p>no task</p>" + img.format(90)
+    # the room the print style leaves beside a figure is the one the numbering judges by
+    assert f"padding-right: {pages.LABEL_MM:g}mm;" in pages.CSS
 
 
 def test_answers_read_as_mathematics_not_python():

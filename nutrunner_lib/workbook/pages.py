@@ -30,6 +30,10 @@ WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
 WIDGET_NOTE = ("[interactive tuner: it runs in JupyterLab only; open this task's notebook there "
                "to use it. It starts at the gains of data/design.toml.]")
 
+#: The width beside a figure its number needs ("Fig. 16.3" at 8 pt, and the gap) [mm]: the print
+#: style leaves it (span.fig) and number_figures judges by it.
+LABEL_MM = 16.0
+
 CSS = """
 @page { margin: 13mm 13mm 16mm 13mm; }
 span.num { white-space: nowrap; }
@@ -103,7 +107,7 @@ sub, sup { line-height: 0; }
   img { width: var(--print-width, auto); max-height: 120mm; break-inside: avoid; }
   /* a figure's number (number_figures), for a grader to cite: beside its top right, where
      it takes no line of the page; above a figure as wide as the text, at its right */
-  span.fig { position: relative; display: inline-block; padding-right: 16mm; }  /* LABEL_MM */
+  span.fig { position: relative; display: inline-block; padding-right: LABEL_MMmm; }
   span.fig::before { content: "Fig. " attr(data-n); position: absolute; top: 0.5mm;
                      right: 0; white-space: nowrap; font-size: 8pt; color: #555; }
   span.fig.wide { display: block; break-inside: avoid; padding-right: 0; }
@@ -114,7 +118,7 @@ sub, sup { line-height: 0; }
   details.code { display: none; }
   a { color: inherit; text-decoration: none; }
 }
-"""
+""".replace("LABEL_MMmm", f"{LABEL_MM:g}mm")
 
 _CODE_CSS = None
 
@@ -533,8 +537,6 @@ def split_wide_tables(fragment: str) -> str:
 
 _FIGURE = re.compile(r"<img src='data:image/[^']*'[^>]*>")
 _PRINT_WIDTH = re.compile(r"--print-width: ([0-9.]+)mm")
-#: The width beside a figure its number needs ("Fig. 16.3" at 8 pt, and the gap) [mm].
-LABEL_MM = 16.0
 _FIGURE_SCOPE = re.compile(r"<(?:section|div) class='(?:task|beyond)' id='task(\d+)_[^']*'>")
 
 
