@@ -245,6 +245,17 @@ def test_conclusions_and_flips_follow_their_definitions(P, small):
     assert not np.any(ev.conclusions["within_utilisation"] & ~ev.conclusions["below_yield"])
 
 
+def test_the_studys_stress_at_the_friction_low_end_is_task_11s(P, small):
+    """The utilisation the study judges at the low end of the friction range is the number
+    task 11 prints for the held tool there, by its own route (the scalar exact run and its
+    rebound, against the vectorised batch)."""
+    k = small.oat.index("bolt.mu")
+    assert small.oat.inputs[k].low == P.design.friction.low
+    scalar = tg.held_final_equivalent_stress(P, P.design.task10.T_target_reduced,
+                                             P.design.friction.low)
+    assert small.oat.low.stress_final[k] == pytest.approx(scalar, rel=1e-5)
+
+
 def test_a_utilisation_below_the_bolts_stress_fails_that_conclusion_alone(P):
     """Task 10's rule with ν set below the nominal design's stress after the overrun (held by
     the operator): that conclusion fails, the bolt is still below yield."""
