@@ -320,6 +320,37 @@ def test_nbval_fails_a_dead_kernel_quickly_and_says_so(tmp_path):
     assert "the kernel died" in proc.stdout, proc.stdout[-2000:]
 
 
+def _with_output(nbp, cell, text):
+    nb = nbformat.read(nbp, as_version=4)
+    nb.cells[cell].outputs = [nbformat.v4.new_output("stream", name="stdout", text=text)]
+    nb.cells[cell].execution_count = 1
+    nbformat.write(nb, nbp)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="kernels fork on Linux only")
+def test_nbval_forks_a_fresh_kernel_per_notebook_and_leaves_none(tmp_path):
+    # forked from the kept parent: python-control is imported before the first cell runs (a
+    # kernel started the usual way has not), and yet the second notebook's kernel has run no
+    # cell of the first's; the kernels and the parent end with the session
+    marker = f"NUTRUNNER_TEST_{uuid.uuid4().hex}"
+    first = make_notebook(tmp_path / "a_first.ipynb",
+                          "import sys\nleft_by_a = 1\nprint('control' in sys.modules)")
+    second = make_notebook(tmp_path / "b_second.ipynb", "print('left_by_a' in globals())")
+    _with_output(first, 1, "True\n")
+    _with_output(second, 1, "False\n")
+    run = [sys.executable, "-m", "pytest", "-c", str(ROOT / "pyproject.toml"), "--rootdir",
+           str(tmp_path), str(first), str(second), "-q", "-rA"]
+    env = dict(os.environ, **{marker: "1"})
+    proc = subprocess.run(run, capture_output=True, text=True, timeout=240, cwd=ROOT, env=env)
+    assert proc.returncode == 0, proc.stdout[-3000:]
+    assert _our_processes(marker) == {}
+    # the usual kernels, asked for: the same notebook fails, as its kernel imported nothing
+    proc = subprocess.run(run, capture_output=True, text=True, timeout=240, cwd=ROOT,
+                          env={**env, "NUTRUNNER_FORKED_KERNELS": "0"})
+    assert re.search(r"FAILED \S*a_first.ipynb::Cell 0", proc.stdout), proc.stdout[-3000:]
+    assert re.search(r"PASSED \S*b_second.ipynb::Cell 0", proc.stdout), proc.stdout[-3000:]
+
+
 def test_nbval_compares_an_answers_text_but_not_its_raw_digits(tmp_path):
     # the committed record's raw value differs in the 9th digit (another machine's rounding):
     # nbval passes; where the printed text differs it fails

@@ -7,6 +7,12 @@ slices of :data:`POLL` seconds and the kernel's process is checked between them:
 kernel fails its cell within seconds with "the kernel died". A kernel that is alive but stuck
 still fails at the cell timeout (``pyproject.toml`` sets it to minutes).
 
+Each notebook's kernel is forked from this process's kept kernel parent
+(:func:`.kernels.kept_parent`), as the report's are: still a fresh kernel per notebook, one
+that has run no cell, but without importing numpy, scipy, sympy, python-control and the
+library again (about 2 s of one core per notebook). ``NUTRUNNER_FORKED_KERNELS=0`` starts
+them the usual way; where kernels cannot be forked (not Linux), they are started so anyway.
+
 It also leaves the answers' and checks' machine-readable records (:data:`RECORDS`) out of
 nbval's comparison. Each such output carries its text twice, as ``text/plain`` and
 ``text/html``, which nbval still compares; the record adds the raw SI values to ten digits,
@@ -16,10 +22,14 @@ the key results instead.
 """
 from __future__ import annotations
 
+import contextlib
+import functools
+import sys
 import time
 from queue import Empty
 
 from ..display import answers, checks
+from . import kernels
 
 __all__ = ["KernelDied", "POLL", "RECORDS", "pytest_configure", "pytest_collection_modifyitems"]
 
@@ -62,14 +72,57 @@ def _guarded(original):
     return get_message
 
 
+@functools.cache
+def _forked_manager():
+    """The kernel manager class for nbval: its kernels are forked from the kept kernel parent.
+
+    The parent is asked for when a kernel starts (:func:`.kernels.kept_parent` for the
+    notebook's folder) and held until that kernel is shut down, so that no other run of this
+    process replaces it meanwhile. A kernel the parent cannot serve (another environment,
+    another kernel than this interpreter's) is started the usual way, as
+    :func:`.kernels.manager_class`'s are.
+    """
+    from jupyter_client.manager import KernelManager
+
+    class ForkedKernelManager(KernelManager):
+        def format_kernel_cmd(self, extra_arguments=None):
+            cmd = super().format_kernel_cmd(extra_arguments)
+            if not kernels.forkable(cmd, self.kernel_spec.env):
+                return cmd
+            self._nutrunner_hold = contextlib.ExitStack()
+            parent = self._nutrunner_hold.enter_context(kernels.kept_parent(cwd=self._cwd()))
+            if parent is None or not parent.alive():
+                return cmd
+            return [sys.executable, "-I", "-S", str(kernels.LAUNCHER), parent.path, *cmd[3:]]
+
+        def _cwd(self):
+            return getattr(self, "_nutrunner_cwd", None)
+
+        def start_kernel(self, **kw):
+            self._nutrunner_cwd = kw.get("cwd")
+            return super().start_kernel(**kw)
+
+        async def _async_cleanup_resources(self, restart: bool = False) -> None:
+            await super()._async_cleanup_resources(restart)
+            hold = getattr(self, "_nutrunner_hold", None)
+            if hold is not None and not restart:
+                self._nutrunner_hold = None
+                hold.close()
+
+    return ForkedKernelManager
+
+
 def pytest_configure(config) -> None:
-    """Wrap nbval's message wait so that it notices a dead kernel."""
+    """Wrap nbval's message wait so that it notices a dead kernel; fork its kernels."""
     try:
+        import nbval.kernel as nbval_kernel
         from nbval.kernel import RunningKernel
     except ImportError:          # nbval not installed: nothing to guard
         return
     if not getattr(RunningKernel.get_message, "nutrunner_guard", False):
         RunningKernel.get_message = _guarded(RunningKernel.get_message)
+    if kernels.available():
+        nbval_kernel.KernelManager = _forked_manager()
 
 
 def pytest_collection_modifyitems(items) -> None:
