@@ -570,7 +570,8 @@ KEY_INFO = {
     # task 12
     "task12.E_tightening": _I("electrical energy of one clamping phase", "E_cl", "J"),
     "task12.E_cycle": _I("energy of run-down, alignment and clamping", "E_cyc", "J"),
-    "task12.n_tightenings": _I("tightenings per battery charge", "N_bat"),
+    "task12.n_tightenings": _I("tightenings per battery charge, by the task's rule (an upper "
+                               "bound)", "N_bat"),
     "task12.ledger_residual_rel": _I("energy ledger residual, relative", "ε_E"),
     # task 13
     "task13.F_mean_torque": _I("mean preload, torque control", "F̄_T", "kN"),
