@@ -140,7 +140,8 @@ def test_as_saved_runs_nothing_and_says_so(report):
         digest = hashlib.sha256((ROOT / "data" / name).read_bytes()).hexdigest()[:12]
         assert f"data/{name} (" in data and f"sha256 {digest}" in data, data
     # the notebooks whose answers quote no key result cannot be checked, and are named
-    unchecked = re.search(r"\(([^()]*) quote none", cover).group(1).split(", ")
+    assert "were compared with the current design, and all agree;" in cover
+    unchecked = re.search(r"; ([^;]*) quote no key result", cover).group(1).split(", ")
     assert unchecked == ["task01_dc_motor_models", "task13_tightening_strategies",
                          "task14_constrained_tuning", "task15_gear_ratio_explorer",
                          "task16_sensitivity"]

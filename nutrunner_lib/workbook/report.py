@@ -937,19 +937,23 @@ def _build_with(new, out, paths, result, *, in_place, pdf, printer, no_browser, 
         run = ("as saved: this report ran none of them, and their answers could not be compared "
                "with the current design (its key results failed)")
     elif as_saved:               # saved outputs of another design would contradict the front
-        unchecked = []
+        unchecked, differ = [], 0
         # an answer may quote a key result or an entry of data/ (gear.n_stage)
         quoted = {**data["parameters"], **data["results"]}
         for o, f in zip([o for o in outcomes if o.ok], found, strict=True):
             stale = _stale(f, quoted)
             if stale:
                 result.failures.append((o.path.name, stale))
+                differ += 1
             if not any(a["key"] for a in f["answers"]):
                 unchecked.append(o.path.stem)
-        run = ("as saved: this report ran none of them; each notebook's answers that quote a "
-               "key result were compared with the current design" +
-               (f" ({', '.join(unchecked)} quote none, so nothing tells whether they are "
-                "those of this design)" if unchecked else ""))
+        run = ("as saved: this report ran none of them; the answers that quote a key result "
+               "were compared with the current design, "
+               + ("and all agree" if not differ else
+                  f"and those of {differ} notebook{'s' * (differ > 1)} differ (under What "
+                  "failed)")
+               + (f"; {', '.join(unchecked)} quote no key result, so nothing checks that "
+                  "their answers are this design's" if unchecked else ""))
     prov = dict(_provenance(), run=run)
     front_entries = ([("front", "answers-title", "Answers")]
                      if any(r["answers"] for r in found) else []) + \
