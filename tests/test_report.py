@@ -167,8 +167,8 @@ def test_each_task_printed_after_the_exercise_says_where_its_above_points(report
     """A task's "Beyond the task" section is printed in the second part, pages after the task:
     it says so first, naming the task its "above" points back to."""
     text = (report["out"] / "appendix.html").read_text(encoding="utf-8")
-    parts = re.findall(r"<div class='beyond' id='task(\d+)_[^']*'><h2>[^<]*</h2><p class='note'>"
-                       r"([^<]*)</p>", text)
+    parts = re.findall(r"<div class='beyond' id='task(\d+)_[^']*'><div class='beyond-head'>"
+                       r"<h2>[^<]*</h2><p class='note'>([^<]*)</p></div>", text)
     assert len(parts) >= 5, parts
     for task, note in parts:
         assert unescape(note) == BEYOND_NOTE.format(task=int(task)), note
@@ -441,6 +441,26 @@ def test_lead_ins_stay_with_what_they_lead_to(pdf):
             for p in pdf["pages"] if p.body_text.strip()]
     on_lead_in = [line[-60:] for line in ends if line.rstrip().endswith(":")]
     assert len(on_lead_in) <= 2, on_lead_in
+
+
+@needs_browser
+def test_a_part_beyond_its_task_starts_on_the_page_of_its_head(report, pdf):
+    """The head of a task's part beyond it (its title and the note on where "above" points)
+    is printed whole and on the page where the part's text begins: before the rule, the head
+    of task 9's ended a page, its note broken across two."""
+    heads = (report["out"] / "appendix.html").read_text(encoding="utf-8").count(
+        "<div class='beyond-head'>")
+    found = sum(len(re.findall(r"beyondthetaskTheendoftask", _squeezed(p.body_text)))
+                for p in pdf["pages"])
+    assert heads >= 5 and found == heads, (heads, found)    # each head's title and note meet
+    for k, page in enumerate(pdf["pages"]):
+        body = _squeezed(page.body_text)
+        for m in re.finditer(r"beyondthetaskTheendoftask(\d+)'snotebook", body):
+            rest = body[m.end():]
+            note = _squeezed(BEYOND_NOTE.format(task=int(m.group(1))))
+            assert note[note.index("notebook") + len("notebook"):] in rest, (k + 1, m.group(1))
+            after = rest[rest.index("ownsections.") + len("ownsections."):]
+            assert len(after) > 40, (k + 1, "the head ends its page")
 
 
 def _squeezed(text: str) -> str:

@@ -94,6 +94,9 @@ sub, sup { line-height: 0; }
   /* a table's or a list's title stays with it, a group's head row with the group */
   p:has(+ ul, + ol, + table) { break-after: avoid; }
   div.lead-in, div.lead-in > :last-child { break-after: avoid; }
+  /* the head of a task's part beyond it (its title and where its "above" points) is printed
+     whole, on the page of what it heads */
+  div.beyond-head { break-inside: avoid; break-after: avoid; }
   tr.group { break-after: avoid; }
   /* a table's head never ends a page: its first row comes with it; a caption is printed
      whole (keeping short tables whole too took 1-3 pages more than the bound leaves) */

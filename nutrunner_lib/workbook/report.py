@@ -903,9 +903,9 @@ def _build_with(new, out, paths, result, *, in_place, pdf, printer, no_browser, 
                       f"{_printed(own, mode)}</section>")
         if rest is not None and extras:
             # printed pages away from the task: its "above" and "the table above" point back
-            beyond.append(f"<div class='beyond' id='{o.path.stem}-beyond'><h2>"
-                          f"{html.escape(title)}: beyond the task</h2>"
-                          f"<p class='note'>{BEYOND_NOTE.format(task=task)}</p>"
+            beyond.append(f"<div class='beyond' id='{o.path.stem}-beyond'>"
+                          f"<div class='beyond-head'><h2>{html.escape(title)}: beyond the "
+                          f"task</h2><p class='note'>{BEYOND_NOTE.format(task=task)}</p></div>"
                           f"{_printed(rest, mode)}</div>")
     if extras and (beyond or extras_bodies):
         if not part_done:
