@@ -24,17 +24,18 @@ def _closed_form_stall(Q):
 
 @pytest.mark.parametrize("rel", [0.2, 0.01])
 def test_elasticity_of_the_stall_torque_against_the_gear_ratio_and_the_resistance(P, rel):
-    """Finite differences of the closed form, over the same steps as the library's: the stage
-    ratio enters squared (elasticity 2 for any step), the resistance inversely (-1/(1 - s^2),
-    which tends to -1)."""
+    """The log-log slope of the closed form over the same steps as the library's: the stage
+    ratio enters squared, the resistance inversely, so the elasticities are 2 and -1 over any
+    step (a secant's would be 2 and -1/(1 - s^2))."""
     oat = sens.one_at_a_time(P, ["gear.n_stage", "motor.R"], rel=rel)
     for key, exponent in (("gear.n_stage", 2), ("motor.R", -1)):
         x0 = P.si(key)
         lo, hi = (variant(P, {key: x0 * (1 + sign * rel)}, design_rules=False)
                   for sign in (-1, 1))
-        fd = (_closed_form_stall(hi) - _closed_form_stall(lo)) / _closed_form_stall(P) / (2 * rel)
-        assert oat.elasticity("T_stall_nut", key) == pytest.approx(fd, rel=1e-12)
-        assert fd == pytest.approx(exponent, rel=1.5 * rel ** 2)
+        slope = np.log(_closed_form_stall(hi) / _closed_form_stall(lo)) / np.log(
+            (1 + rel) / (1 - rel))
+        assert oat.elasticity("T_stall_nut", key) == pytest.approx(slope, rel=1e-12)
+        assert slope == pytest.approx(exponent, rel=1e-12)
     # the nut torque at 24 V of task 8 is the same closed form
     assert oat.nominal.values["T_stall_nut"][0] == pytest.approx(tg.steady_clamp_24V(P)[0])
 
@@ -51,9 +52,25 @@ def test_the_1V_speeds_against_the_resistance_follow_their_closed_form(P):
         return m.k_M / (m.k_M * m.k_E + m.R * b)
 
     lo, hi = (variant(P, {"motor.R": P.motor.R * (1 + s * rel)}) for s in (-1, 1))
-    fd = (w1(hi) - w1(lo)) / w1(P) / (2 * rel)
+    slope = np.log(w1(hi) / w1(lo)) / np.log((1 + rel) / (1 - rel))
     assert oat.nominal.values["omega_motor_1V"][0] == pytest.approx(w1(P), rel=1e-12)
-    assert oat.elasticity("omega_motor_1V", "motor.R") == pytest.approx(fd, rel=1e-9)
+    assert oat.elasticity("omega_motor_1V", "motor.R") == pytest.approx(slope, rel=1e-9)
+
+
+def test_a_result_and_its_reciprocal_have_opposite_elasticities(small):
+    """The tightenings per charge are the battery's energy over the cycle's, V·Q/((1 + s) E):
+    in logarithms their elasticities are exact opposites for every estimate (a secant's are
+    not: over ±33 % of the friction they were -0.727 and +0.681)."""
+    oat = small.oat
+    moved = 0
+    for inp in oat.inputs:
+        e_E = oat.elasticity("E_tightening", inp.key)
+        e_N = oat.elasticity("n_tightenings", inp.key)
+        if np.isnan(e_E):
+            continue
+        assert e_N == pytest.approx(-e_E, rel=1e-9, abs=1e-12), inp.key
+        moved += abs(e_E) > sens.NEGLIGIBLE
+    assert moved >= 3
 
 
 def test_study_covers_every_estimate_and_only_those(P, small):

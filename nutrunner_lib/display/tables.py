@@ -219,8 +219,8 @@ def _cell(value: float) -> str:
     return "0" if abs(value) <= sensitivity.NEGLIGIBLE else fmt(value, 3)
 
 
-def elasticity_table(oat, title="Elasticities: relative change of each result over the "
-                                "relative change of each estimate, across its range") -> Table:
+def elasticity_table(oat, title="Elasticities: ln(y_high/y_low) / ln(x_high/x_low) of each "
+                                "result y against each estimate x, across its range") -> Table:
     """Inputs (rows) x headline results (columns); 0 below the rounding level, n/r: not reached."""
     headers = ["estimate"] + [r.name for r in sensitivity.RESULTS]
     rows = [[inp.key] + [_cell(oat.elasticity(r.name, inp.key)) for r in sensitivity.RESULTS]

@@ -10,8 +10,9 @@ for) — and each states a plausible range with its reasoning. The design's thre
 * perturbs each input to the ends of its range, one at a time (:func:`one_at_a_time`), and
   recomputes the headline results (:data:`RESULTS`): their values at both ends and the
   elasticity, the relative change of the result over the relative change of the input across
-  the range, ``((y_high - y_low) / y_0) / ((x_high - x_low) / x_0)``; and which conclusions of
-  the workbook flip within the range;
+  the range in logarithms, ``ln(y_high / y_low) / ln(x_high / x_low)`` (a power law
+  ``y ~ x^a`` gives ``a`` over any range, and reciprocal results opposite elasticities); and
+  which conclusions of the workbook flip within the range;
 * draws all inputs together (:func:`monte_carlo`: uniform within each range, a seed from
   ``data/``): the spread of each result and the share of draws in which each conclusion
   (:data:`CONCLUSIONS`) holds.
@@ -176,6 +177,11 @@ class Input:
     def relative_span(self) -> float:
         """``(high - low) / value``: the relative change of the input across its range."""
         return (self.high - self.low) / self.value
+
+    @property
+    def log_span(self) -> float:
+        """``ln(high / low)``: the change of the input across its range, in logarithms."""
+        return float(np.log(self.high / self.low))
 
 
 def inputs(P: Parameters) -> tuple[Input, ...]:
@@ -673,14 +679,23 @@ class OneAtATime:
         return f"not reached ({RUNS[run].split(':')[0]}) at the " + " and ".join(where)
 
     def elasticity(self, result: str, key: str) -> float:
-        """``((y_high - y_low) / y_0) / ((x_high - x_low) / x_0)``; NaN if a run did not reach.
+        """``ln(y_high / y_low) / ln(x_high / x_low)``; NaN if a run did not reach.
 
-        Exactly 0 where the result does not depend on the input at all.
+        The log-log slope between the ends of the range: ``a`` for ``y ~ x^a`` whatever the
+        range, so that the elasticities of a result and of its reciprocal (the energy of a
+        tightening, the tightenings per charge) are opposite. Exactly 0 where the result does
+        not depend on the input at all. Where the result is zero or changes sign within the
+        range (no logarithm), the secant ``((y_high - y_low) / y_0) / ((x_high - x_low) / x_0)``
+        instead.
         """
         lo, y0, hi = self.ends(result, key)
         inp = self.inputs[self.index(key)]
         if np.isnan(lo) or np.isnan(hi) or np.isnan(y0) or y0 == 0:
             return float("nan")
+        if hi == lo:
+            return 0.0
+        if lo * hi > 0 and inp.low > 0:
+            return float(np.log(hi / lo) / inp.log_span)
         return float((hi - lo) / y0 / inp.relative_span)
 
     def movers(self, result: str) -> list:
