@@ -411,3 +411,14 @@ def test_tornados_chart_only_the_results_an_estimate_moves(small):
     finally:
         for fig in figures:
             plt.close(fig)
+
+
+def test_an_estimate_that_moves_no_number_but_decides_a_conclusion_is_named_so(small):
+    """The stage ratio's practical limit enters no headline result, but its low end flips
+    the conclusion that the chosen ratio is practical: the findings say so where they list
+    the estimates that move nothing."""
+    assert any(name == "stage_ratio_practical" for name, _, _ in
+               small.oat.flips("gear.n_stage_max"))
+    quiet = next(line for line in sens.findings(small) if "move no headline result" in line)
+    assert "gear.n_stage_max" in quiet.split(": ", 1)[1].split(";")[0]
+    assert "; yet gear.n_stage_max flips a conclusion within its range (below)." in quiet

@@ -919,8 +919,15 @@ def findings(s: Study, count: int = 3) -> list:
     lines.append(f"The estimates that matter most: {names}." if top else
                  "No estimate moves any headline result.")
     if quiet:
+        # a rule's input moves no number but may still decide a conclusion (the stage ratio's
+        # practical limit): named, so that "moves nothing" does not read as "does not matter"
+        deciding = [k for k in quiet if s.oat.flips(k)]
         lines.append(f"{len(quiet)} of the {len(s.oat.inputs)} estimates move no headline "
-                     f"result beyond |elasticity| {NEGLIGIBLE:g}: {', '.join(quiet)}.")
+                     f"result beyond |elasticity| {NEGLIGIBLE:g}: {', '.join(quiet)}"
+                     + (f"; yet {', '.join(deciding)} "
+                        f"{'flips' if len(deciding) == 1 else 'flip'} a conclusion within "
+                        f"{'its range' if len(deciding) == 1 else 'their ranges'} (below)"
+                        if deciding else "") + ".")
     for r in RESULTS:
         drivers = s.top(r.name, count)
         status = [s.oat.status(r.name, i.key) for i in s.oat.inputs]
