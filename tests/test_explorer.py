@@ -69,6 +69,40 @@ def test_rundown_at_a_given_nut_speed(P):
         explorer.rundown_energy(P, 50.0)
 
 
+def test_the_key_results_count_tightenings_with_the_run_down_modelled_too(P):
+    """task12.n_tightenings_modelled: the battery's V·Q over the clamping phase plus the
+    run-down at task 7's speed, whole tightenings; the power balance above holds for that
+    run-down, and the task's rule counts more (its run-down costs less than the model's)."""
+    from nutrunner_lib.studies import results
+    res = results.compute(P, studies=False)["results"]
+    rd = explorer.rundown_energy(P, P.design.task07.omega_ref)
+    assert res["task12.E_rundown_modelled"] == pytest.approx(rd.E, rel=1e-12)
+    whole = P.battery.V * P.battery.Q / (res["task12.E_tightening"] + rd.E)
+    assert res["task12.n_tightenings_modelled"] == np.floor(whole)
+    assert res["task12.n_tightenings_modelled"] < res["task12.n_tightenings"]
+
+
+def test_a_supply_short_of_task7s_speed_leaves_the_modelled_count_out(P, monkeypatch):
+    """A design whose supply cannot reach task 7's run-down speed has no modelled run-down:
+    the two keys are left out, never faked, and the rest of task 12's keys stay."""
+    from collections import OrderedDict
+
+    from nutrunner_lib.studies import results, share
+    real = explorer.rundown_energy
+
+    def refuse(Q, omega_nut=None):
+        if omega_nut is not None:
+            raise ParameterError(f"rundown_energy: omega_nut = {omega_nut:g} rad/s: too fast")
+        return real(Q, omega_nut)
+
+    monkeypatch.setattr(explorer, "rundown_energy", refuse)
+    monkeypatch.delenv(share.SHARE_ENV, raising=False)       # computed here, not read back
+    monkeypatch.setattr(share, "_MEMO", OrderedDict())
+    res = results.compute(P, studies=False)["results"]
+    assert "task12.n_tightenings_modelled" not in res and "task12.E_rundown_modelled" not in res
+    assert "task12.n_tightenings" in res
+
+
 def test_a_long_acceleration_is_simulated_to_its_target(P):
     # a student's task07.t_acc of 8 s: the clamping reference still ramps up at 2 s, the
     # explorer's fixed horizon; it simulates HORIZON_RAMPS ramps instead, and the target is

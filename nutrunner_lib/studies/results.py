@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 
+from ..checks import ParameterError
 from ..controllers import limits
 from ..models import bolt as boltm
 from ..models import drivetrain, energy, gearbox, motor
@@ -17,7 +18,7 @@ from ..params import Parameters, load
 from ..sim.exact import linear_step
 from ..sim.metrics import time_to_fraction
 from ..sim.solver import time_grid
-from . import pd_loop, sensitivity, strategies, tightening
+from . import explorer, pd_loop, sensitivity, strategies, tightening
 from .share import SHARE_ENV, fingerprint, shared
 from .share import once as _part
 
@@ -68,6 +69,7 @@ UNITS = {
     "task11.tool_angle_switch_off": "rad",
     "task11.twist_load_tool_fixed": "rad", "task11.t_stop": "s", "task12.E_tightening": "J",
     "task12.n_tightenings": "-", "task12.ledger_residual_rel": "-", "task12.E_cycle": "J",
+    "task12.E_rundown_modelled": "J", "task12.n_tightenings_modelled": "-",
     "task13.F_mean_torque": "N", "task13.F_mean_angle": "N", "task13.F_mean_gradient": "N",
     "task13.F_cov_torque_pct": "%", "task13.F_cov_angle_pct": "%",
     "task13.F_cov_gradient_pct": "%", "task13.below_F_min_torque_pct": "%",
@@ -345,6 +347,16 @@ def _held_results(P: Parameters, params: dict, res: dict, notes: dict) -> None:
     res["task12.n_tightenings"] = float(np.floor(energy.tightenings_per_charge(
         P.battery, led.E_el, P.design.task12.other_phases_share)))
     res["task12.ledger_residual_rel"] = led.relative_residual
+    # the run-down modelled instead of the task's rule: at task 7's reference speed (the
+    # tool's own), through the estimates' mean number of free turns; a design whose supply
+    # cannot reach that speed has no such run-down, and the keys are left out
+    try:
+        rd = explorer.rundown_energy(P, P.design.task07.omega_ref)
+    except ParameterError:
+        return
+    res["task12.E_rundown_modelled"] = rd.E
+    res["task12.n_tightenings_modelled"] = float(np.floor(energy.tightenings_per_charge(
+        P.battery, led.E_el + rd.E, 0.0)))
 
 
 def as_json(data: dict) -> str:
@@ -573,6 +585,10 @@ KEY_INFO = {
     "task12.n_tightenings": _I("tightenings per battery charge, by the task's rule (an upper "
                                "bound)", "N_bat"),
     "task12.ledger_residual_rel": _I("energy ledger residual, relative", "ε_E"),
+    "task12.E_rundown_modelled": _I("electrical energy of the run-down, modelled at task 7's "
+                                    "speed (instead of the task's rule)", "E_rd", "J"),
+    "task12.n_tightenings_modelled": _I("tightenings per battery charge with the run-down "
+                                        "modelled", "N_bat,rd"),
     # task 13
     "task13.F_mean_torque": _I("mean preload, torque control", "F̄_T", "kN"),
     "task13.F_mean_angle": _I("mean preload, torque-angle control", "F̄_φ", "kN"),
