@@ -1,6 +1,7 @@
 """The report's parts on small notebooks of their own: failures, signals, dead kernels, atomic
 writes, --in-place, sanitising (checked in Chromium), browser discovery, number formatting.
 """
+import html
 import json
 import os
 import re
@@ -502,6 +503,22 @@ def test_a_tables_number_keeps_its_unit_on_its_line():
     assert out == ("<p>6.82 A</p><table><tr><td>16.8\u00a0V, 4.33\u00a0A; 0.18\u00a0s to "
                    "stop; 7\u00a0N·m, 3\u00a0mm, 90\u00a0%, 5°; 9 N·m/rad; 10 checks</td>"
                    "</tr></table>")
+
+
+def test_tuners_in_a_row_print_as_one_note_saying_how_many():
+    widget = {"application/vnd.jupyter.widget-view+json": {"model_id": "x"},
+              "text/plain": "Tuner"}
+    nb = new_notebook(cells=[new_markdown_cell("# Task 14: tuners")] + [
+        nbformat.v4.new_code_cell("tuner()", outputs=[nbformat.v4.new_output(
+            "display_data", data=widget)]) for _ in range(3)] + [
+        new_markdown_cell("Between."),
+        nbformat.v4.new_code_cell("tuner()", outputs=[nbformat.v4.new_output(
+            "display_data", data=widget)])])
+    printed = report._printed(nb, "hidden")
+    assert printed.count(html.escape(pages.WIDGETS_NOTE.format(count=3))) == 1
+    assert printed.count(html.escape(pages.WIDGET_NOTE)) == 1      # the one after the text
+    shown = report._printed(nb, "shown")                             # code between: each its own
+    assert shown.count(html.escape(pages.WIDGET_NOTE)) == 4
 
 
 def test_figures_are_numbered_within_their_task():

@@ -19,7 +19,8 @@ import struct
 from .notebooks import optional
 
 __all__ = ["CSP", "CSS", "page", "render_notebook", "markdown_html", "mathml", "sanitise",
-           "notebook_title", "strip_markers", "slug", "split_wide_tables", "breakable_heads"]
+           "notebook_title", "strip_markers", "slug", "split_wide_tables", "breakable_heads",
+           "merge_widget_notes", "WIDGET_NOTE", "WIDGETS_NOTE"]
 
 #: No scripts, no fetches: only the page's own inline styles and embedded (data:) images.
 CSP = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; font-src data:; "
@@ -29,6 +30,9 @@ WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
 #: starts (a page moved to the part beyond the exercise has no figure "next to it").
 WIDGET_NOTE = ("[interactive tuner: it runs in JupyterLab only; open this task's notebook there "
                "to use it. It starts at the gains of data/design.toml.]")
+#: The same for several tuners in a row (their code hidden, nothing between them in print).
+WIDGETS_NOTE = ("[{count} interactive tuners: they run in JupyterLab only; open this task's "
+                "notebook there to use them. They start at the gains of data/design.toml.]")
 
 #: The width beside a figure its number needs ("Fig. 16.3" at 8 pt, and the gap) [mm]: the print
 #: style leaves it (span.fig) and number_figures judges by it.
@@ -416,6 +420,23 @@ def _outputs_html(outputs) -> str:
     # consecutive text outputs read as one block, and a short one is printed on one page
     joined = re.sub(r"</pre><pre class='out'>", "\n", "".join(parts))
     return _SHORT_OUT.sub(_mark_short, joined)
+
+
+def _note_cell(text: str) -> str:
+    return (f"<div class='cell'><div class='output'><pre class='out note'>{html.escape(text)}"
+            "</pre></div></div>")
+
+
+_WIDGET_RUN = re.compile(rf"(?:{re.escape(_note_cell(WIDGET_NOTE))}\s*){{2,}}")
+
+
+def merge_widget_notes(body: str) -> str:
+    """Tuners in consecutive cells, printed without their code, as one note saying how many.
+
+    Otherwise the page shows the same note once per tuner, one under the other.
+    """
+    return _WIDGET_RUN.sub(lambda m: _note_cell(WIDGETS_NOTE.format(
+        count=m.group(0).count("<div class='cell'>"))) + "\n", body)
 
 
 #: Text outputs of at most this many lines are printed on one page (a matrix is not split).

@@ -612,11 +612,12 @@ BEYOND_NOTE = ("The end of task {task}'s notebook, printed after the exercise: w
 def _printed(nb, mode: str) -> str:
     """A notebook's body for the PDF.
 
-    Its wide tables in parts the text width holds, their column heads breakable at an
-    identifier's parts, each cell's numbers kept with their units.
+    Tuners in a row as one note (:func:`.pages.merge_widget_notes`); its wide tables in parts
+    the text width holds, their column heads breakable at an identifier's parts, each cell's
+    numbers kept with their units.
     """
     return pages.units_with_numbers(pages.breakable_heads(pages.split_wide_tables(
-        pages.render_notebook(nb, mode))))
+        pages.merge_widget_notes(pages.render_notebook(nb, mode)))))
 
 
 def _order(paths, out: Path) -> list[Path]:
