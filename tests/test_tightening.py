@@ -4,6 +4,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from nutrunner_lib.checks import ParameterError
 from nutrunner_lib.controllers.pi import PIGains, SmoothRamp, make_speed_loop, pi_by_cancellation
 from nutrunner_lib.models import bolt as boltm
 from nutrunner_lib.sim.loop import simulate_speed_loop
@@ -147,3 +148,24 @@ def test_a_reversal_is_the_nut_turning_backwards_beyond_round_off(P):
         run = tg.clamp_run(slow, slow.clamp_pi_gains, mu=mu)
         assert not tg.clamp_report(slow, run, mu=mu).nut_reversed, mu
         assert min(run.result["omega_2"]) >= 0.0
+
+
+def test_torque_at_speed_balances_the_motor_and_is_the_stall_torque_at_rest(P):
+    """The sensed torque the supply holds at a nut speed: at rest task 8's stall torque; at
+    speed the electrical power u·i is the copper loss, the motor's friction and the power the
+    transmission passes on, T·ω; and the clamping run towards an unreachable target reaches
+    the voltage limit at that torque (task 9 prints both)."""
+    from nutrunner_lib.models import drivetrain as dtm
+    assert tg.torque_at_speed(P, 0.0) == pytest.approx(tg.steady_clamp_24V(P)[0], rel=1e-12)
+    m, n, w = P.motor, P.drivetrain.n, P.design.task09.omega_ref
+    T = tg.torque_at_speed(P, w)
+    i = (P.U_max - m.k_E * n * w) / m.R
+    assert P.U_max * i == pytest.approx(m.R * i ** 2 + m.b * (n * w) ** 2 + T * w
+                                        + (m.k_E - m.k_M) * i * n * w, rel=1e-12)
+    run = tg.clamp_run(P, P.clamp_pi_gains, mu=0.0,
+                       T_target=1.1 * tg.steady_clamp_24V(P)[0], t_max=10.0)
+    sat = np.flatnonzero(run["u"] >= P.U_max * (1 - 1e-9))
+    assert sat.size and run["T_sensed"][sat[0]] == pytest.approx(T, rel=0.02)
+    assert dtm.steady_speeds(m, P.drivetrain, P.U_max)[1] > w       # the speed is reachable
+    with pytest.raises(ParameterError, match="omega_nut = -1"):
+        tg.torque_at_speed(P, -1.0)

@@ -32,7 +32,8 @@ from ..sim.solver import simulate_until, time_grid
 __all__ = ["rundown_step", "rundown_time_constant", "rundown_time_constant_nut",
            "twist_relaxation_time", "rundown_reference", "rundown_run",
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
-           "clamp_report", "steady_clamp_24V", "reduced_target", "Overrun", "after_switch_off",
+           "clamp_report", "steady_clamp_24V", "torque_at_speed", "reduced_target", "Overrun",
+           "after_switch_off",
            "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report",
            "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations",
            "LOCKED_NUT_STATES", "locked_nut_matrix", "locked_nut_state", "AsAsked",
@@ -252,6 +253,21 @@ def steady_clamp_24V(P: Parameters, u: float | None = None):
     T = P.drivetrain.n * P.motor.k_M * u / P.motor.R
     return T, T / boltm.rotational_stiffness(dataclasses.replace(P.bolt, mu=0.0)), \
         dtm.static_twist(P.drivetrain, T)
+
+
+def torque_at_speed(P: Parameters, omega_nut: float, u: float | None = None) -> float:
+    """The sensed torque [N·m] the drive holds at a constant nut speed with the voltage ``u``.
+
+    Default ``u``: the supply's ``U_max``, where the speed control ends. In steady state the
+    motor at ``n·omega_nut`` draws ``(u - k_E n omega_nut)/R`` and its friction takes
+    ``b n omega_nut``; the rest, times ``n``, is what the transmission passes to the nut side.
+    At ``omega_nut = 0`` it is the stall torque of :func:`steady_clamp_24V`.
+    """
+    omega_nut = require("omega_nut", omega_nut, "nonnegative", "torque_at_speed")
+    u = P.U_max if u is None else u
+    m, n = P.motor, P.drivetrain.n
+    w_m = n * omega_nut
+    return float(n * (m.k_M * (u - m.k_E * w_m) / m.R - m.b * w_m))
 
 
 def reduced_target(P: Parameters, fraction: float | None = None, mu: float | None = None) -> float:
