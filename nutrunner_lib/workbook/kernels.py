@@ -39,7 +39,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["PRELOAD", "KernelParent", "available", "forkable", "kernel_parent", "manager_class"]
+__all__ = ["PRELOAD", "KernelParent", "available", "forkable", "forked_command", "kernel_parent",
+           "manager_class"]
 
 #: Modules the kernel parent imports before it forks: all that the notebooks load and that
 #: behave the same imported before the kernel exists (not ipywidgets, matplotlib_inline or
@@ -681,8 +682,19 @@ def manager_class(parent: KernelParent | None = None):
 
         def format_kernel_cmd(self, extra_arguments=None):
             cmd = super().format_kernel_cmd(extra_arguments)
-            if not forkable(cmd, self.kernel_spec.env) or not parent.alive():
+            if not forkable(cmd, self.kernel_spec.env):
                 return cmd
-            return [sys.executable, "-I", "-S", str(LAUNCHER), parent.path, *cmd[3:]]
+            return forked_command(cmd, parent)
 
     return ForkedKernelManager
+
+
+def forked_command(cmd: list[str], parent: KernelParent | None) -> list[str]:
+    """The command that starts the :func:`forkable` kernel ``cmd`` as a fork of ``parent``.
+
+    The stand-in (:mod:`._forked_kernel`) with ``cmd``'s arguments; ``cmd`` itself where there
+    is no parent running (the kernel is then started the usual way).
+    """
+    if parent is None or not parent.alive():
+        return cmd
+    return [sys.executable, "-I", "-S", str(LAUNCHER), parent.path, *cmd[3:]]

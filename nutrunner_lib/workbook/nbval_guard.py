@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import sys
 import time
 from queue import Empty
 
@@ -85,28 +84,31 @@ def _forked_manager():
     from jupyter_client.manager import KernelManager
 
     class ForkedKernelManager(KernelManager):
-        def format_kernel_cmd(self, extra_arguments=None):
-            cmd = super().format_kernel_cmd(extra_arguments)
-            if not kernels.forkable(cmd, self.kernel_spec.env):
-                return cmd
-            self._nutrunner_hold = contextlib.ExitStack()
-            parent = self._nutrunner_hold.enter_context(kernels.kept_parent(cwd=self._cwd()))
-            if parent is None or not parent.alive():
-                return cmd
-            return [sys.executable, "-I", "-S", str(kernels.LAUNCHER), parent.path, *cmd[3:]]
-
-        def _cwd(self):
-            return getattr(self, "_nutrunner_cwd", None)
+        _nutrunner_cwd = None
+        _nutrunner_hold = None
 
         def start_kernel(self, **kw):
             self._nutrunner_cwd = kw.get("cwd")
             return super().start_kernel(**kw)
 
+        def format_kernel_cmd(self, extra_arguments=None):
+            cmd = super().format_kernel_cmd(extra_arguments)
+            if not kernels.forkable(cmd, self.kernel_spec.env):
+                return cmd
+            self._release()                          # a restart asks again
+            self._nutrunner_hold = contextlib.ExitStack()
+            parent = self._nutrunner_hold.enter_context(
+                kernels.kept_parent(cwd=self._nutrunner_cwd))
+            return kernels.forked_command(cmd, parent)
+
         async def _async_cleanup_resources(self, restart: bool = False) -> None:
             await super()._async_cleanup_resources(restart)
-            hold = getattr(self, "_nutrunner_hold", None)
-            if hold is not None and not restart:
-                self._nutrunner_hold = None
+            if not restart:
+                self._release()
+
+        def _release(self) -> None:
+            hold, self._nutrunner_hold = self._nutrunner_hold, None
+            if hold is not None:
                 hold.close()
 
     return ForkedKernelManager
