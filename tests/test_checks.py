@@ -37,3 +37,43 @@ def test_the_html_keeps_each_number_whole_and_the_text_as_it_is(monkeypatch):
     assert html.unescape(re.sub(r"<[^>]+>", "", page)).count("below 1e-08 ≤ 1e-06") == 1
     # the report's pages do not break a line inside such a number
     assert re.search(r"span\.num\s*\{\s*white-space:\s*nowrap", pages.CSS)
+
+
+def test_a_rule_of_zero_is_met_by_zero_only(monkeypatch):
+    """A critical gain can be 0 (task 3's k_d for a small k_p: the poles are real without it):
+    a design of 0 is then at its rule, any other value off it, never a division by zero."""
+    from nutrunner_lib.controllers.pd import kd_critical
+    from nutrunner_lib.params import load
+    monkeypatch.setenv(STRICT_ENV, "0")
+    rule = kd_critical(load().motor, 0.01)
+    assert rule == 0.0
+    c = Checks("task 3")
+    assert c.rule("k_d", 0.0, rule, low=1.0, high=1.1).passed
+    above = c.rule("k_d", 1e-4, rule, low=1.0, high=1.1)
+    assert not above.passed and "ratio inf, outside [1, 1.1]" in above.line
+    assert not c.rule("k_d", -1e-4, rule).passed
+
+
+def test_the_studys_check_table_says_where_neither_route_reaches_a_stop():
+    """Task 16's check of its nominal design against the key results: a stop the design does
+    not reach reads "not reached" in both columns and "neither reached", not nan; where only
+    one route reaches it the table says they differ."""
+    import types
+
+    import numpy as np
+
+    from nutrunner_lib.display.tables import check_table
+    from nutrunner_lib.studies import sensitivity
+    keyed = [r for r in sensitivity.RESULTS if r.key]
+    gone, other = keyed[0], keyed[1]
+    values = {r.name: [2.0] for r in sensitivity.RESULTS}
+    values[gone.name] = [np.nan]
+    values[other.name] = [np.nan]
+    study = types.SimpleNamespace(oat=types.SimpleNamespace(
+        nominal=types.SimpleNamespace(values=values)))
+    data = {"results": {r.key: 2.0 for r in keyed}}
+    data["results"][gone.key] = None                  # neither route reaches it
+    rows = {row[0]: row for row in check_table(study, data).rows}
+    assert rows[gone.name][2:] == ["not reached", "not reached", "none: neither reached"]
+    assert rows[other.name][2:] == ["not reached", "2", "DIFFER: reached by one route only"]
+    assert rows[keyed[2].name][4] == "< 1e-09"

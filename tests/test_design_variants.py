@@ -7,11 +7,11 @@ snug torque and a smaller Monte Carlo sample, the friction coefficient at the to
 assignment's range (each friction case that tasks 10, 12 and 13 compare is then shown once,
 not twice), and kept gains from each tuner's slider range that respect the limits (together
 rather than as two variants: the notebooks that read either change run once, not twice). The
-other is a current limit no gains can meet. Only the notebooks that read a changed key
-(``params.READ_BY``) are executed, in fresh kernels pointed at the copy
-(``NUTRUNNER_DESIGN``), with the checks not strict (``NUTRUNNER_STRICT=0``): no cell may
-raise, and the checks a variant breaks (a rule it departs from, a limit it cannot meet) show
-as failed lines.
+other is a current limit no gains can meet, with gains at the bottom of their sliders. Only
+the notebooks that read a changed key (``params.READ_BY``) are executed, in fresh kernels
+pointed at the copy (``NUTRUNNER_DESIGN``), with the checks not strict
+(``NUTRUNNER_STRICT=0``): no cell may raise, and the checks a variant breaks (a rule it
+departs from, a limit it cannot meet) show as failed lines.
 """
 import io
 import os
@@ -58,8 +58,14 @@ VARIANTS = {
         "task07.tau_cl": 3e-3,          # another rule (task 7's, and task 15's for every ratio)
     },
     # a current limit the clamping cannot meet with any gains (25 N·m needs about 7.1 A): the
-    # limits' checks fail, the auto-tuning has nothing to suggest, and still no cell may raise
-    "a current limit below the clamping's need": {"motor.I_max": 5.0},
+    # limits' checks fail, the auto-tuning has nothing to suggest, and still no cell may raise.
+    # With it (the notebooks that read either are much the same), gains at the bottom of their
+    # sliders: a P gain whose critical k_d is 0 (task 3's k_d = 0 is then at its rule), and a
+    # clamping PI without integral action, which never reaches the target: tasks 10 and 16 say
+    # so instead of computing with a stop that is not there
+    "limits no gains meet, gains at their sliders' bottom": {
+        "motor.I_max": 5.0, "task03.k_p": 0.01, "task03.k_d": 0.0,
+        "task09.pi.k_p": 0.001, "task09.pi.k_i": 0.0},
 }
 #: Variants that respect every limit of the design (the other breaks some, on purpose).
 WITHIN_LIMITS = ("a student's design",)
@@ -67,7 +73,7 @@ WITHIN_LIMITS = ("a student's design",)
 #: Where a variant departs from a notebook's rule, that notebook must show a failed check line:
 #: tasks 5 and 13 for the non-integer ratio, task 7 for its other rule.
 SHOWS_A_FAILED_CHECK = {"a student's design": (5, 7, 13),
-                        "a current limit below the clamping's need": (3, 9, 14)}
+                        "limits no gains meet, gains at their sliders' bottom": (3, 9, 14)}
 
 
 #: The notebooks each variant ran (variant -> [(path, executed notebook)]), for the next test.
@@ -169,6 +175,15 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
                 assert rows, f"{nb_path.name}: no table {title!r}"
                 cases = [r[0] for r in rows[1:]] if in_rows else rows[0][1:]
                 assert cases and len(set(cases)) == len(cases), (nb_path.name, title, cases)
+        if name == "limits no gains meet, gains at their sliders' bottom":
+            said = {3: "at this k_p the poles are real for every k_d ≥ 0",
+                    10: "no switch-off at 25 N·m and μ = 0.15",
+                    14: "hand k_p gives real poles with any k_d",
+                    16: "none: neither reached"}
+            if task in said:
+                assert said[task] in text, f"{nb_path.name}: {said[task]!r} not said"
+            if task == 3:
+                assert "[passed] k_d against the critical value for this k_p" in text
         if name == "a student's design" and task == 7:
             got = {a["key"]: a["value_si"] for a in answers.collect(nb)["answers"]}
             assert got["task07.k_p"] == VARIANTS[name]["task07.k_p"]   # the kept gain is used

@@ -135,7 +135,8 @@ class Checks:
         """
         lo = 1 - rel_tol if low is None else low
         hi = 1 + rel_tol if high is None else high
-        ratio = design / rule if rule else np.inf
+        # a rule of 0 (a critical gain that is zero): met by 0 only
+        ratio = design / rule if rule else (1.0 if design == 0 else np.copysign(np.inf, design))
         ok = bool(lo <= ratio <= hi)
         detail = (f"the design {_num(design, unit)}, the rule {_num(rule, unit)} "
                   f"(ratio {ratio:.3g}, {'within' if ok else 'outside'} [{lo:.3g}, {hi:.3g}])")

@@ -281,10 +281,14 @@ def check_table(study, data: dict, title="The study's nominal design against the
         mine = study.oat.nominal.values[r.name][0]
         mine = np.floor(mine) if r.whole else mine
         theirs = data["results"].get(r.key)
-        rel = abs(mine - theirs) / abs(theirs) if theirs else float("nan")
-        rows.append([r.name, r.key, fmt(mine, 8), "not reached" if theirs is None
-                     else fmt(theirs, 8), f"< {CHECK_TINY:g}" if rel < CHECK_TINY
-                     else f"{rel:.1e}"])
+        if theirs is None or not np.isfinite(mine):        # a stop the design does not reach
+            diff = ("none: neither reached" if theirs is None and not np.isfinite(mine)
+                    else "DIFFER: reached by one route only")
+        else:
+            rel = abs(mine - theirs) / abs(theirs) if theirs else (0.0 if mine == 0 else np.inf)
+            diff = f"< {CHECK_TINY:g}" if rel < CHECK_TINY else f"{rel:.1e}"
+        rows.append([r.name, r.key, fmt(mine, 8) if np.isfinite(mine) else "not reached",
+                     "not reached" if theirs is None else fmt(theirs, 8), diff])
     notes = [f"{r.name}: rounded down here as in the key; the study keeps it exact"
              for r in sensitivity.RESULTS if r.whole]
     notes += [f"{r.name}: {r.remark}" for r in sensitivity.RESULTS if r.remark]
