@@ -88,3 +88,26 @@ def test_a_current_limit_no_gains_can_meet_gives_no_suggestion(P):
     before = pressed.gains
     assert pressed.suggest() == {} and pressed.gains == before
     assert widgets.NO_FEASIBLE in pressed.message.value and pressed.suggest_button.disabled
+
+
+def test_the_rundown_sweep_judges_the_end_of_the_run_as_task_7s_single_run(P):
+    """The sweep's feasible pairs are those task 7's single run finds within every limit,
+    the steady-state error at the run's end included: for a short ramp (whose run of three
+    ramp times leaves many pairs an error) the coarse grid's verdict of sampled pairs is the
+    single runs' verdict, and the choice breaks no limit."""
+    from nutrunner_lib.params import variant
+    P = variant(P, {"task07.t_acc": 0.0123})
+    r = at.tune_rundown(P, n=(12, 12))
+    assert r.found
+    rep = tg.rundown_report(P, tg.rundown_run(P, PIGains(**r.best), method="exact"))
+    assert rep.violations == []
+    fam = batch.tool_fixed_family(P)
+    grid, _, ok = r.coarse
+    kinds = set()
+    for j in range(0, ok.size, 7):
+        kp, ki = grid["k_p"].flat[j], grid["k_i"].flat[j]
+        single = tg.rundown_report(P, tg.rundown_run(P, PIGains(kp, ki), method="exact"))
+        damped = at.min_damping(fam, np.array([kp]), np.array([ki]), 0.0)[0] >= at.ZETA_MIN
+        assert ok.flat[j] == (single.violations == [] and damped), (kp, ki, single.violations)
+        kinds.update(v.split(" ")[0] for v in single.violations)
+    assert "steady-state" in kinds                   # the end of the run decides some pairs

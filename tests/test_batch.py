@@ -210,3 +210,27 @@ def test_a_yield_within_the_ramp_switches_the_bolt_there(P, fam, k15, T_target):
     x, L = _bilinear_solver_state(P, k15, phi_y, alpha, b.t_stop[0])
     assert x[1] > phi_y                                      # the solver's bolt yielded too
     np.testing.assert_allclose(b.x_stop[0], x, rtol=1e-6, atol=1e-9 * np.max(np.abs(x)))
+
+
+def test_the_tracking_error_where_the_drive_ends_is_the_single_runs_steady_state_error(P):
+    """``Batch.track_end``: the nut's tracking error where the drive ran to ``t_max``, here task
+    7's run end (three ramp times) on a step that lands on it; the exact single run's
+    ``ss_error`` at that end agrees. A sample that stops has none."""
+    import math
+
+    from nutrunner_lib.params import variant
+    P = variant(P, {"task07.t_acc": 0.0123})           # an end that STEP does not land on
+    fam = batch.tool_fixed_family(P)
+    t_end = 3 * P.design.task07.t_acc
+    after = t_end - fam.t_acc
+    step = after / math.ceil(after / batch.STEP * (1 - 1e-12))
+    kp, ki = np.array([0.05, 0.1, 0.3]), np.array([10.0, 27.0, 80.0])
+    b = batch.run_batch(fam, kp, ki, 0.0, batch.Strategy("torque", T_target=1e9), t_max=t_end,
+                        coast=False, step=step)
+    for k in range(kp.size):
+        rep = tg.rundown_report(P, tg.rundown_run(P, PIGains(kp[k], ki[k]), method="exact"))
+        assert b.track_end[k] == pytest.approx(rep.ss_error, abs=1e-9)
+        assert abs(rep.ss_error) > 1e-4                # an error still left: a real comparison
+    stopped = batch.run_batch(fam, 0.1, 27.0, boltm.nut_stiffness(P.bolt),
+                              batch.Strategy("torque", T_target=5.0), t_max=2.0, coast=False)
+    assert stopped.outcome[0] == "stopped" and np.isnan(stopped.track_end[0])

@@ -271,6 +271,9 @@ class Batch:
     u_max: np.ndarray        # largest |commanded voltage| before the stop [V]
     i_max: np.ndarray        # largest |current| before the stop [A]
     track_max: np.ndarray    # largest |nut tracking error| before the stop [rad/s]
+    #: the nut's tracking error (reference/ratio - nut speed) where the drive ran to t_max, at
+    #: the first sample at or after it (nan for a sample that stopped or stalled) [rad/s]
+    track_end: np.ndarray
     steps: int               # loop iterations (all samples advance together)
 
     def __len__(self):
@@ -392,6 +395,7 @@ class _BatchRun:
         self.out = {name: np.full(self.N, np.nan) for name in
                     ("t_stop", "T_stop", "angle_stop", "t_end", "angle_end", "snug")}
         self.out["x_stop"] = np.full((self.N, fam.n + 1), np.nan)
+        self.out["track_end"] = np.full(self.N, np.nan)
         self.out.update({name: np.zeros(self.N) for name in ("u_max", "i_max", "w_max",
                                                              "e_max")})
         self.out["plastic"] = np.zeros(self.N, bool)
@@ -706,9 +710,12 @@ class _BatchRun:
 
         Returns False once every sample is done.
         """
-        over = (S.stage == _DRIVE) & (S.t >= t_max)
+        # t_max as reached where the clock's sum of steps falls short of it by rounding only
+        over = (S.stage == _DRIVE) & (S.t >= t_max - 1e-9 * S.h)
         if np.any(over):
-            self._finish(S, np.flatnonzero(over))
+            idx = np.flatnonzero(over)
+            self.out["track_end"][S.ids[idx]] = S.Y[idx] @ self.fam.track[1][:self.d]
+            self._finish(S, idx)
         if self.steps % STALL_CHECK_STEPS == 0:
             self._stalls(S)
         live = S.stage != _DONE
@@ -859,7 +866,7 @@ class _BatchRun:
         o = self.out
         return Batch(self.outcome, o["t_stop"], o["x_stop"], o["T_stop"], o["angle_stop"],
                      o["t_end"], o["angle_end"], o["snug"], o["plastic"], o["w_max"],
-                     o["u_max"], o["i_max"], o["e_max"], self.steps)
+                     o["u_max"], o["i_max"], o["e_max"], o["track_end"], self.steps)
 
 
 def _check_inputs(fam: Family, k_p, k_i, k_nut, t_max, yield_angle, alpha, step, coast_step):

@@ -16,6 +16,7 @@ finer grid around it refines the answer. "Fastest" per task:
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -227,22 +228,25 @@ def tune_rundown(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=0.01,
     """Task 7: the PI gains whose nut speed follows the ramp most closely, within the limits.
 
     "Most closely" is by the largest tracking error; the limits: no overshoot, no voltage
-    saturation, i <= I_max and every closed-loop pole damped by at least ``zeta_min``. The error
-    levels off at high gains, so the choice is the best-damped pair within ``tie`` (1 %) of the
-    smallest error.
+    saturation, i <= I_max, every closed-loop pole damped by at least ``zeta_min`` and no
+    steady-state error left at the end of the run (three ramp times, as task 7's single run:
+    the sweep's samples land on that end). The error levels off at high gains, so the choice is
+    the best-damped pair within ``tie`` (1 %) of the smallest error.
     """
     fam = batch.tool_fixed_family(P)
     target = P.design.task07.omega_ref
     never = batch.Strategy("torque", T_target=1e9)
+    t_end = 3 * P.design.task07.t_acc                # tightening.rundown_run's end
+    after = t_end - fam.t_acc
+    step = after / math.ceil(after / batch.STEP * (1 - 1e-12))
 
     def evaluate(kp, ki):
-        b = batch.run_batch(fam, kp, ki, 0.0, never, t_max=3 * P.design.task07.t_acc,
-                            coast=False)
+        b = batch.run_batch(fam, kp, ki, 0.0, never, t_max=t_end, coast=False, step=step)
         zeta = min_damping(fam, kp, ki, 0.0)
         ok = (b.outcome == "not reached") & ~limits.voltage_reached(b.u_max, P.U_max) & \
             ~limits.current_exceeded(b.i_max, P.I_max) & \
             ~limits.overshoots(limits.overshoot_pct(b.omega_nut_max, target), overshoot_pct) & \
-            limits.damped_enough(zeta, zeta_min)
+            limits.damped_enough(zeta, zeta_min) & ~limits.steady_error_left(b.track_end)
         return b.track_max, ok, zeta
     bounds, logs = search_bounds("task07")
     best, (grid, vals, ok), count, coarse = refine(evaluate, ("k_p", "k_i"), bounds, logs, n,
