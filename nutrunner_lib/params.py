@@ -991,6 +991,17 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
                              f"{at.get('task10.T_target_reduced', design_name)} (task 13's "
                              f"angle and gradient strategies start from the snug torque, "
                              f"before the switch-off)")
+    plastic = next((e for e in entries if e.key == "bolt.plastic_ratio"), None)
+    alpha_top = plastic.si_high if plastic is not None and plastic.has_range \
+        else v["bolt.plastic_ratio"]
+    if design_rules and not design.task13.gradient_fraction > alpha_top:
+        raise ParameterError(f"{at.get('task13.gradient_fraction', design_name)}: "
+                             f"task13.gradient_fraction = {design.task13.gradient_fraction:g}: "
+                             f"expected above {alpha_top:g}, the top of the plausible range of "
+                             f"bolt.plastic_ratio of {at.get('bolt.plastic_ratio', facts_name)} "
+                             f"(past yield the torque gradient falls to that share of the "
+                             f"elastic one: a fraction not above it may never see the bolt "
+                             f"yield, and the yield-point strategy never switches off)")
     if not design.task13.turns_low <= design.task13.turns_high:
         raise ParameterError(f"{facts_name}: rundown.turns_low = {design.task13.turns_low} rad "
                              f"must not exceed rundown.turns_high = "

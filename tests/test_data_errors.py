@@ -67,6 +67,13 @@ ATTACKS = [
      r"design.toml:\d+: task13.T_snug = 16 N·m: expected below the reduced torque target "
      r"task10.T_target_reduced = 15 N·m of design.toml:\d+ \(task 13's angle and gradient "
      r"strategies start from the snug torque, before the switch-off\)$"),
+    # at or below the plastic ratio's plausible top the yield-point strategy may never stop
+    ("design", "[task13.gradient_fraction]\nvalue = 0.5",
+     "[task13.gradient_fraction]\nvalue = 0.05",
+     r"design.toml:\d+: task13.gradient_fraction = 0.05: expected above 0.1, the top of the "
+     r"plausible range of bolt.plastic_ratio of parameters.toml:\d+ \(past yield the torque "
+     r"gradient falls to that share of the elastic one: a fraction not above it may never see "
+     r"the bolt yield, and the yield-point strategy never switches off\)$"),
     ("design", "[task02.u_step]\nvalue = 24", "[task02.u_step]\nvalue = 100",
      r"design.toml:\d+: task02.u_step = 100 V: expected at most the nominal voltage motor.U_N "
      r"= 24 V of parameters.toml:\d+ \(the winding's rating, and the supply the drive gives "

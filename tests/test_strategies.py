@@ -71,3 +71,20 @@ def test_a_students_long_ramp_runs_task_13(P):
     assert np.all(out.run.outcome == "stopped") and np.all(out.run.t_stop < 1.0)
     np.testing.assert_allclose(out.run.T_stop, slow.design.task10.T_target_reduced, rtol=1e-9)
     assert S.tighten(slow, joints, plan["gradient"]).run.yielded.all()
+
+
+def test_a_target_beyond_yield_gives_the_angle_strategy_the_same_switch_off(P):
+    """The angle strategy's setting is the design joint's torque-control angle on the bilinear
+    bolt that the joints are tightened on: with a target beyond yield (30 N·m), both strategies
+    switch the design joint off at one angle, and its bolt has yielded. (On the elastic bolt
+    the setting was 17 rad short.)"""
+    from nutrunner_lib.params import variant
+
+    hard = variant(P, {"task10.T_target_reduced": 30.0})
+    plan = S.strategies(hard)
+    nominal = S.nominal_joint(hard)
+    torque = S.tighten(hard, nominal, plan["torque"])
+    angle = S.tighten(hard, nominal, plan["angle"])
+    assert torque.plastic_angle[0] > 1.0                       # well past yield
+    assert angle.run.angle_stop[0] == pytest.approx(torque.run.angle_stop[0], rel=1e-9)
+    assert angle.F[0] == pytest.approx(torque.F[0], rel=1e-8)

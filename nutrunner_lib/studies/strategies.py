@@ -97,17 +97,19 @@ def strategies(P: Parameters) -> dict:
     """The three strategies with their settings from ``data/design.toml``.
 
     The angle strategy's angle is chosen as the nominal joint's torque-control switch-off angle
-    (beyond snug).
+    (beyond snug), on the bilinear bolt that :func:`tighten` runs: a target beyond yield is
+    reached at a larger angle than the elastic bolt would need.
     """
     T_target = P.design.task10.T_target_reduced
     T_snug = P.design.task13.T_snug
     g = P.clamp_final_gains
     fam = batch.tool_fixed_family(P)
-    k_nut, *_ = _joint_physics(P, nominal_joint(P))
+    k_nut, _, _, phi_y, _ = _joint_physics(P, nominal_joint(P))
+    bolt = dict(yield_angle=phi_y, alpha=P.design.task13.plastic_ratio, coast=False)
     a = batch.run_batch(fam, g.k_p, g.k_i, k_nut, batch.Strategy("torque", T_target=T_target),
-                        coast=False)
+                        **bolt)
     s = batch.run_batch(fam, g.k_p, g.k_i, k_nut, batch.Strategy("angle", T_snug=T_snug,
-                                                                 angle=1.0), coast=False)
+                                                                 angle=1.0), **bolt)
     angle = float(a.angle_stop[0] - s.angle_snug[0])
     return {"torque": batch.Strategy("torque", T_target=T_target),
             "angle": batch.Strategy("angle", T_snug=T_snug, angle=angle),
