@@ -62,10 +62,13 @@ VARIANTS = {
     # With it (the notebooks that read either are much the same), gains at the bottom of their
     # sliders: a P gain whose critical k_d is 0 (task 3's k_d = 0 is then at its rule), and a
     # clamping PI without integral action, which never reaches the target: tasks 10 and 16 say
-    # so instead of computing with a stop that is not there
+    # so instead of computing with a stop that is not there; task 10's PI with hardly any gain
+    # and task 13's snug torque just below its target: the yield-point strategy leaves a third
+    # of the joints running to the time-out, which task 13 shows as failed tightenings
     "limits no gains meet, gains at their sliders' bottom": {
         "motor.I_max": 5.0, "task03.k_p": 0.01, "task03.k_d": 0.0,
-        "task09.pi.k_p": 0.001, "task09.pi.k_i": 0.0},
+        "task09.pi.k_p": 0.001, "task09.pi.k_i": 0.0, "task10.k_p": 0.001, "task10.k_i": 0.01,
+        "task13.T_snug": 14.5, "task13.gradient_fraction": 0.2, "task13.samples": 2000},
 }
 #: Variants that respect every limit of the design (the other breaks some, on purpose).
 WITHIN_LIMITS = ("a student's design",)
@@ -73,7 +76,7 @@ WITHIN_LIMITS = ("a student's design",)
 #: Where a variant departs from a notebook's rule, that notebook must show a failed check line:
 #: tasks 5 and 13 for the non-integer ratio, task 7 for its other rule.
 SHOWS_A_FAILED_CHECK = {"a student's design": (5, 7, 13),
-                        "limits no gains meet, gains at their sliders' bottom": (3, 9, 14)}
+                        "limits no gains meet, gains at their sliders' bottom": (3, 9, 13, 14)}
 
 
 #: The notebooks each variant ran (variant -> [(path, executed notebook)]), for the next test.
@@ -179,7 +182,8 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
             said = {3: "at this k_p the poles are real for every k_d ≥ 0",
                     10: "no switch-off at 25 N·m and μ = 0.15",
                     14: "hand k_p gives real poles with any k_d",
-                    16: "none: neither reached"}
+                    16: "none: neither reached",
+                    13: "[FAILED] every joint switched off by every strategy: gradient: "}
             if task in said:
                 assert said[task] in text, f"{nb_path.name}: {said[task]!r} not said"
             if task == 3:

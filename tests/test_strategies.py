@@ -88,3 +88,45 @@ def test_a_target_beyond_yield_gives_the_angle_strategy_the_same_switch_off(P):
     assert torque.plastic_angle[0] > 1.0                       # well past yield
     assert angle.run.angle_stop[0] == pytest.approx(torque.run.angle_stop[0], rel=1e-9)
     assert angle.F[0] == pytest.approx(torque.F[0], rel=1e-8)
+
+
+def test_joints_a_strategy_does_not_switch_off_are_failed_tightenings(P):
+    """A design whose yield-point strategy leaves some joints running to the time-out (a
+    clamping PI with hardly any gain, and a snug torque just below the target: the gradient is
+    watched only from there): tighten reports them as failed instead of raising, their preload
+    is unknown (nan), and the statistics are over the joints switched off."""
+    from nutrunner_lib.params import variant
+
+    slow = variant(P, {"task13.gradient_fraction": 0.2, "task10.k_p": 0.001,
+                       "task10.k_i": 0.01, "task13.T_snug": 14.5})
+    joints = S.sample_joints(slow, n=300)
+    out = S.tighten(slow, joints, S.strategies(slow)["gradient"])
+    ok = out.stopped
+    assert 0 < ok.sum() < ok.size                          # some failed, some not
+    assert out.failures() == {"not reached": int((~ok).sum())}
+    assert out.failures_text().startswith(f"{(~ok).sum()} of 300 joints not switched off")
+    assert np.isnan(out.F[~ok]).all() and np.isfinite(out.F[ok]).all()
+    stats = S.summary(slow, out)
+    assert stats["not_stopped"] == pytest.approx(np.mean(~ok))
+    assert stats["F_mean"] == pytest.approx(out.F[ok].mean(), rel=1e-12)
+    assert stats["below_F_min"] == pytest.approx(np.mean(out.F[ok] < slow.design.task13.F_min))
+
+
+def test_a_strategy_that_switches_no_joint_off_has_no_preload_keys(P):
+    """Where a strategy switches none of the joints off (task 10's target at 30 N·m, which the
+    yield point is never seen below with these gains: the drive saturates first), its preload
+    statistics are nan and its keys are left out, as for a run not reached; the share of
+    failed tightenings is a key of its own."""
+    from nutrunner_lib.params import variant
+    from nutrunner_lib.studies import results
+
+    hard = variant(P, {"task10.T_target_reduced": 30.0, "task13.T_snug": 29.0,
+                       "task10.k_p": 2.0, "task10.k_i": 10000.0, "task13.samples": 100})
+    out = S.tighten(hard, S.sample_joints(hard, n=20), S.strategies(hard)["gradient"])
+    assert not out.stopped.any() and set(out.failures()) == {"saturated"}
+    stats = S.summary(hard, out)
+    assert stats["not_stopped"] == 1.0 and all(np.isnan(stats[k]) for k in S.SUMMARY_KEYS)
+    keys = results.compute(hard, studies=["task13"])["results"]
+    assert keys["task13.not_stopped_gradient_pct"] == 100.0
+    assert "task13.F_mean_gradient" not in keys and "task13.F_cov_gradient_pct" not in keys
+    assert keys["task13.not_stopped_torque_pct"] == 0.0 and "task13.F_mean_torque" in keys

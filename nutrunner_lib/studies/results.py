@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 
@@ -74,6 +75,8 @@ UNITS = {
     "task13.F_cov_torque_pct": "%", "task13.F_cov_angle_pct": "%",
     "task13.F_cov_gradient_pct": "%", "task13.below_F_min_torque_pct": "%",
     "task13.below_F_min_angle_pct": "%", "task13.below_F_min_gradient_pct": "%",
+    "task13.not_stopped_torque_pct": "%", "task13.not_stopped_angle_pct": "%",
+    "task13.not_stopped_gradient_pct": "%",
     "task09.p.reached": "-", "task09.pi.reached": "-", "task10.friction.reached": "-",
     "task10.reduced.reached": "-", "task11.reached": "-",
     "task16.samples": "-", "task16.elasticities_not_computed": "-",
@@ -230,9 +233,13 @@ def _strategy_results(P: Parameters, res: dict) -> None:
     """Keys of task 13 (beyond the exercise): the Monte Carlo of the tightening strategies."""
     for name, out in strategies.monte_carlo(P).items():
         stats = strategies.summary(P, out)
-        res[f"task13.F_mean_{name}"] = stats["F_mean"]
-        res[f"task13.F_cov_{name}_pct"] = stats["F_cov"] * 100
-        res[f"task13.below_F_min_{name}_pct"] = stats["below_F_min"] * 100
+        # over the joints switched off; none switched off: no key (as for a run not reached)
+        for key, value in ((f"task13.F_mean_{name}", stats["F_mean"]),
+                           (f"task13.F_cov_{name}_pct", stats["F_cov"] * 100),
+                           (f"task13.below_F_min_{name}_pct", stats["below_F_min"] * 100)):
+            if math.isfinite(value):
+                res[key] = value
+        res[f"task13.not_stopped_{name}_pct"] = stats["not_stopped"] * 100
 
 
 def _drivetrain_results(P: Parameters, params: dict, res: dict, notes: dict) -> None:
@@ -599,6 +606,12 @@ KEY_INFO = {
     "task13.below_F_min_torque_pct": _I("joints below F_min, torque control", "", "%"),
     "task13.below_F_min_angle_pct": _I("joints below F_min, torque-angle control", "", "%"),
     "task13.below_F_min_gradient_pct": _I("joints below F_min, yield-point control", "", "%"),
+    "task13.not_stopped_torque_pct": _I("joints not switched off (failed), torque control", "",
+                                        "%"),
+    "task13.not_stopped_angle_pct": _I("joints not switched off (failed), torque-angle control",
+                                       "", "%"),
+    "task13.not_stopped_gradient_pct": _I("joints not switched off (failed), yield-point "
+                                          "control", "", "%"),
     # task 16
     "task16.samples": _I("Monte Carlo draws over the estimates", "N_MC"),
     "task16.elasticities_not_computed": _I("elasticities not computed (a run at an end of a "

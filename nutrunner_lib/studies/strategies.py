@@ -119,7 +119,12 @@ def strategies(P: Parameters) -> dict:
 
 @dataclass(frozen=True)
 class Outcome:
-    """What one strategy gives on the joints (arrays of length N, SI)."""
+    """What one strategy gives on the joints (arrays of length N, SI).
+
+    A joint the strategy does not switch off (its drive saturates or stalls, or it runs to the
+    20 s time-out: ``run.outcome``) is a failed tightening, as a tool reports it: its preload,
+    stresses, plastic angle and times are nan.
+    """
 
     strategy: batch.Strategy
     joints: Joints
@@ -131,6 +136,24 @@ class Outcome:
     plastic_angle: np.ndarray  # nut angle beyond the yield angle [rad]
     time: np.ndarray         # run-down + clamping + overrun [s]
 
+    @property
+    def stopped(self) -> np.ndarray:
+        """Per joint, whether the strategy switched it off."""
+        return self.run.outcome == "stopped"
+
+    def failures(self) -> dict:
+        """The joints not switched off, by outcome (``{'not reached': 3, ...}``; empty: none)."""
+        bad = self.run.outcome[~self.stopped].astype(str)
+        return {str(k): int(v) for k, v in zip(*np.unique(bad, return_counts=True), strict=True)}
+
+    def failures_text(self) -> str:
+        """The failures in words: '3 of 10000 joints not switched off (3 not reached)'."""
+        fails = self.failures()
+        if not fails:
+            return f"every one of {len(self.F)} joints switched off"
+        return (f"{sum(fails.values())} of {len(self.F)} joints not switched off ("
+                + ", ".join(f"{n} {k}" for k, n in fails.items()) + ")")
+
 
 def tighten(P: Parameters, joints: Joints, strategy: batch.Strategy, family=None) -> Outcome:
     """Tighten every joint with ``strategy`` (the task 10 PI design, tool fixed)."""
@@ -139,11 +162,7 @@ def tighten(P: Parameters, joints: Joints, strategy: batch.Strategy, family=None
     k_nut, per_rad, F_y, phi_y, per_newton = _joint_physics(P, joints)
     run = batch.run_batch(fam, g.k_p, g.k_i, k_nut, strategy, t_max=20.0, yield_angle=phi_y,
                           alpha=P.design.task13.plastic_ratio)
-    if not np.all(run.outcome == "stopped"):
-        bad = {str(k): int(v) for k, v in zip(*np.unique(run.outcome.astype(str),
-                                                          return_counts=True), strict=True)}
-        raise RuntimeError(f"tighten: not every joint was tightened and stopped: {bad}")
-    phi = run.angle_end
+    phi = np.where(run.outcome == "stopped", run.angle_end, np.nan)   # not stopped: failed
     alpha = P.design.task13.plastic_ratio
     F = np.where(phi <= phi_y, per_rad * phi, F_y + alpha * per_rad * (phi - phi_y))
     t_rundown = joints.turns / P.design.task09.omega_ref
@@ -167,15 +186,30 @@ def monte_carlo(P: Parameters) -> dict:
 
 
 def summary(P: Parameters, out: Outcome) -> dict:
-    """The numbers a tightening engineer compares (SI; shares as fractions)."""
-    F = out.F
+    """The numbers a tightening engineer compares (SI; shares as fractions).
+
+    ``not_stopped`` is the share of the joints the strategy does not switch off (failed
+    tightenings); the others are taken over the joints it does switch off, nan where none.
+    """
+    ok = out.stopped
     F_min = P.design.task13.F_min
+    stats = {"not_stopped": float(np.mean(~ok))}
+    if not ok.any():
+        return {**{k: float("nan") for k in SUMMARY_KEYS}, **stats}
+    F, plastic = out.F[ok], out.plastic_angle[ok]
     return {"F_mean": float(F.mean()), "F_min": float(F.min()), "F_max": float(F.max()),
             "F_cov": float(F.std() / F.mean()),
             "F_spread": float((F.max() - F.min()) / F.mean()),
             "below_F_min": float(np.mean(F < F_min)),
-            "yielded": float(np.mean(out.plastic_angle > 0)),
-            "plastic_angle_max": float(out.plastic_angle.max()),
-            "equivalent_max": float(out.equivalent.max()),
-            "clamp_time_mean": float(out.run.t_end.mean()),
-            "time_mean": float(out.time.mean()), "time_max": float(out.time.max())}
+            "yielded": float(np.mean(plastic > 0)),
+            "plastic_angle_max": float(plastic.max()),
+            "equivalent_max": float(out.equivalent[ok].max()),
+            "clamp_time_mean": float(out.run.t_end[ok].mean()),
+            "time_mean": float(out.time[ok].mean()), "time_max": float(out.time[ok].max()),
+            **stats}
+
+
+#: The statistics of :func:`summary` taken over the joints switched off.
+SUMMARY_KEYS = ("F_mean", "F_min", "F_max", "F_cov", "F_spread", "below_F_min", "yielded",
+                "plastic_angle_max", "equivalent_max", "clamp_time_mean", "time_mean",
+                "time_max")
