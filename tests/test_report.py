@@ -188,6 +188,9 @@ def test_no_markers_anchors_or_test_only_lines(report):
     for page in _html_pages(report["out"]):
         text = page.read_text(encoding="utf-8")
         assert "NBVAL" not in text and "¶" not in text and "(reason:" not in text, page.name
+    # the printed appendix without --code: no code printed (--code is test_report_parts')
+    assert "<pre class='code'>" not in (report["out"] / "appendix.html").read_text(
+        encoding="utf-8")
 
 
 class _Refs(HTMLParser):

@@ -209,19 +209,17 @@ def test_extras_left_out_and_code_on_request(tmp_path):
     text = re.sub(r"<[^>]+>", "", page)
     assert "x = 40 + 2" in text and "NBVAL" not in page and "(reason:" not in page
     if BROWSER is not None:
-        res = build_report(tmp_path / "out2", notebooks=[a, b], code=True)
+        # one print for both options (the default build, A4 without code, is test_report's)
+        res = build_report(tmp_path / "out2", notebooks=[a, b], code=True, paper="letter")
         combined = (tmp_path / "out2" / "appendix.html").read_text(encoding="utf-8")
         assert "<pre class='code'>" in combined and "Beyond the exercise" in combined
         # no study in the part: no (empty) table of its key results, in the PDF or the index
         assert "extras-key-results" not in combined
         assert "extras-key-results" not in (tmp_path / "out2" / "index.html").read_text(
             encoding="utf-8")
-        res = build_report(tmp_path / "out3", notebooks=[a, b], paper="letter")
         from pypdf import PdfReader
         box = PdfReader(str(res.pdf)).pages[0].mediabox
         assert (round(float(box.width)), round(float(box.height))) == (612, 792)
-        combined = (tmp_path / "out3" / "appendix.html").read_text(encoding="utf-8")
-        assert "<pre class='code'>" not in combined
 
 
 def test_bad_arguments_give_one_line_errors(tmp_path, capsys):
