@@ -130,3 +130,23 @@ def test_a_strategy_that_switches_no_joint_off_has_no_preload_keys(P):
     assert keys["task13.not_stopped_gradient_pct"] == 100.0
     assert "task13.F_mean_gradient" not in keys and "task13.F_cov_gradient_pct" not in keys
     assert keys["task13.not_stopped_torque_pct"] == 0.0 and "task13.F_mean_torque" in keys
+
+
+def test_the_angle_setting_where_torque_control_never_switches_the_design_joint_off(P):
+    """A drive that saturates below the target on the design joint (task 10's PI as a strong P
+    controller on a 2 ms ramp): the angle strategy's setting is the bilinear bolt's static angle from snug to
+    target, net of the nut's damping torque. For the committed design, where the run does
+    switch off, that static angle is the run's to 1e-3: the damping torque is all the
+    dynamics adds at the tightening speed."""
+    from nutrunner_lib.params import variant
+
+    k, _, _, phi_y, _ = S._joint_physics(P, S.nominal_joint(P))
+    T_d = P.drivetrain.d_j * P.design.task09.omega_ref
+    T, T_snug = P.design.task10.T_target_reduced, P.design.task13.T_snug
+    assert T - T_d < k[0] * phi_y[0]                            # elastic at the committed target
+    static = (T - T_snug) / k[0]
+    assert S.strategies(P)["angle"].angle == pytest.approx(static, rel=1e-3)
+    weak = variant(P, {"task10.k_p": 2.0, "task10.k_i": 0.01, "task07.t_acc": 0.002})
+    nominal = S.tighten(weak, S.nominal_joint(weak), S.strategies(weak)["torque"])
+    assert nominal.failures() == {"saturated": 1}
+    assert S.strategies(weak)["angle"].angle == pytest.approx(static, rel=1e-12)

@@ -98,7 +98,10 @@ def strategies(P: Parameters) -> dict:
 
     The angle strategy's angle is chosen as the nominal joint's torque-control switch-off angle
     (beyond snug), on the bilinear bolt that :func:`tighten` runs: a target beyond yield is
-    reached at a larger angle than the elastic bolt would need.
+    reached at a larger angle than the elastic bolt would need. Where torque control does not
+    switch the design joint off (a drive that saturates or stalls below the target), the angle
+    is that of the bolt's static torque-angle relation from the snug torque to the target, each
+    net of the nut's damping torque at the tightening speed (as the sensed torque carries it).
     """
     T_target = P.design.task10.T_target_reduced
     T_snug = P.design.task13.T_snug
@@ -111,6 +114,16 @@ def strategies(P: Parameters) -> dict:
     s = batch.run_batch(fam, g.k_p, g.k_i, k_nut, batch.Strategy("angle", T_snug=T_snug,
                                                                  angle=1.0), **bolt)
     angle = float(a.angle_stop[0] - s.angle_snug[0])
+    if not (a.outcome[0] == "stopped" and np.isfinite(angle) and angle > 0):
+        alpha = P.design.task13.plastic_ratio
+        k, p_y = float(np.ravel(k_nut)[0]), float(np.ravel(phi_y)[0])
+        T_y = k * p_y                                  # the design joint's torque at yield
+        T_d = P.drivetrain.d_j * P.design.task09.omega_ref
+
+        def static(T):                                 # nut angle of a sensed torque
+            T = max(T - T_d, 0.0)                      # the bolt's and thread's share
+            return T / k if T <= T_y else p_y + (T - T_y) / (alpha * k)
+        angle = float(static(T_target) - static(T_snug))
     return {"torque": batch.Strategy("torque", T_target=T_target),
             "angle": batch.Strategy("angle", T_snug=T_snug, angle=angle),
             "gradient": batch.Strategy("gradient", T_snug=T_snug,
