@@ -134,10 +134,10 @@ def test_a_strategy_that_switches_no_joint_off_has_no_preload_keys(P):
 
 def test_the_angle_setting_where_torque_control_never_switches_the_design_joint_off(P):
     """A drive that saturates below the target on the design joint (task 10's PI as a strong P
-    controller on a 2 ms ramp): the angle strategy's setting is the bilinear bolt's static angle from snug to
-    target, net of the nut's damping torque. For the committed design, where the run does
-    switch off, that static angle is the run's to 1e-3: the damping torque is all the
-    dynamics adds at the tightening speed."""
+    controller on a 2 ms ramp): the angle strategy's setting is the bilinear bolt's static
+    angle from snug to target, net of the nut's damping torque. For the committed design,
+    where the run does switch off, that static angle is the run's to 1e-3: the damping torque
+    is all the dynamics adds at the tightening speed."""
     from nutrunner_lib.params import variant
 
     k, _, _, phi_y, _ = S._joint_physics(P, S.nominal_joint(P))
