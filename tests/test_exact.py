@@ -153,3 +153,34 @@ def test_hermite_peak_is_the_cubics_maximum_on_a_dense_grid():
     slope = exact._hermite(g0, g1, s0, s1, s_peak)[1]
     np.testing.assert_allclose(slope, 0, atol=1e-12 * np.maximum(np.abs(s0), np.abs(s1)).max())
     assert np.all(peak >= dense.max(axis=0) - 1e-12)      # the true maximum, never below
+
+
+#: A student's design whose clamping PI (k_p small, k_i large) saturates on its short ramp:
+#: the held run switches the voltage limit on and off before it reaches the target.
+SATURATING = {"task10.k_p": 0.00314, "task10.k_i": 2966.0, "task07.t_acc": 0.0031}
+
+
+@pytest.mark.parametrize("design", [{}, SATURATING], ids=["committed", "saturating"])
+def test_the_exact_routes_electrical_energy_is_the_solver_ledgers(P, design):
+    """``simulate_exact(..., electrical_energy=True)``: ``∫ u i dt`` per mode (Van Loan's
+    integral, doubled up from a short step) equals the solver route's energy state to the
+    solver's tolerance, for the held tool and the fixed tool, with the voltage limit switched
+    on and off (the saturating design) or never (the committed one)."""
+    from nutrunner_lib.params import variant
+
+    Q = variant(P, design)
+    runs = [(tg.held_clamp_run(Q, energy=True),
+             tg.held_clamp_run(Q, method="exact", electrical_energy=True)),
+            (tg.clamp_run(Q, Q.clamp_final_gains, mu=Q.bolt.mu, energy=True,
+                          T_target=Q.design.task10.T_target_reduced),
+             simulate_speed_loop(tg.clamp_run(Q, Q.clamp_final_gains, mu=Q.bolt.mu,
+                                              T_target=Q.design.task10.T_target_reduced,
+                                              method="exact").loop, 20.0, method="exact",
+                                 electrical_energy=True))]
+    for solver, exact_run in runs:
+        assert solver.stop.reached and exact_run.stop.reached
+        assert exact_run.result.info["E_el"] == pytest.approx(solver.ledger().E_el, rel=1e-7)
+    switches = len(runs[0][1].result.info["switches"])
+    assert (switches > 0) == bool(design)          # the saturating case does switch
+    with pytest.raises(ParameterError, match="electrical_energy is the exact route's"):
+        simulate_speed_loop(runs[0][1].loop, 1.0, electrical_energy=True)

@@ -422,3 +422,18 @@ def test_an_estimate_that_moves_no_number_but_decides_a_conclusion_is_named_so(s
     quiet = next(line for line in sens.findings(small) if "move no headline result" in line)
     assert "gear.n_stage_max" in quiet.split(": ", 1)[1].split(";")[0]
     assert "; yet gear.n_stage_max flips a conclusion within its range (below)." in quiet
+
+
+def test_a_saturating_draw_takes_the_scalar_route_with_the_exact_energy(P):
+    """A design whose clamping saturates on its ramp (the batch route has no saturated mode)
+    is evaluated by the scalar routes, the held run's energy on the exact route: its results
+    are those of the notebooks' solver route, the energy to 1e-7. (With the held run on the
+    solver, such a draw took about a second, and a Monte Carlo of them ran past the notebook's
+    cell timeout.)"""
+    Q = variant(P, {"task10.k_p": 0.00314, "task10.k_i": 2966.0, "task07.t_acc": 0.0031})
+    ev = sens.evaluate([Q])
+    assert ev.route[0] == "scalar"
+    solver = sens.headline(Q)["values"]
+    assert ev.values["E_tightening"][0] == pytest.approx(solver["E_tightening"], rel=1e-7)
+    assert ev.values["tool_angle_max"][0] == pytest.approx(solver["tool_angle_max"], rel=1e-6)
+    assert abs(ev.values["n_tightenings"][0] - solver["n_tightenings"]) <= 1

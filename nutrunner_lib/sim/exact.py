@@ -547,7 +547,46 @@ def _window(aug: Augmented, t: float, t_max: float, step: float, window: float):
     return phase, t_end, (t_end - t) / m, m
 
 
-def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> LoopRun:
+def _energy_form(L: SpeedLoop, aug: Augmented, mode: str, phase: int, dims: int) -> np.ndarray:
+    """``Q`` with ``u i = Y' Q Y`` in a mode: applied voltage times current, on ``Y[:dims]``."""
+    n, ic = aug.n, aug.n + 1
+    if mode == "linear":
+        u = np.asarray(aug.u_c[phase][:dims], float)
+    else:
+        u = np.zeros(dims)
+        u[ic] = (1.0 if mode == "upper limit" else -1.0) * aug.U_max
+    k = L.output_names.index("i")
+    i = np.zeros(dims)
+    i[:n] = L.C[k]
+    i = i + float(L.D[k, 0]) * u
+    return 0.5 * (np.outer(u, i) + np.outer(i, u))
+
+
+def _energy_gramian(A, Q, h):
+    """``G = ∫_0^h e^{A' s} Q e^{A s} ds``, so that a step from ``y`` takes ``y' G y`` [J].
+
+    Van Loan's block exponential (C. F. Van Loan, "Computing integrals involving the matrix
+    exponential", IEEE Trans. Autom. Control 23(3), 1978) over ``h / 2^s``, short enough that
+    its block ``e^{-A' h/2^s}`` stays small for the loop's fast stable poles, then doubled
+    ``s`` times: ``G(2t) = G(t) + F(t)' G(t) F(t)`` with ``F(t) = e^{A t}``. Exact for the
+    linear mode, to rounding.
+    """
+    d = A.shape[0]
+    norm = float(np.max(np.sum(np.abs(A), axis=0))) * h
+    s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    C = np.zeros((2 * d, 2 * d))
+    C[:d, :d], C[:d, d:], C[d:, d:] = -A.T, Q, A
+    E = expm(C * (h / 2.0 ** s))
+    F = E[d:, d:]
+    G = F.T @ E[:d, d:]
+    for _ in range(s):
+        G = G + F.T @ G @ F
+        F = F @ F
+    return 0.5 * (G + G.T)
+
+
+def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP,
+                   electrical_energy: bool = False, **kwargs) -> LoopRun:
     """Run a :class:`~nutrunner_lib.controllers.pi.SpeedLoop` from rest, piecewise exactly.
 
     The counterpart of :func:`~nutrunner_lib.sim.loop.simulate_speed_loop` (same result
@@ -565,6 +604,10 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
     step : float
         Sample step [s] of the event watch and of the returned signals (the acceleration
         phase of the reference is sampled 4 times finer, at most its duration / 100).
+    electrical_energy : bool
+        Also integrate the electrical energy ``∫ u i dt`` [J] to the run's end (the stop, a
+        certain stall or ``t_max``), exactly per mode (:func:`_energy_gramian`): in
+        ``result.info['E_el']``. The solver route's energy ledger gives the same (a test).
     **kwargs
         ``n_out`` is accepted for compatibility with the solver route and ignored (the samples
         are the exact ones, plus each event); anything else raises TypeError.
@@ -573,7 +616,7 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
     -------
     LoopRun
         ``result.info`` holds ``method``, ``switches`` (mode changes: time and new mode) and
-        ``watch`` (the nut's reversal times).
+        ``watch`` (the nut's reversal times); with ``electrical_energy``, ``E_el``.
     """
     check_kwargs("simulate_exact", kwargs, ("n_out",))
     t_max = float(t_max)
@@ -594,6 +637,7 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
     times, states, switches, reversals = [np.zeros(1)], [y[None, :keep]], [], []
     ending, window = "t_max", WINDOW
     certs = {}                           # the stall certificate of each mode, once built
+    E_el, grams = 0.0, {}                # the energy so far; each mode's step Gramian
     while t < t_max * (1 - 1e-15):
         phase, t_end, h, m = _window(aug, t, t_max, step, window)
         if phase == 1:
@@ -613,6 +657,15 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
         Y = propagate(A, y, h, m)
         best = _first_event(A, Y, rows, h, t)
         stop_at = m if best is None else best[1]
+        if electrical_energy:
+            Q = _energy_form(L, aug, mode, phase, dims)
+            key = (mode, phase, h)
+            if key not in grams:
+                grams[key] = _energy_gramian(A, Q, h)
+            E_el += float(np.einsum("ki,ij,kj->", Y[:stop_at], grams[key], Y[:stop_at]))
+            if best is not None and best[0] > t + h * stop_at:     # the step up to the event
+                E_el += float(Y[stop_at] @ _energy_gramian(A, Q, best[0] - t - h * stop_at)
+                              @ Y[stop_at])
         times.append(t + h * np.arange(1, stop_at + 1))
         states.append(Y[1:stop_at + 1, :keep])
         w = Y[:stop_at + 1, L.nut_speed_index]
@@ -634,10 +687,11 @@ def simulate_exact(L: SpeedLoop, t_max: float, step: float = STEP, **kwargs) -> 
     tt = np.concatenate(times)
     YY = np.concatenate(states)
     new = np.concatenate([[True], np.diff(tt) > 0])
-    return _run(L, aug, tt[new], YY[new], ending, t, y, switches, reversals)
+    return _run(L, aug, tt[new], YY[new], ending, t, y, switches, reversals,
+                {"E_el": E_el} if electrical_energy else {})
 
 
-def _run(L, aug, t, Y, ending, t_stop, y_stop, switches, reversals) -> LoopRun:
+def _run(L, aug, t, Y, ending, t_stop, y_stop, switches, reversals, extra=None) -> LoopRun:
     n = aug.n
     reached = ending == "reached"
     if not np.isfinite(L.T_target):
@@ -651,5 +705,5 @@ def _run(L, aug, t, Y, ending, t_stop, y_stop, switches, reversals) -> LoopRun:
     stop = Stop(reason, float(t_stop), np.asarray(y_stop[:n + 1], float), reached,
                 L.loop_state_names)
     info = {"method": "piecewise exact (matrix exponential)", "switches": switches,
-            "watch": [reversals]}
+            "watch": [reversals], **(extra or {})}
     return LoopRun.from_states(L, t, Y[:, :n + 1].T, stop, info)

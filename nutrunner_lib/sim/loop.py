@@ -102,7 +102,7 @@ METHODS = ("solver", "exact")
 
 
 def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001,
-                        method: str = "solver") -> LoopRun:
+                        method: str = "solver", electrical_energy: bool = False) -> LoopRun:
     """Run the loop from rest until the torque target is reached or ``t_max`` [s] passes.
 
     ``method="solver"`` (default) integrates the right-hand side with the workbook's solver
@@ -115,13 +115,18 @@ def simulate_speed_loop(L: SpeedLoop, t_max: float, n_out: int = 2001,
     at the motor], every plant output (``twist`` [rad], ``T_sensed`` [N·m], ``i`` [A], ...) and
     ``omega_nut`` [rad/s]; with an energy model also the ledger's energies [J]. ``run.stop``
     gives the stop reason, time and state; reversals of the nut are in
-    ``run.result.info['watch']``.
+    ``run.result.info['watch']``. ``electrical_energy`` (the exact route only) also gives the
+    electrical energy ``∫ u i dt`` [J] in ``run.result.info['E_el']``, without the ledger's
+    energy states (:func:`~nutrunner_lib.sim.exact.simulate_exact`).
     """
     if method not in METHODS:
         raise ParameterError(f"simulate_speed_loop: method = {method!r}: expected one of "
                              f"{METHODS}")
     if method == "exact":
-        return simulate_exact(L, t_max)
+        return simulate_exact(L, t_max, electrical_energy=electrical_energy)
+    if electrical_energy:
+        raise ParameterError("simulate_speed_loop: electrical_energy is the exact route's; the "
+                             "solver route gives the energy ledger of a loop with energy states")
     if not np.isfinite(L.T_target):
         res, stop = simulate_until(speed_loop_rhs, np.zeros(len(L.loop_state_names)), t_max, L,
                                    L.loop_state_names, watch=(nut_reversal,), n_out=n_out)

@@ -604,9 +604,10 @@ def headline(P: Parameters, method: str = "solver") -> dict:
 
     Closed forms, :func:`~.tightening.rundown_time_constant`, :func:`~.tightening.clamp_run`
     with :func:`~.tightening.clamp_report` (``method`` as there), the held run with its energy
-    ledger (solver route) and :func:`~.tightening.rebound` — as the key-results table computes
-    them. Returns ``{"values": {result: value or None}, "reached": {run: bool}, "outcome":
-    {run: str}, "u_max": {run: V}, "i_max": {run: A}, "stress_final": Pa or None}``.
+    (the solver route's ledger, as the key-results table computes it; with ``method="exact"``
+    the exact route's integral of ``u i``) and :func:`~.tightening.rebound`. Returns
+    ``{"values": {result: value or None}, "reached": {run: bool}, "outcome": {run: str},
+    "u_max": {run: V}, "i_max": {run: A}, "stress_final": Pa or None}``.
     """
     vals = dict.fromkeys(_RESULT)
     vals["T_stall_nut"] = tightening.steady_clamp_24V(P)[0]
@@ -627,7 +628,10 @@ def headline(P: Parameters, method: str = "solver") -> dict:
         vals["t_stop"], vals["angle_stop"] = c9.t_stop, c9.angle_stop
     if c10.reached:
         vals["F_target"], vals["stress_target"] = c10.F, c10.stress
-    held = tightening.held_clamp_run(P, energy=True)
+    # the exact route integrates the electrical energy per mode (to ~1e-8 of the solver's
+    # ledger, a test) in milliseconds: the scalar route of a saturating Monte Carlo draw
+    held = tightening.held_clamp_run(P, energy=method != "exact", method=method,
+                                     electrical_energy=method == "exact")
     rep = tightening.held_report(P, held)
     out["reached"]["task11"], out["outcome"]["task11"] = rep.reached, rep.outcome
     out["u_max"]["task11"], out["i_max"]["task11"] = rep.u_max, rep.i_max
@@ -635,7 +639,8 @@ def headline(P: Parameters, method: str = "solver") -> dict:
         after = tightening.rebound(P, held)
         vals["tool_angle_max"] = float(max(np.max(np.abs(held["theta"])),
                                            np.max(np.abs(after["theta"]))))
-        vals["E_tightening"] = held.ledger().E_el
+        vals["E_tightening"] = held.result.info["E_el"] if method == "exact" else \
+            held.ledger().E_el
         vals["n_tightenings"] = energy.tightenings_per_charge(
             P.battery, vals["E_tightening"], P.design.task12.other_phases_share)
         out["stress_final"] = boltm.equivalent_stress(b, boltm.force_from_angle(

@@ -343,11 +343,13 @@ def after_switch_off(P: Parameters, run: LoopRun, mu: float, mode: str = "short"
 
 def held_clamp_run(P: Parameters, gains: PIGains | None = None, mu: float | None = None,
                    T_target: float | None = None, t_max: float = 20.0, n_out: int = 2001,
-                   energy: bool = False, method: str = "solver") -> LoopRun:
+                   energy: bool = False, method: str = "solver",
+                   electrical_energy: bool = False) -> LoopRun:
     """Clamping with the 6th-order model: the operator holds the tool (task 11).
 
     Defaults: the final task 10 design — its gains, the design friction and the reduced target.
-    ``method`` as in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
+    ``method`` and ``electrical_energy`` (the exact route's ``∫ u i dt``, without the ledger)
+    as in :func:`~nutrunner_lib.sim.loop.simulate_speed_loop`.
     """
     gains = gains or P.clamp_final_gains
     mu = P.bolt.mu if mu is None else mu
@@ -356,7 +358,7 @@ def held_clamp_run(P: Parameters, gains: PIGains | None = None, mu: float | None
     loop = make_held_speed_loop(P.motor, P.drivetrain, P.hold, gains, P.clamp_reference,
                                 P.U_max, k_nut=boltm.nut_stiffness(b), T_target=T_target,
                                 energy=energy, k_fric=boltm.friction_stiffness(b))
-    return simulate_speed_loop(loop, t_max, n_out, method)
+    return simulate_speed_loop(loop, t_max, n_out, method, electrical_energy)
 
 
 def final_clamp_run(P: Parameters, energy: bool = False) -> LoopRun:
