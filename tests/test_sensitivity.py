@@ -433,6 +433,9 @@ def test_a_saturating_draw_takes_the_scalar_route_with_the_exact_energy(P):
     Q = variant(P, {"task10.k_p": 0.00314, "task10.k_i": 2966.0, "task07.t_acc": 0.0031})
     ev = sens.evaluate([Q])
     assert ev.route[0] == "scalar"
+    # the held run's energy is the exact route's (not the solver's, which took ~1 s a draw)
+    exact_E = tg.held_clamp_run(Q, method="exact", electrical_energy=True).result.info["E_el"]
+    assert ev.values["E_tightening"][0] == exact_E
     solver = sens.headline(Q)["values"]
     assert ev.values["E_tightening"][0] == pytest.approx(solver["E_tightening"], rel=1e-7)
     assert ev.values["tool_angle_max"][0] == pytest.approx(solver["tool_angle_max"], rel=1e-6)
