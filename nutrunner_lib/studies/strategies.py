@@ -31,7 +31,7 @@ from ..sim import batch
 from .share import once_object
 
 __all__ = ["Joints", "sample_joints", "nominal_joint", "strategies", "Outcome", "tighten",
-           "monte_carlo", "summary", "STRATEGIES"]
+           "monte_carlo", "summary", "SUMMARY_KEYS", "STRATEGIES"]
 
 STRATEGIES = ("torque", "angle", "gradient")
 
