@@ -216,14 +216,13 @@ def test_the_tracking_error_where_the_drive_ends_is_the_single_runs_steady_state
     """``Batch.track_end``: the nut's tracking error where the drive ran to ``t_max``, here task
     7's run end (three ramp times) on a step that lands on it; the exact single run's
     ``ss_error`` at that end agrees. A sample that stops has none."""
-    import math
-
     from nutrunner_lib.params import variant
     P = variant(P, {"task07.t_acc": 0.0123})           # an end that STEP does not land on
     fam = batch.tool_fixed_family(P)
     t_end = 3 * P.design.task07.t_acc
-    after = t_end - fam.t_acc
-    step = after / math.ceil(after / batch.STEP * (1 - 1e-12))
+    step = batch.step_landing_on(fam, t_end)
+    assert step <= batch.STEP and (t_end - fam.t_acc) / step == pytest.approx(
+        round((t_end - fam.t_acc) / step), abs=1e-9)
     kp, ki = np.array([0.05, 0.1, 0.3]), np.array([10.0, 27.0, 80.0])
     b = batch.run_batch(fam, kp, ki, 0.0, batch.Strategy("torque", T_target=1e9), t_max=t_end,
                         coast=False, step=step)

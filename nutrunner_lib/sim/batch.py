@@ -38,6 +38,7 @@ from its stop after the ramp's lockstep.
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -51,7 +52,7 @@ from ..params import Parameters
 from .exact import HERMITE_SAFETY, REFINE, Settling, _hermite, augment, expm, hermite_peak
 
 __all__ = ["Strategy", "Batch", "Family", "clamp_family", "stack_families", "tool_fixed_family",
-           "held_family", "run_batch", "STEP", "COAST_STEP"]
+           "held_family", "run_batch", "step_landing_on", "STEP", "COAST_STEP"]
 
 
 #: Sample step [s] of the drive stage (the solution is exact; this is the event watch).
@@ -912,6 +913,16 @@ def _check_inputs(fam: Family, k_p, k_i, k_nut, t_max, yield_angle, alpha, step,
     if not 0 <= alpha < 1:
         raise ParameterError(f"run_batch: alpha = {alpha!r}: expected 0 <= alpha < 1")
     return k_p, k_i, k_nut, phi_y
+
+
+def step_landing_on(fam: Family, t_max: float) -> float:
+    """The longest drive step [s], at most :data:`STEP`, that lands on ``t_max`` from the ramp.
+
+    Its multiples from the ramp's end reach ``t_max`` exactly, so a run's end state
+    (``Batch.track_end``) is the state at ``t_max``, as a single run that ends there gives it.
+    """
+    after = t_max - fam.t_acc
+    return after / math.ceil(after / STEP * (1 - 1e-12))
 
 
 def run_batch(fam: Family, k_p, k_i, k_nut, strategy: Strategy, t_max: float = 20.0, *,

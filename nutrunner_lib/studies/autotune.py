@@ -16,7 +16,6 @@ finer grid around it refines the answer. "Fastest" per task:
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -237,8 +236,7 @@ def tune_rundown(P: Parameters, overshoot_pct=0.0, n=(100, 100), tie=0.01,
     target = P.design.task07.omega_ref
     never = batch.Strategy("torque", T_target=1e9)
     t_end = 3 * P.design.task07.t_acc                # tightening.rundown_run's end
-    after = t_end - fam.t_acc
-    step = after / math.ceil(after / batch.STEP * (1 - 1e-12))
+    step = batch.step_landing_on(fam, t_end)
 
     def evaluate(kp, ki):
         b = batch.run_batch(fam, kp, ki, 0.0, never, t_max=t_end, coast=False, step=step)

@@ -28,6 +28,7 @@ from ..checks import require
 from ..models import bolt as boltm
 from ..params import Parameters
 from ..sim import batch
+from . import tightening
 from .share import once_object
 
 __all__ = ["Joints", "sample_joints", "nominal_joint", "strategies", "Outcome", "tighten",
@@ -118,7 +119,7 @@ def strategies(P: Parameters) -> dict:
         alpha = P.design.task13.plastic_ratio
         k, p_y = float(np.ravel(k_nut)[0]), float(np.ravel(phi_y)[0])
         T_y = k * p_y                                  # the design joint's torque at yield
-        T_d = P.drivetrain.d_j * P.design.task09.omega_ref
+        T_d = tightening.nut_damping_torque(P)
 
         def static(T):                                 # nut angle of a sensed torque
             T = max(T - T_d, 0.0)                      # the bolt's and thread's share

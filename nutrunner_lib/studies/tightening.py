@@ -32,7 +32,8 @@ from ..sim.solver import simulate_until, time_grid
 __all__ = ["rundown_step", "rundown_time_constant", "rundown_time_constant_nut",
            "twist_relaxation_time", "rundown_reference", "rundown_run",
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
-           "clamp_report", "steady_clamp_24V", "torque_at_speed", "reduced_target", "Overrun",
+           "clamp_report", "steady_clamp_24V", "nut_damping_torque", "torque_at_speed",
+           "reduced_target", "Overrun",
            "after_switch_off",
            "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report",
            "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations",
@@ -255,6 +256,14 @@ def steady_clamp_24V(P: Parameters, u: float | None = None):
         dtm.static_twist(P.drivetrain, T)
 
 
+def nut_damping_torque(P: Parameters) -> float:
+    """The nut damper's torque ``d_j ω`` [N·m] at task 9's tightening speed.
+
+    The sensed torque carries it on top of the thread torque while the nut turns.
+    """
+    return P.drivetrain.d_j * P.design.task09.omega_ref
+
+
 def torque_at_speed(P: Parameters, omega_nut: float, u: float | None = None) -> float:
     """The sensed torque [N·m] the drive holds at a constant nut speed with the voltage ``u``.
 
@@ -285,7 +294,7 @@ def reduced_target(P: Parameters, fraction: float | None = None, mu: float | Non
     mu = P.design.friction.low if mu is None else require("mu", mu, "friction", "reduced_target")
     b = dataclasses.replace(P.bolt, mu=mu)
     F = boltm.force_for_equivalent_stress(b, fraction * b.R_p02)
-    return boltm.thread_torque(b, F) + P.drivetrain.d_j * P.design.task09.omega_ref
+    return boltm.thread_torque(b, F) + nut_damping_torque(P)
 
 
 @dataclass(frozen=True)
@@ -584,7 +593,7 @@ def target_as_asked(P: Parameters, fraction: float | None = None, mu: float | No
                              f"({run.stop.reason})")
         return run.stop.state[dtm.NUT_ANGLE_STATE] - angle, run
 
-    T0 = boltm.thread_torque(b, F) + P.drivetrain.d_j * P.design.task09.omega_ref
+    T0 = boltm.thread_torque(b, F) + nut_damping_torque(P)
     T1 = 1.02 * T0
     g0, run = angle_at(T0)
     g1, run = angle_at(T1)
