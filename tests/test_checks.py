@@ -50,8 +50,11 @@ def test_a_rule_of_zero_is_met_by_zero_only(monkeypatch):
     c = Checks("task 3")
     assert c.rule("k_d", 0.0, rule, low=1.0, high=1.1).passed
     above = c.rule("k_d", 1e-4, rule, low=1.0, high=1.1)
-    assert not above.passed and "ratio inf, outside [1, 1.1]" in above.line
-    assert not c.rule("k_d", -1e-4, rule).passed
+    assert not above.passed and "(met by 0 only: the design is above it)" in above.line
+    assert "ratio" not in above.line                 # no ratio to 0 (inf) is printed
+    below = c.rule("k_d", -1e-4, rule)
+    assert not below.passed and "the design is below it" in below.line
+    assert "the design is at it" in c.items[0].line
 
 
 def test_the_studys_check_table_says_where_neither_route_reaches_a_stop():

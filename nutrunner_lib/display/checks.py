@@ -136,7 +136,14 @@ class Checks:
         lo = 1 - rel_tol if low is None else low
         hi = 1 + rel_tol if high is None else high
         # a rule of 0 (a critical gain that is zero): met by 0 only
-        ratio = design / rule if rule else (1.0 if design == 0 else np.copysign(np.inf, design))
+        # (a ratio to it says nothing: the line says which side of 0 the design is)
+        if rule == 0:
+            ok = design == 0
+            side = "at it" if ok else "above it" if design > 0 else "below it"
+            detail = (f"the design {_num(design, unit)}, the rule {_num(rule, unit)} "
+                      f"(met by 0 only: the design is {side})")
+            return self._add(Check(name, bool(ok), detail, "rule", consequence))
+        ratio = design / rule
         ok = bool(lo <= ratio <= hi)
         detail = (f"the design {_num(design, unit)}, the rule {_num(rule, unit)} "
                   f"(ratio {ratio:.3g}, {'within' if ok else 'outside'} [{lo:.3g}, {hi:.3g}])")
