@@ -169,6 +169,20 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
                 "task 3 passes off the old reasoning"
         if name == "a student's design" and task == 4:
             assert "open loop, 12 V step" in text, "task 4 does not say which step it shows"
+        if name == "a student's design":
+            # what the committed design's words would get wrong for this one (a grader's read
+            # of this variant's appendix): the sheet is compared at U_N, not at the 12 V step;
+            # a ratio below the rule's that still reaches T_max; a stress below ν·R_p0.2 at
+            # 25 N·m; a nut damping above the snug torque; task 9's PI pair not task 7's
+            said = {2: ("k_M·u/R at the 12 V step; at U_N the model's",
+                        "after the 12 V step; at U_N the model's"),
+                    5: ("and still reaching T_max (the capacity check below)",),
+                    9: ("task 7's rundown pair is 0.2 V·s/rad, 50 V/rad",),
+                    10: ("within yield, below the criterion 0.9·R_p0.2",
+                         "above 25 N·m, so at this μ the 25 N·m needs no reduction"),
+                    13: ("N·m above the snug torque 4 N·m",)}
+            for words in said.get(task, ()):
+                assert words in text, f"{nb_path.name}: {words!r} not said"
         if name == "a student's design" and task in (10, 12):
             # the design's friction is an end of the range: compared once, not twice
             tables = {10: (("25 N·m with thread friction", True), ("Reduced target", True)),

@@ -211,12 +211,12 @@ def test_the_answers_pages_write_an_expression_as_a_reader_does():
 
 def test_the_front_tables_write_subscripts_in_descriptions_and_questions(P):
     """The front page's descriptions and questions read as the symbols beside them do:
-    "stall current at U_N" with N as a subscript, a question's k_p too."""
+    "stall current at task 2's step u_0" with 0 as a subscript, a question's k_p too."""
     from nutrunner_lib.workbook import report
 
     keys = report._key_results_html(results.compute(P, drivetrain=False), {}, extras=False)
     row = re.search(r"<tr data-key='task02.i_stall'><td>(.*?)</td>", keys).group(1)
-    assert row == "stall current at U<sub>N</sub>"
+    assert row == "stall current at task 2's step u<sub>0</sub>"
     params = report._parameter_html(P)
     row = re.search(r"<tr[^>]*data-key='gear.C_gr'><td>(.*?)</td>", params).group(1)
     assert "r<sub>g</sub>/r<sub>gr</sub>" in row and "_" not in row

@@ -497,9 +497,9 @@ KEY_INFO = {
     "operator.r": _I("lever arm of the operator's force", "r_o", "mm"),
     "tool.J_T": _I("tool and battery inertia about the nut axis", "J_T", "kg·m²"),
     # task 2
-    "task02.i_stall": _I("stall current at U_N", "i_stall", "A"),
-    "task02.T_stall": _I("stall torque at U_N", "T_stall", "mN·m"),
-    "task02.omega_no_load": _I("steady motor speed after a U_N step", "ω_0", **_W),
+    "task02.i_stall": _I("stall current at task 2's step u_0", "i_stall", "A"),
+    "task02.T_stall": _I("stall torque at task 2's step u_0", "T_stall", "mN·m"),
+    "task02.omega_no_load": _I("steady motor speed after task 2's step u_0", "ω_0", **_W),
     "task02.tau_m": _I("mechanical time constant (63 % of the step)", "τ_m", "ms"),
     "task02.alpha_max": _I("largest angular acceleration in the step", "α_max", "rad/s²"),
     # task 3
