@@ -173,10 +173,13 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
             # what the committed design's words would get wrong for this one (a grader's read
             # of this variant's appendix): the sheet is compared at U_N, not at the 12 V step;
             # a ratio below the rule's that still reaches T_max; a stress below ν·R_p0.2 at
-            # 25 N·m; a nut damping above the snug torque; task 9's PI pair not task 7's
+            # 25 N·m; a nut damping above the snug torque; task 9's PI pair not task 7's; the
+            # zero of task 7's kept PI said where it is
             said = {2: ("k_M·u/R at the 12 V step; at U_N the model's",
                         "after the 12 V step; at U_N the model's"),
                     5: ("and still reaching T_max (the capacity check below)",),
+                    # k_i/k_p = 50/0.2: where the zero is, against the plant's pole
+                    7: ("the zero k_i/k_p = 250 1/s is ", "% off the plant's pole 1/τ"),
                     9: ("task 7's rundown pair is 0.2 V·s/rad, 50 V/rad",),
                     10: ("within yield, below the criterion 0.9·R_p0.2",
                          "above 25 N·m, so at this μ the 25 N·m needs no reduction"),
