@@ -529,6 +529,18 @@ class Parameters:
                 return e
         raise KeyError(_unknown_key_message(key, [e.key for e in self.entries]))
 
+    def reasoning_rests_on(self, key: str) -> tuple[Entry, ...]:
+        """The changed design choices whose keys the reasoning of ``key`` names.
+
+        Changed: :attr:`Entry.reasoning_is_stale`. Written for their earlier values, that
+        reasoning may need new reasons too (task 7's gains, reasoned from ``task07.tau_cl``,
+        once that is changed alone).
+        """
+        text = self.entry(key).reasoning
+        return tuple(d for d in self.entries
+                     if d.key != key and d.kind == "design" and d.reasoning_is_stale
+                     and re.search(rf"(?<![\w.]){re.escape(d.key)}(?![\w])", text))
+
     def si(self, key: str) -> float:
         """SI value of ``key`` as loaded (the library reads the typed fields instead)."""
         return self.entry(key).si_value

@@ -97,6 +97,28 @@ def test_a_variant_of_a_design_choice_is_not_what_its_reasoning_explains(P):
     assert variant(P, {"motor.R": 1.5}).entry("motor.R").reasoning_for is None   # a fact
 
 
+def test_a_choice_whose_reasoning_names_a_changed_one_is_marked(P):
+    """Task 7's k_p is reasoned from task07.tau_cl: with the time constant changed alone, the
+    gain's reasoning may be stale too, and the notebook's table and the front page say so;
+    with the committed design, or the gain changed as well, nothing is marked."""
+    from nutrunner_lib.display.tables import parameter_table
+    from nutrunner_lib.params import variant
+    from nutrunner_lib.workbook import report
+    assert "task07.tau_cl" in P.entry("task07.k_p").reasoning     # what the rule reads
+    assert P.reasoning_rests_on("task07.k_p") == ()
+    Q = variant(P, {"task07.tau_cl": 4e-3})
+    assert [d.key for d in Q.reasoning_rests_on("task07.k_p")] == ["task07.tau_cl"]
+    assert Q.reasoning_rests_on("task07.k_i") == ()            # its reasoning names no key
+    table = repr(parameter_table(Q, keys=["task07.tau_cl", "task07.k_p"]))
+    assert "design choice [2], reasoned on a changed one" in table
+    assert "(Written when task07.tau_cl was 2 ms; this design changed it" in table
+    front = report._parameter_html(Q)
+    assert "Marked (R)" in front and "<b>task07.k_p</b> names task07.tau_cl" in front
+    assert "Marked (R)" not in report._parameter_html(P)
+    both = variant(P, {"task07.tau_cl": 4e-3, "task07.k_p": 0.05})  # stale itself: changed
+    assert "reasoned on a changed one" not in repr(parameter_table(both, keys=["task07.k_p"]))
+
+
 @pytest.mark.parametrize("bad", ['"2.0"', "nan", "true"])
 def test_a_reasoning_for_that_is_not_a_number_is_refused_by_name(data_copy, bad):
     facts, design, edit = data_copy

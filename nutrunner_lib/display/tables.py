@@ -153,8 +153,14 @@ def parameter_table(P: Parameters, prefixes=("motor.",), keys=None,
                          f"(then set its reasoning_for to {exactly(e.value)}).")
             source = f"changed design choice [{len(notes)}]"
         elif e.kind == "design":
-            notes.append(f"{e.key}: {e.reasoning}")
-            source = f"design choice [{len(notes)}]"
+            rests = P.reasoning_rests_on(e.key)
+            notes.append(f"{e.key}: {e.reasoning}" + (
+                " (Written when " + ", ".join(f"{d.key} was {as_given(d.reasoning_for, d.unit)}"
+                                              for d in rests)
+                + f"; this design changed {'them' if len(rests) > 1 else 'it'}, so these "
+                "reasons may need rewriting too.)" if rests else ""))
+            source = f"design choice [{len(notes)}]" + (", reasoned on a changed one"
+                                                          if rests else "")
         elif e.is_assumption:
             notes.append(f"{e.key}: {e.reasoning}")
             source = f"estimate [{len(notes)}]"  # as the report's front marks it

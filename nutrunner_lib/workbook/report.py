@@ -260,7 +260,7 @@ def _parameter_html(P) -> str:
     for e in P.entries:
         if e.key not in _IDENTIFIERS:
             groups.setdefault(e.key.split(".")[0], []).append(e)
-    bodies, notes, sources, changed, changed_file = [], [], {}, [], ""
+    bodies, notes, sources, changed, changed_file, resting = [], [], {}, [], "", []
     for head in sorted(groups, key=_group_order):
         label = f"Task {int(head[4:])}" if _group_order(head)[0] else head   # not "task02"
         rows = [f"<tr class='group'><th colspan='5'>{html.escape(label)}</th></tr>"]
@@ -279,6 +279,11 @@ def _parameter_html(P) -> str:
                 source, cls = f"changed C{len(changed)}", " class='changed'"
             elif e.kind == "design":
                 source = "design choice"
+                rests = P.reasoning_rests_on(e.key)
+                if rests:      # its own reasons name a changed choice: may be stale too
+                    resting.append(f"<b>{html.escape(e.key)}</b> names "
+                                   + ", ".join(html.escape(d.key) for d in rests))
+                    source = "design choice (R)"
             else:          # "<data sheet>, row 12" -> the data sheet's number and the row
                 m = _DETAIL.match(e.source)
                 base, detail = (m["base"], f", {m['detail']}") if m else (e.source, "")
@@ -302,8 +307,10 @@ def _parameter_html(P) -> str:
                f"the value:</p><ol class='notes'>{''.join(notes)}</ol></div>" if notes else "")
             + (f"<div class='notes'><p class='note'>Changed design choices (shaded), whose "
                f"reasoning in <code>{html.escape(changed_file)}</code> is that of an earlier "
-               f"value; the report must give the new reasons: {'; '.join(changed)}.</p></div>"
-               if changed else "")
+               f"value; the report must give the new reasons: {'; '.join(changed)}"
+               + (f". Marked (R), unchanged choices whose reasoning names a changed one, so "
+                  f"that it may need new reasons too: {'; '.join(resting)}" if resting else "")
+               + ".</p></div>" if changed else "")
             + f"<div class='notes'><p class='note'>Sources:</p><ol class='notes'>{listed}</ol>"
             + (f"<p class='note'>Random draws are seeded ({html.escape(seeds)}, "
                f"<code>{html.escape(_seeds_file(P))}</code>).</p>" if seeds else "") + "</div>")
