@@ -205,6 +205,9 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
                 assert said[task] in text, f"{nb_path.name}: {said[task]!r} not said"
             if task == 3:
                 assert "[passed] k_d against the critical value for this k_p" in text
+            if task == 13:          # a snug torque near the target: the angle adds little
+                assert ("[FAILED] design joint: share of its switch-off angle turned after the "
+                        "snug torque") in text
         if name == "a student's design" and task == 7:
             got = {a["key"]: a["value_si"] for a in answers.collect(nb)["answers"]}
             assert got["task07.k_p"] == VARIANTS[name]["task07.k_p"]   # the kept gain is used
