@@ -91,8 +91,8 @@ RESULTS = (
            "task09.pi.t_stop", "task09"),
     Result("angle_stop", "nut angle at switch-off (25 N·m)", "rad", "9",
            "task09.pi.angle_stop", "task09"),
-    Result("F_target", "bolt force at the recommended target", "N", "10", "", "task10"),
-    Result("stress_target", "bolt stress at the recommended target", "Pa", "10",
+    Result("F_target", "bolt force at the reduced target", "N", "10", "", "task10"),
+    Result("stress_target", "bolt stress at the reduced target", "Pa", "10",
            "task10.stress_reduced", "task10"),
     Result("tool_angle_max", "largest tool angle with the operator", "rad", "11",
            "task11.tool_angle_max", "task11",
@@ -107,9 +107,8 @@ _RESULT = {r.name: r for r in RESULTS}
 
 #: The torque-stopped runs behind the results.
 RUNS = {"task09": "task 9: PI at the 25 N·m target, no thread friction, tool fixed",
-        "task10": "task 10: the recommended (reduced) target with the design friction, tool "
-                  "fixed",
-        "task11": "task 11: the recommended target, the operator holding the tool"}
+        "task10": "task 10: the reduced target with the design friction, tool fixed",
+        "task11": "task 11: the reduced target, the operator holding the tool"}
 
 
 @dataclass(frozen=True)
@@ -123,10 +122,10 @@ class Conclusion:
 #: The conclusions of the workbook, judged per design.
 CONCLUSIONS = (
     Conclusion("reaches_target", "every torque-stopped run reaches its target (tasks 9, 10, 11)"),
-    Conclusion("below_yield", "with the recommended target and the operator holding the tool, "
+    Conclusion("below_yield", "with the reduced target and the operator holding the tool, "
                               "the bolt ends below yield (equivalent stress after the overrun "
                               "below R_p0.2)"),
-    Conclusion("within_utilisation", "with the recommended target and the operator holding the "
+    Conclusion("within_utilisation", "with the reduced target and the operator holding the "
                                      "tool, the bolt's equivalent stress after the overrun stays "
                                      "within task 10's utilisation of the yield strength, "
                                      "ν·R_p0.2 (design.toml task10.yield_fraction)"),
