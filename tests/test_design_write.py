@@ -115,6 +115,11 @@ def test_a_choice_whose_reasoning_names_a_changed_one_is_marked(P):
     front = report._parameter_html(Q)
     assert "Marked (R)" in front and "<b>task07.k_p</b> names task07.tau_cl" in front
     assert "Marked (R)" not in report._parameter_html(P)
+    # task 10's gains are kept from task 9's: a new task 9 pair leaves their reasons stale
+    R = variant(P, {"task09.pi.k_p": 0.2, "task09.pi.k_i": 50.0})
+    assert [d.key for d in R.reasoning_rests_on("task10.k_p")] == ["task09.pi.k_p",
+                                                                   "task09.pi.k_i"]
+    assert [d.key for d in R.reasoning_rests_on("task10.k_i")] == ["task09.pi.k_i"]
     both = variant(P, {"task07.tau_cl": 4e-3, "task07.k_p": 0.05})  # stale itself: changed
     assert "reasoned on a changed one" not in repr(parameter_table(both, keys=["task07.k_p"]))
 

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "positional", "collect",
-           "collect_files", "readable", "SUPERSCRIPT"]
+__all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "poles", "positional",
+           "collect", "collect_files", "readable", "SUPERSCRIPT"]
 
 #: The mimetype under which an Answers output carries its records (for tests and the report).
 MIME = "application/vnd.nutrunner.answers+json"
@@ -59,6 +59,21 @@ def number(value: float, digits: int = 4) -> str:
     if 1e-4 <= abs(v) < 1e7:
         return positional(v, digits)
     return f"{v:.{digits - 1}e}"
+
+
+def poles(values, digits: int = 4) -> str:
+    """Poles as the notebooks print them, each part by :func:`number`.
+
+    Real ones in ascending order (``-14330, -9403``), a complex pair once (``-9887 ± 4875j``).
+    A pole whose imaginary part is within rounding (1e-9) of its magnitude counts as real; a
+    complex pair is never shown by its real parts alone (which would read as a double pole).
+    """
+    p = np.asarray(values, complex).ravel()
+    real = np.abs(p.imag) <= 1e-9 * np.abs(p)
+    shown = [number(v, digits) for v in np.sort(p[real].real)]
+    shown += [f"{number(v.real, digits)} ± {number(v.imag, digits)}j"
+              for v in sorted(p[~real & (p.imag > 0)], key=lambda v: (v.real, v.imag))]
+    return ", ".join(shown)
 
 
 def positional(value: float, digits: int) -> str:
