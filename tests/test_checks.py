@@ -90,16 +90,17 @@ def test_poles_print_a_complex_pair_as_a_pair_never_as_its_real_parts():
 
     from nutrunner_lib.controllers import pd as ctl
     from nutrunner_lib.controllers.pd import PDGains, kd_critical
-    from nutrunner_lib.display.answers import number, poles
+    from nutrunner_lib.display.answers import all_real, number, poles
     from nutrunner_lib.params import load
     m = load().motor
     assert poles([-9403.2, -14330.1]) == "-14330, -9403"          # real: ascending, as before
     kd = 0.5 * kd_critical(m, 1.8)
     eig = np.linalg.eigvals(ctl.pd_state_space(m, PDGains(1.8, kd)).A)
-    assert np.all(eig.imag != 0)                                   # below critical: complex
+    assert np.all(eig.imag != 0) and not all_real(eig)             # below critical: complex
     upper = eig[eig.imag > 0][0]
     assert poles(eig) == f"{number(upper.real)} ± {number(upper.imag)}j"
     assert poles(eig).count("±") == 1 and "," not in poles(eig)
     crit = np.linalg.eigvals(ctl.pd_state_space(m, PDGains(1.8, 1.5 * kd_critical(m, 1.8))).A)
     assert "±" not in poles(crit) and poles(crit).count(",") == 1  # above critical: two real
+    assert all_real(crit)
     assert poles([-5.0, -1 + 2j, -1 - 2j]) == "-5, -1 ± 2j"

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "poles", "positional",
-           "collect", "collect_files", "readable", "SUPERSCRIPT"]
+__all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "poles", "all_real",
+           "positional", "collect", "collect_files", "readable", "SUPERSCRIPT"]
 
 #: The mimetype under which an Answers output carries its records (for tests and the report).
 MIME = "application/vnd.nutrunner.answers+json"
@@ -69,11 +69,21 @@ def poles(values, digits: int = 4) -> str:
     complex pair is never shown by its real parts alone (which would read as a double pole).
     """
     p = np.asarray(values, complex).ravel()
-    real = np.abs(p.imag) <= 1e-9 * np.abs(p)
+    real = _real(p)
     shown = [number(v, digits) for v in np.sort(p[real].real)]
     shown += [f"{number(v.real, digits)} ± {number(v.imag, digits)}j"
               for v in sorted(p[~real & (p.imag > 0)], key=lambda v: (v.real, v.imag))]
     return ", ".join(shown)
+
+
+def _real(p: np.ndarray) -> np.ndarray:
+    """Per value, whether its imaginary part is within rounding (1e-9) of its magnitude."""
+    return np.abs(p.imag) <= 1e-9 * np.abs(p)
+
+
+def all_real(values) -> bool:
+    """Whether every pole is real (as :func:`poles` judges it)."""
+    return bool(np.all(_real(np.asarray(values, complex).ravel())))
 
 
 def positional(value: float, digits: int) -> str:
