@@ -56,7 +56,7 @@ from .models.human import HoldParams, Operator, ToolBody, hold_params
 from .models.motor import MotorParams, MotorRatings
 
 __all__ = ["ParameterError", "Entry", "Parameters", "Design", "SCHEMA", "load", "load_entries",
-           "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "facts_file", "design_file",
+           "DATA_DIR", "FACTS_FILE", "DESIGN_FILE", "facts_file", "design_file", "design_label",
            "write_design_values", "READ_BY", "tasks_reading", "Task02Spec",
            "Task03Spec", "Task07Spec", "Task09Spec", "Task10Spec", "Task12Spec", "Task13Spec",
            "Task16Spec", "FrictionRange", "variant", "RANGE_FIELDS", "SUBSTITUTE_LABEL"]
@@ -79,6 +79,16 @@ def facts_file() -> Path:
 def design_file() -> Path:
     """The design file in use: ``$NUTRUNNER_DESIGN`` if set, else ``data/design.toml``."""
     return Path(os.environ.get(DESIGN_ENV) or DESIGN_FILE)
+
+
+def design_label(path: str | Path | None = None) -> str:
+    """How a user's message names a design file.
+
+    ``data/design.toml`` for this checkout's own, else the path as set (``$NUTRUNNER_DESIGN``,
+    or ``path``): a student's own file is never called the workbook's.
+    """
+    path = Path(path or design_file())
+    return "data/design.toml" if path.resolve() == DESIGN_FILE.resolve() else str(path)
 
 
 def user_cache() -> Path:

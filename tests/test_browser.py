@@ -507,7 +507,8 @@ def _keep_and_rerun(lab, page, notebook, gain, value, key):
     keep = _button(tuner, "Keep")
     assert keep.is_enabled()
     keep.click()
-    _poll(lambda: "wrote to design.toml" in _message(tuner), UPDATE_S, "Keep's message", page)
+    _poll(lambda: re.search(r"wrote to \S*design\.toml:", _message(tuner)), UPDATE_S,
+          "Keep's message", page)
     assert "refresh" in _message(tuner) and notebook in _message(tuner)
     assert _design_value(lab, key) == float(value)
     # the whole tuner: its message (what was written, what to re-run) sits below its figure

@@ -292,8 +292,26 @@ def test_keep_says_it_wrote_when_the_file_is_changed_right_after(P, data_copy, c
     monkeypatch.setattr(widgets, "load", _refusing(f"{design}: not valid TOML"))
     tuner.set(k_p=1.5)
     assert tuner.keep()
-    assert "wrote to design.toml" in tuner.message.value
+    assert f"wrote to {design}:" in tuner.message.value       # the file written, by its path
     assert "reasoning of" not in tuner.message.value
+
+
+def test_keep_names_the_design_file_it_writes_never_the_checkouts_for_another(P, data_copy,
+                                                                           close, monkeypatch):
+    """A student's own design file (the tuner's, or $NUTRUNNER_DESIGN) is named by its path in
+    Keep's tooltip; the checkout's own is data/design.toml."""
+    from nutrunner_lib.params import DESIGN_ENV, DESIGN_FILE, design_label
+    facts, design, _ = data_copy
+    tuner = pd_tuner(P, design_path=design)
+    close(tuner)
+    assert tuner.keep_button.tooltip == f"write these gains to {design}"
+    monkeypatch.setenv(DESIGN_ENV, str(design))
+    assert design_label() == str(design) != "data/design.toml"
+    monkeypatch.delenv(DESIGN_ENV)
+    assert design_label() == design_label(DESIGN_FILE) == "data/design.toml"
+    default = pd_tuner(P)
+    close(default)
+    assert default.keep_button.tooltip == "write these gains to data/design.toml"
 
 
 def test_the_held_tuner_keeps_task_10_keys(P, data_copy, close):

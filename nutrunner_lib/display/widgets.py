@@ -44,6 +44,7 @@ from ..params import (
     DATA_DIR,
     Parameters,
     design_file,
+    design_label,
     load,
     tasks_reading,
     write_design_values,
@@ -349,12 +350,12 @@ class GainTuner:
             self._say(f"not kept: {exc}", bad=True)
             return []
         if not written:
-            self._say(f"nothing to write: {path.name} already holds these values")
+            self._say(f"nothing to write: {design_label(path)} already holds these values")
             return []
         tasks = tasks_reading([k for k in values if any(line.startswith(k + " ")
                                                         for line in written)])
         cmd = "python -m nutrunner_lib refresh " + " ".join(notebook_paths(tasks))
-        self._say(f"wrote to {path.name}: " + "; ".join(written) + ". "
+        self._say(f"wrote to {design_label(path)}: " + "; ".join(written) + ". "
                   + _stale_reasoning(path, list(values)) + f"Read by task notebook(s) "
                   f"{', '.join(map(str, tasks))}; re-execute them with: {cmd}")
         return written
@@ -382,7 +383,7 @@ class GainTuner:
         if hasattr(self, "keep_button"):
             self.keep_button.disabled = bool(bad) or not self.design_keys
             self.keep_button.tooltip = ("disabled: " + "; ".join(bad)) if bad else \
-                ("write these gains to data/design.toml" if self.design_keys else
+                (f"write these gains to {design_label(self.design_path)}" if self.design_keys else
                  "this tuner writes no design choice")
         self.image.value = self._render(rescale)
 

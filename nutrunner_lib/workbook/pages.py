@@ -27,12 +27,13 @@ CSP = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; font-src d
        "form-action 'none'; base-uri 'none'")
 WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
 #: What a printed page shows where a notebook has a live tuner: where to use it, and where it
-#: starts (a page moved to the part beyond the exercise has no figure "next to it").
+#: starts (a page moved to the part beyond the exercise has no figure "next to it"): at the
+#: gains of the design the report was built with, which need not be data/design.toml.
 WIDGET_NOTE = ("[interactive tuner: it runs in JupyterLab only; open this task's notebook there "
-               "to use it. It starts at the gains of data/design.toml.]")
+               "to use it. It starts at the design's gains.]")
 #: The same for several tuners in a row (their code hidden, nothing between them in print).
 WIDGETS_NOTE = ("[{count} interactive tuners: they run in JupyterLab only; open this task's "
-                "notebook there to use them. They start at the gains of data/design.toml.]")
+                "notebook there to use them. They start at the design's gains.]")
 
 #: The width beside a figure its number needs ("Fig. 16.3" at 8 pt, and the gap) [mm]: the print
 #: style leaves it (span.fig) and number_figures judges by it.
