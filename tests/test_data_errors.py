@@ -53,7 +53,7 @@ ATTACKS = [
     ("facts", "[motor.R]\nvalue = 1.45", "[motor.R]\nvaleu = 1.45",
      r"parameters.toml:\d+: motor.R: missing field 'value' \('valeu' is not a field; did you "
      r"mean"),
-    ("design", 'reasoning = "The rundown design of task 7 (see task09.pi.k_p)."',
+    ("design", 'reasoning = "The rundown design of task 7 (task07.k_i; see task09.pi.k_p)."',
      'reasoning = "x"\nsymbl = "k"', r"design.toml:\d+: task09.pi.k_i: unknown field\(s\) "
      r"\['symbl'\]; did you mean 'symbol'"),
     ("design", "[bolt.mu]\nvalue = 0.15", "[bolt.mu]\nvalue = 0.9",

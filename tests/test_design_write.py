@@ -108,7 +108,7 @@ def test_a_choice_whose_reasoning_names_a_changed_one_is_marked(P):
     assert P.reasoning_rests_on("task07.k_p") == ()
     Q = variant(P, {"task07.tau_cl": 4e-3})
     assert [d.key for d in Q.reasoning_rests_on("task07.k_p")] == ["task07.tau_cl"]
-    assert Q.reasoning_rests_on("task07.k_i") == ()            # its reasoning names no key
+    assert Q.reasoning_rests_on("task07.k_i") == ()            # it names the ratio, not tau_cl
     table = repr(parameter_table(Q, keys=["task07.tau_cl", "task07.k_p"]))
     assert "design choice [2], reasoned on a changed one" in table
     assert "(Written when task07.tau_cl was 2 ms; this design changed it" in table
@@ -120,6 +120,20 @@ def test_a_choice_whose_reasoning_names_a_changed_one_is_marked(P):
     assert [d.key for d in R.reasoning_rests_on("task10.k_p")] == ["task09.pi.k_p",
                                                                    "task09.pi.k_i"]
     assert [d.key for d in R.reasoning_rests_on("task10.k_i")] == ["task09.pi.k_i"]
+    # task 7's pair is reasoned on the plant at the design's ratio, and task 9's on task 7's
+    # pair: a new ratio marks task 7's kept gains, a new task 7 pair task 9's kept ones
+    S = variant(P, {"gear.n_stage": 10.0})
+    assert [d.key for d in S.reasoning_rests_on("task07.k_p")] == ["gear.n_stage"]
+    assert [d.key for d in S.reasoning_rests_on("task07.k_i")] == ["gear.n_stage"]
+    T = variant(P, {"task07.k_p": 0.2, "task07.k_i": 50.0})
+    assert [d.key for d in T.reasoning_rests_on("task09.pi.k_p")] == ["task07.k_p",
+                                                                      "task07.k_i"]
+    assert [d.key for d in T.reasoning_rests_on("task09.pi.k_i")] == ["task07.k_i"]
+    assert [d.key for d in variant(P, {"task03.k_p": 1.5}).reasoning_rests_on(
+        "task03.k_d")] == ["task03.k_p"]
+    for key in ("task07.k_p", "task07.k_i", "task09.pi.k_p", "task09.pi.k_i", "task03.k_d",
+                "task10.T_target_reduced", "task13.F_min"):
+        assert P.reasoning_rests_on(key) == ()                 # the committed design: unmarked
     both = variant(P, {"task07.tau_cl": 4e-3, "task07.k_p": 0.05})  # stale itself: changed
     assert "reasoned on a changed one" not in repr(parameter_table(both, keys=["task07.k_p"]))
 

@@ -97,13 +97,16 @@ def test_a_kept_value_is_labelled_with_the_value_its_reasoning_is_for(P, data_co
     write_design_values({"task03.k_p": 1.8}, design)
     kept = load(facts, design)
     table = parameter_table(kept, keys=["task03.k_p", "task03.k_d"])
-    assert [r[-1] for r in table.rows] == ["changed design choice [1]", "design choice [2]"]
+    # k_d's reasoning names task03.k_p (the critical value for it): marked as resting on it
+    assert [r[-1] for r in table.rows] == ["changed design choice [1]",
+                                           "design choice [2], reasoned on a changed one"]
     text = repr(table)
     assert ("[1] task03.k_p: changed to 1.8 V·s/rad from 2 V·s/rad, the value its reasoning in "
             "design.toml explains; the reasons for 1.8 V·s/rad are yet to be written there "
             "(then set its reasoning_for to 1.8).") in text
     assert "The largest gain" not in text               # the earlier value's, not quoted
     assert "[2] task03.k_d: The critical value" in text
+    assert "(Written when task03.k_p was 2 V·s/rad; this design changed it" in text
     front = _parameter_html(kept)
     assert "changed C1" in front and front.count("class='changed'") == 1
     assert "C1 <b>task03.k_p</b> = 1.8 V·s/rad (reasoned for 2 V·s/rad)." in front
