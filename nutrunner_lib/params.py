@@ -1005,6 +1005,12 @@ def _build(v: dict, facts_name: str, design_name: str, entries,
             raise ParameterError(f"{at.get(key, design_name)}: {key} = {v[key]:g} {gain.unit}: "
                                  f"expected a value in [{gain.lo:g}, {gain.hi:g}] {gain.unit}, "
                                  f"the range of the task {int(loop[4:])} tuner's slider")
+    if design_rules and design.task10.T_target_reduced > tool.T_max:
+        raise ParameterError(f"{at.get('task10.T_target_reduced', design_name)}: "
+                             f"task10.T_target_reduced = {design.task10.T_target_reduced:g} N·m: "
+                             f"expected at most the tool's largest torque tool.T_max = "
+                             f"{tool.T_max:g} N·m of {at.get('tool.T_max', facts_name)} (the "
+                             f"torque range the drive is sized for in task 5)")
     if not design.task13.T_snug < design.task10.T_target_reduced:
         raise ParameterError(f"{at.get('task13.T_snug', design_name)}: task13.T_snug = "
                              f"{design.task13.T_snug:g} N·m: expected below the reduced torque "

@@ -74,6 +74,11 @@ ATTACKS = [
      r"plausible range of bolt.plastic_ratio of parameters.toml:\d+ \(past yield the torque "
      r"gradient falls to that share of the elastic one: a fraction not above it may never see "
      r"the bolt yield, and the yield-point strategy never switches off\)$"),
+    # a target beyond the tool's torque range: no ratio on task 15's grid is sized for it
+    ("design", "[task10.T_target_reduced]\nvalue = 15", "[task10.T_target_reduced]\nvalue = 150",
+     r"design.toml:\d+: task10.T_target_reduced = 150 N·m: expected at most the tool's largest "
+     r"torque tool.T_max = 50 N·m of parameters.toml:\d+ \(the torque range the drive is sized "
+     r"for in task 5\)$"),
     ("design", "[task02.u_step]\nvalue = 24", "[task02.u_step]\nvalue = 100",
      r"design.toml:\d+: task02.u_step = 100 V: expected at most the nominal voltage motor.U_N "
      r"= 24 V of parameters.toml:\d+ \(the winding's rating, and the supply the drive gives "
