@@ -274,3 +274,26 @@ def test_the_students_appendix_names_its_changes_and_keeps_its_bound(variant, tm
         pytest.skip(res.pdf_note or "no PDF")
     part = _destinations(res.pdf)[PART_ID]
     assert part - 1 <= FRONT_AND_EXERCISE_PAGES, f"tasks 1-12 end on p. {part - 1}"
+
+
+def test_a_target_the_drive_cannot_hold_at_speed_is_not_sent_to_retuning(tmp_path,
+                                                                        monkeypatch):
+    """Task 10 with a target within the tool's range but above the torque the drive holds at
+    the slowest switch-off speed allowed (task 9's closed form at U_max): the speed check fails
+    and says that no retuning helps, the voltage limit does; it does not say 'retune'."""
+    P = load()
+    v_min = limits.SWITCH_OFF_SPEED_FRACTION * P.design.task09.omega_ref
+    T_held = tightening.torque_at_speed(P, v_min)
+    target = float(round(T_held) + 5)
+    assert T_held < target <= P.tool.T_max
+    path = tmp_path / "design.toml"
+    shutil.copy(DESIGN_FILE, path)
+    assert write_design_values({"task10.T_target_reduced": target}, path)
+    monkeypatch.setenv(DESIGN_ENV, str(path))
+    monkeypatch.setenv(STRICT_ENV, "0")
+    (outcome,) = execute_all([_notebook(10)])
+    assert outcome.ok, outcome.error
+    text = _text(outcome.notebook)
+    assert (f"at U_max the drive holds only {answers.number(T_held)} N·m at "
+            f"{answers.number(v_min)} rad/s, below the target: no retuning helps") in text
+    assert "tightening speed: retune" not in text
