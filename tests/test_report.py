@@ -15,7 +15,7 @@ import re
 import subprocess
 import sys
 import time
-from html import unescape
+from html import escape, unescape
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -191,6 +191,32 @@ def test_no_markers_anchors_or_test_only_lines(report):
     # the printed appendix without --code: no code printed (--code is test_report_parts')
     assert "<pre class='code'>" not in (report["out"] / "appendix.html").read_text(
         encoding="utf-8")
+
+
+def test_tasks_key_tables_print_as_pointers_to_the_front_matter_where_it_lists_them(report):
+    """Printed, a task of the exercise points to the front matter for its key results instead of
+    repeating them in SI; every key of those tables is in the front matter (key results or
+    parameter table); the task's HTML page keeps its table."""
+    out = report["out"]
+    printed = (out / "appendix.html").read_text(encoding="utf-8")
+    front = (out / "index.html").read_text(encoding="utf-8")
+    folded = 0
+    for page in sorted(out.glob("task*.html")):
+        task = int(page.name[4:6])
+        text = page.read_text(encoding="utf-8")
+        caption = f"Key results: task{task:02d} (SI)"
+        if caption not in text:
+            continue
+        if task <= pg.LAST_FRONT_TASK:
+            folded += 1
+            assert caption not in printed, page.name
+            assert escape(pg.KEYS_NOTE.format(task=task)) in printed, page.name
+            table = text[text.index(caption):text.index("</table>", text.index(caption))]
+            keys = re.findall(r"<td>(task\d\d\.[\w.]+)</td>", table)
+            assert keys and all(f"data-key='{k}'" in front for k in keys), page.name
+        else:
+            assert caption in printed, page.name
+    assert folded >= 10
 
 
 class _Refs(HTMLParser):

@@ -519,6 +519,27 @@ def test_tuners_in_a_row_print_as_one_note_saying_how_many():
     assert shown.count(html.escape(pages.WIDGET_NOTE)) == 4
 
 
+def test_a_tasks_si_key_table_prints_as_a_line_pointing_to_the_front_matter():
+    """Tasks 1-12 end with their key results in SI (the notebook's key_table), which the front
+    matter lists described and in engineering units: printed, each is one line saying so; the
+    HTML page keeps the table; tasks beyond the exercise keep theirs in print as well."""
+    from nutrunner_lib.display.tables import Table
+
+    def nb(task):
+        table = Table(["key", "value", "unit"], [[f"task{task:02d}.x", "1.5", "N"]],
+                      title=f"Key results: task{task:02d} (SI)")
+        return new_notebook(cells=[new_markdown_cell(f"# Task {task}"), nbformat.v4.new_code_cell(
+            "key_table()", outputs=[nbformat.v4.new_output(
+                "execute_result", data={"text/html": table._repr_html_(),
+                                        "text/plain": repr(table)}, execution_count=1)])])
+    printed = report._printed(nb(10), "hidden")
+    assert "Key results: task10 (SI)" not in printed and "task10.x" not in printed
+    assert html.escape(pages.KEYS_NOTE.format(task=10)) in printed
+    assert "Key results: task10 (SI)" in pages.render_notebook(nb(10), "collapsed")
+    beyond = report._printed(nb(13), "hidden")
+    assert "Key results: task13 (SI)" in beyond and "in the front matter" not in beyond
+
+
 def test_figures_are_numbered_within_their_task():
     """Figures take their task's numbers in order, its part beyond the task continuing them;
     one as wide as the text gets its number above it (no room beside it)."""

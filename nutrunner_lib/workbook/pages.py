@@ -20,7 +20,7 @@ from .notebooks import optional
 
 __all__ = ["CSP", "CSS", "page", "render_notebook", "markdown_html", "mathml", "sanitise",
            "notebook_title", "strip_markers", "slug", "split_wide_tables", "breakable_heads",
-           "merge_widget_notes", "WIDGET_NOTE", "WIDGETS_NOTE"]
+           "merge_widget_notes", "WIDGET_NOTE", "WIDGETS_NOTE", "fold_key_tables", "KEYS_NOTE"]
 
 #: No scripts, no fetches: only the page's own inline styles and embedded (data:) images.
 CSP = ("default-src 'none'; img-src data:; style-src 'unsafe-inline'; font-src data:; "
@@ -426,6 +426,31 @@ def _outputs_html(outputs) -> str:
 def _note_cell(text: str) -> str:
     return (f"<div class='cell'><div class='output'><pre class='out note'>{html.escape(text)}"
             "</pre></div></div>")
+
+
+#: What the PDF prints in place of the key-results table ending a task of the exercise (the
+#: notebook's ``key_table``, in SI under the keys' names): the front matter lists every one of
+#: those keys, described, in engineering units (the design choices among them in its parameter
+#: table), and results.json keeps them in SI. Tasks 13-16 keep theirs: the part beyond the
+#: exercise lists only some of their keys (task 16's largest elasticities).
+KEYS_NOTE = "[task {task}'s key results: in the front matter, in engineering units]"
+_KEY_CELL = re.compile(r"<div class='cell'><div class='output'><table><caption><b>Key results: "
+                       r"task(\d+) \(SI\)</b></caption>(?:(?!<table\b).)*?</table></div></div>",
+                       re.S)
+#: The last task whose key results are all in the front matter.
+LAST_FRONT_TASK = 12
+
+
+def fold_key_tables(body: str) -> str:
+    """A printed task of the exercise with its SI key-results table as one line.
+
+    The line says where those results are (:data:`KEYS_NOTE`); the HTML pages keep the table.
+    """
+    def fold(m):
+        task = int(m.group(1))
+        return _note_cell(KEYS_NOTE.format(task=task)) if task <= LAST_FRONT_TASK \
+            else m.group(0)
+    return _KEY_CELL.sub(fold, body)
 
 
 _WIDGET_RUN = re.compile(rf"(?:{re.escape(_note_cell(WIDGET_NOTE))}\s*){{2,}}")

@@ -619,12 +619,14 @@ BEYOND_NOTE = ("The end of task {task}'s notebook, printed after the exercise: w
 def _printed(nb, mode: str) -> str:
     """A notebook's body for the PDF.
 
-    Tuners in a row as one note (:func:`.pages.merge_widget_notes`); its wide tables in parts
+    Tuners in a row as one note (:func:`.pages.merge_widget_notes`), a task's own SI key
+    results as a line pointing to the front matter (:func:`.pages.fold_key_tables`); its wide
+    tables in parts
     the text width holds, their column heads breakable at an identifier's parts, each cell's
     numbers kept with their units.
     """
     return pages.units_with_numbers(pages.breakable_heads(pages.split_wide_tables(
-        pages.merge_widget_notes(pages.render_notebook(nb, mode)))))
+        pages.fold_key_tables(pages.merge_widget_notes(pages.render_notebook(nb, mode))))))
 
 
 def _order(paths, out: Path) -> list[Path]:
