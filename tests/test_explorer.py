@@ -113,3 +113,20 @@ def test_a_long_acceleration_is_simulated_to_its_target(P):
     slow = variant(P, {"task07.t_acc": 8.0})
     (point,) = explorer.explore(slow, [P.gear.n_stage])
     assert point.reached and 2.0 < point.t_clamp < HORIZON_RAMPS * 8.0
+
+
+def test_a_ratio_whose_tightening_needs_more_than_the_current_limit_does_not_reach(P):
+    """The explorer's runs are not current-limited: at a ratio whose run switches off but whose
+    drive could hold at most n k_M I_max, below the target, within the current limit, the
+    target counts as not reached ("current limit"), not as a tightening; a ratio that holds it
+    within the limit is reached, and one that stalls says so."""
+    from nutrunner_lib.params import variant
+    Q = variant(P, {"motor.I_max": 14.0, "task10.T_target_reduced": 14.0})
+    low, mid, design = explorer.explore(Q, [4.5, 5.0, P.gear.n_stage])
+    T = Q.design.task10.T_target_reduced
+    assert 20.25 * Q.motor.k_M * Q.I_max < T <= low.T_capacity   # stall torque enough, I_max not
+    assert (low.reached, low.why_not) == (False, "current limit") and low.i_max > Q.I_max
+    assert 25.0 * Q.motor.k_M * Q.I_max >= T and (mid.reached, mid.why_not) == (True, "")
+    assert design.reached and design.why_not == ""
+    (stalls,) = explorer.explore(P, [4.5])            # 14.5 N·m of capacity for 15 N·m
+    assert (stalls.reached, stalls.why_not) == (False, "stalls")

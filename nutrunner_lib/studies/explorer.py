@@ -73,7 +73,8 @@ class RatioPoint:
     tool_angle_max: float    # largest |tool angle| felt by the operator [rad]
     u_max: float             # [V]
     i_max: float             # [A]
-    reached: bool
+    reached: bool            # the target reached, and within the current limit's torque
+    why_not: str = ""        # where not reached: "stalls", or "current limit"
 
     @property
     def t_total(self) -> float:
@@ -118,7 +119,13 @@ def rundown_energy(P: Parameters, omega_nut: float | None = None) -> Rundown:
 
 
 def explore(P: Parameters, n_stages) -> list[RatioPoint]:
-    """The figures of each stage ratio in ``n_stages``."""
+    """The figures of each stage ratio in ``n_stages``.
+
+    A ratio reaches the target where its run switches off and the current limit lets the
+    drive hold the target: at most ``n k_M I_max`` at the nut (at rest, where the motor's
+    friction takes nothing). The run itself is not current-limited, so below that torque its
+    tightening draws more than ``I_max``; it is then counted as not reached ("current limit").
+    """
     n_stages = np.atleast_1d(np.asarray(n_stages, float))
     if n_stages.size == 0:
         raise ParameterError("explore: n_stages is empty; expected at least one stage ratio")
@@ -140,6 +147,9 @@ def explore(P: Parameters, n_stages) -> list[RatioPoint]:
             theta = max(theta, float(np.max(np.abs(after["theta"]))))
         w_free_nut = float(gearbox.free_speed(Q.gear.n_total, omega_free))
         rd = rundown_energy(Q)
+        T_current = Q.gear.n_total * Q.motor.k_M * P.I_max
+        why = "stalls" if not run.stop.reached else \
+            "current limit" if T_current < P.design.task10.T_target_reduced else ""
         out.append(RatioPoint(
             n_s, Q.gear.n_total, gains.k_p, gains.k_i,
             float(gearbox.torque_capacity(Q.gear.n_total, Q.ratings.M_H)), w_free_nut,
@@ -148,5 +158,5 @@ def explore(P: Parameters, n_stages) -> list[RatioPoint]:
             float(energy.tightenings_per_charge(Q.battery, led.E_el,
                                                 Q.design.task12.other_phases_share)),
             float(theta), float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
-            bool(run.stop.reached)))
+            not why, why))
     return out
