@@ -276,16 +276,21 @@ def test_the_students_appendix_names_its_changes_and_keeps_its_bound(variant, tm
     assert part - 1 <= FRONT_AND_EXERCISE_PAGES, f"tasks 1-12 end on p. {part - 1}"
 
 
-def test_a_target_the_drive_cannot_hold_at_speed_is_not_sent_to_retuning(tmp_path,
-                                                                        monkeypatch):
+@pytest.mark.parametrize("case", ["above what the drive holds", "below the rule"])
+def test_task_10_says_what_a_reduced_target_off_its_rule_means(case, tmp_path, monkeypatch):
     """Task 10 with a target within the tool's range but above the torque the drive holds at
-    the slowest switch-off speed allowed (task 9's closed form at U_max): the speed check fails
-    and says that no retuning helps, the voltage limit does; it does not say 'retune'."""
+    the slowest switch-off speed allowed (task 9's closed form at U_max): the speed check and
+    Q7 say that no retuning helps, the voltage limit does, and never 'retune'. With a target
+    more than 1 N·m below the criterion's torque (the rule's), Q6 recommends it and says it
+    gives up preload the rule keeps."""
     P = load()
     v_min = limits.SWITCH_OFF_SPEED_FRACTION * P.design.task09.omega_ref
     T_held = tightening.torque_at_speed(P, v_min)
-    target = float(round(T_held) + 5)
-    assert T_held < target <= P.tool.T_max
+    T_exact = tightening.reduced_target(P)
+    target = float(round(T_held) + 5) if case == "above what the drive holds" else \
+        float(int(T_exact) - 2)
+    assert (T_held < target <= P.tool.T_max) if case == "above what the drive holds" else \
+        (P.design.task13.T_snug < target < T_exact - 1)
     path = tmp_path / "design.toml"
     shutil.copy(DESIGN_FILE, path)
     assert write_design_values({"task10.T_target_reduced": target}, path)
@@ -294,6 +299,13 @@ def test_a_target_the_drive_cannot_hold_at_speed_is_not_sent_to_retuning(tmp_pat
     (outcome,) = execute_all([_notebook(10)])
     assert outcome.ok, outcome.error
     text = _text(outcome.notebook)
-    assert (f"at U_max the drive holds only {answers.number(T_held)} N·m at "
-            f"{answers.number(v_min)} rad/s, below the target: no retuning helps") in text
-    assert "tightening speed: retune" not in text
+    if case == "above what the drive holds":
+        assert (f"at U_max the drive holds only {answers.number(T_held)} N·m at "
+                f"{answers.number(v_min)} rad/s, below the target: no retuning helps") in text
+        assert ("switch-off over the friction range, too slow for any gains" in text
+                and "no retuning helps, lower the target" in text)
+        assert "tightening speed: retune" not in text and "bound; retune" not in text
+    else:
+        assert (f"recommended target: {answers.number(target)} N·m" in text
+                and f"more than 1 N·m below the criterion's {T_exact:.4g} N·m, it gives up "
+                    "preload the rule keeps" in text)
