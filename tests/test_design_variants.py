@@ -205,6 +205,9 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
                 assert said[task] in text, f"{nb_path.name}: {said[task]!r} not said"
             if task == 3:
                 assert "[passed] k_d against the critical value for this k_p" in text
+                # a limit below what the voltage-limited P loop draws on the step: it binds
+                assert "k_p = U_max/ω_ref without k_d, draws " in text
+                assert "A on this step, above it: it can bind" in text
             if task == 13:          # a snug torque near the target: the angle adds little
                 assert ("[FAILED] design joint: share of its switch-off angle turned after the "
                         "snug torque") in text
