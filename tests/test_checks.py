@@ -104,3 +104,36 @@ def test_poles_print_a_complex_pair_as_a_pair_never_as_its_real_parts():
     assert "±" not in poles(crit) and poles(crit).count(",") == 1  # above critical: two real
     assert all_real(crit)
     assert poles([-5.0, -1 + 2j, -1 - 2j]) == "-5, -1 ± 2j"
+
+
+def test_the_checks_a_notebook_prints_are_collected_and_tallied_per_task(monkeypatch):
+    """What the report's cover counts: each displayed Checks' lines, from the notebook's
+    outputs (as nbformat or JSON holds them), and per task how many failed."""
+    import json
+
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook, new_output
+
+    from nutrunner_lib.display import checks as chk
+    monkeypatch.setenv(STRICT_ENV, "0")
+
+    def shown(c):
+        bundle = c._repr_mimebundle_()
+        return new_output("display_data", data=bundle)
+
+    ok = Checks("a")
+    ok.is_true("one", True, "fine")
+    ok.is_true("two", True, "fine")
+    bad = Checks("b")
+    bad.is_true("three", False, "not fine", consequence="it breaks")
+    nb = new_notebook(cells=[new_code_cell("ok", outputs=[shown(ok)]),
+                             new_code_cell("bad", outputs=[shown(bad)]), new_code_cell("x")])
+    found = chk.collect(json.loads(nbformat.writes(nb)))
+    assert [c["name"] for c in found] == ["one", "two", "three"]
+    assert [c["passed"] for c in found] == [True, True, False]
+    clean = new_notebook(cells=[new_code_cell("ok", outputs=[shown(ok)])])
+    assert chk.tally({3: chk.collect(clean)}) == "all 2 checks the notebooks print passed"
+    assert chk.tally({3: chk.collect(clean), 10: found}) == (
+        "4 of 5 checks the notebooks print passed; FAILED: task 10 (1), each printed in its "
+        "task with what it means")
+    assert chk.tally({1: []}) == ""

@@ -273,6 +273,12 @@ def test_the_students_appendix_names_its_changes_and_keeps_its_bound(variant, tm
         if key not in seeds:
             assert f"<tr class='changed' data-key='{key}'>" in front, key
     assert "<code>design.toml</code>" in front       # the variant's file, named
+    # the cover says which tasks have failed checks (the departures the variant shows)
+    tally = front[front.index("<dd id='checks-tally'>"):]
+    tally = tally[:tally.index("</dd>")]
+    assert "FAILED: " in tally
+    for task in SHOWS_A_FAILED_CHECK[name]:
+        assert f"task {task} (" in tally, (task, tally)
     if res.pdf is None:
         pytest.skip(res.pdf_note or "no PDF")
     part = _destinations(res.pdf)[PART_ID]

@@ -219,6 +219,17 @@ def test_tasks_key_tables_print_as_pointers_to_the_front_matter_where_it_lists_t
     assert folded >= 10
 
 
+def test_the_cover_counts_the_checks_the_notebooks_print(report):
+    """The cover's Checks line: every check line of the notebooks, as committed all passed."""
+    import nbformat
+
+    from nutrunner_lib.display import checks as chk
+    total = sum(len(chk.collect(nbformat.read(nb, as_version=4))) for nb in TASKS)
+    front = (report["out"] / "index.html").read_text(encoding="utf-8")
+    assert total > 50
+    assert f"<dd id='checks-tally'>all {total} checks the notebooks print passed</dd>" in front
+
+
 class _Refs(HTMLParser):
     """Every reference a page makes: (tag, attribute, value)."""
 

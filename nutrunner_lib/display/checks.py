@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Check", "Checks", "DesignCheckFailed", "strict", "STRICT_ENV", "MIME"]
+__all__ = ["Check", "Checks", "DesignCheckFailed", "strict", "STRICT_ENV", "MIME", "collect",
+           "tally"]
 
 #: The environment variable that makes a failed check raise.
 STRICT_ENV = "NUTRUNNER_STRICT"
@@ -205,3 +206,42 @@ def _unbroken_numbers(text: str) -> str:
         out += [html.escape(text[end:m.start()]), f"<span class='num'>{m.group(0)}</span>"]
         end = m.end()
     return "".join(out) + html.escape(text[end:])
+
+
+def collect(nb) -> list[dict]:
+    """The checks a notebook's outputs carry, in order: ``{"name", "passed", "detail", ...}``.
+
+    ``nb`` as read by ``nbformat`` or ``json.load``; each displayed :class:`Checks` adds its
+    lines (its record under :data:`MIME`).
+    """
+    found = []
+    for cell in nb["cells"]:
+        if cell.get("cell_type") != "code":
+            continue
+        for output in cell.get("outputs", []):
+            data = output.get("data", {}).get(MIME)
+            if data is None:
+                continue
+            if isinstance(data, str):
+                data = json.loads(data)
+            found += data.get("checks", [])
+    return found
+
+
+def tally(by_task: dict) -> str:
+    """One line on the checks of several notebooks (``{task number: collect(nb)}``).
+
+    How many passed, and which tasks have failed ones (how many each): '' where none printed
+    any. For a report's cover: a grader sees there that a design departs from a rule or a limit
+    before reading the task that says what that means.
+    """
+    total = sum(len(found) for found in by_task.values())
+    failed = {task: sum(not c["passed"] for c in found) for task, found in by_task.items()}
+    failed = {task: n for task, n in sorted(failed.items()) if n}
+    if not total:
+        return ""
+    if not failed:
+        return f"all {total} checks the notebooks print passed"
+    return (f"{total - sum(failed.values())} of {total} checks the notebooks print passed; "
+            "FAILED: " + ", ".join(f"task {task} ({n})" for task, n in failed.items())
+            + ", each printed in its task with what it means")

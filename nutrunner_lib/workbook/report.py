@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from ..display import answers
+from ..display import checks as chk
 from ..params import DESIGN_ENV, DESIGN_FILE, FACTS_ENV, design_file, facts_file, load, user_cache
 from ..studies import results as keyres
 from . import pages
@@ -447,7 +448,9 @@ def _front_html(prov, contents, data, P, titles, failures, extras, answers=(),
              f"<dt>Commit</dt><dd>{html.escape(prov['commit'])}</dd>"
              f"<dt>Data</dt><dd>{html.escape(prov.get('data', ''))}</dd>"
              f"<dt>Notebooks</dt><dd>{html.escape(prov['run'])}</dd>"
-             f"<dt>Python</dt><dd>{html.escape(prov['python'])}</dd>"
+             + (f"<dt>Checks</dt><dd id='checks-tally'>{html.escape(prov['checks'])}</dd>"
+                if prov.get("checks") else "")
+             + f"<dt>Python</dt><dd>{html.escape(prov['python'])}</dd>"
              f"<dt>Packages</dt><dd>{html.escape(prov['packages'])}</dd></dl>"
              + (f"<h2>What failed</h2><ul id='failures'>{fails}</ul>" if fails else "")
              + f"<h2 id='contents'>Contents</h2>{contents}</section>")
@@ -964,7 +967,10 @@ def _build_with(new, out, paths, result, *, in_place, pdf, printer, no_browser, 
                   "failed)")
                + (f"; {', '.join(unchecked)} quote no key result, so nothing checks that "
                   "their answers are this design's" if unchecked else ""))
-    prov = dict(_provenance(), run=run)
+    # the checks every notebook printed, counted for the cover (as run, or as saved)
+    tallied = chk.tally({_task(o.path.stem): chk.collect(o.notebook) for o in outcomes
+                         if o.ok and _task(o.path.stem)})
+    prov = dict(_provenance(), run=run, checks=tallied)
     front_entries = ([("front", "answers-title", "Answers")]
                      if any(r["answers"] for r in found) else []) + \
         [("front", "key-results-title", "Key results"),
