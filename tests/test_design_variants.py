@@ -211,6 +211,11 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
             if task == 13:          # a snug torque near the target: the angle adds little
                 assert ("[FAILED] design joint: share of its switch-off angle turned after the "
                         "snug torque") in text
+        if task == 11:          # the locked-nut model's slowest poles, real or with a pair
+            assert any(words in text for words in (
+                "the locked-nut model's two slowest poles are real",
+                "1/s: the slowest is real, and the pair (damping ratio",
+                "1/s: a pair of damping ratio")), f"{nb_path.name}: the return's poles"
         if name == "a student's design" and task == 7:
             got = {a["key"]: a["value_si"] for a in answers.collect(nb)["answers"]}
             assert got["task07.k_p"] == VARIANTS[name]["task07.k_p"]   # the kept gain is used
