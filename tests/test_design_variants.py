@@ -181,7 +181,11 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
                     # k_i/k_p = 50/0.2: where the zero is, against the plant's pole
                     7: ("the zero k_i/k_p = 250 1/s is ", "% off the plant's pole 1/τ"),
                     9: ("task 7's rundown pair is 0.2 V·s/rad, 50 V/rad",),
-                    10: ("within yield, below the criterion 0.9·R_p0.2",
+                    # within yield in tension, beyond it once the thread's torsion counts
+                    10: ("within yield in tension, but with the thread's torsion σ_eq = ",
+                         "beyond yield with the thread's torsion",
+                         "needs no reduction in tension alone (with the thread's torsion it "
+                         "does: Q6)",
                          "above 25 N·m, so at this μ the 25 N·m needs no reduction"),
                     13: ("N·m above the snug torque 4 N·m",)}
             for words in said.get(task, ()):
