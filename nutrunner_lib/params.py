@@ -400,7 +400,7 @@ _PI_TASKS = (7, 9, 10, 11, 12, 13, 14, 15, 16)
 #: ``tests/test_params.py``).
 READ_BY: dict[str, tuple[int, ...]] = {
     "task02.u_step": (2, 4),
-    "motor.I_max": (3, 7, 9, 11, 14, 15, 16),
+    "motor.I_max": (3, 5, 7, 9, 11, 14, 15, 16),   # task 5: the torque within the limit
     "gear.n_stage": (2, *_DRIVE_TASKS),
     "task03.k_p": (3, 4, 14),
     "task03.k_d": (3, 4, 14),

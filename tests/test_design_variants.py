@@ -76,7 +76,8 @@ WITHIN_LIMITS = ("a student's design",)
 #: Where a variant departs from a notebook's rule, that notebook must show a failed check line:
 #: tasks 5 and 13 for the non-integer ratio, task 7 for its other rule.
 SHOWS_A_FAILED_CHECK = {"a student's design": (5, 7, 13),
-                        "limits no gains meet, gains at their sliders' bottom": (3, 9, 13, 14)}
+                        "limits no gains meet, gains at their sliders' bottom": (3, 5, 9, 13,
+                                                                                  14)}
 
 
 #: The notebooks each variant ran (variant -> [(path, executed notebook)]), for the next test.
@@ -204,6 +205,8 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
                     10: "no switch-off at 25 N·m and μ = 0.15",
                     14: "hand k_p gives real poles with any k_d",
                     16: "none: neither reached",
+                    # 5 A: the current limit caps the motor torque below T_max's
+                    5: "[FAILED] torque within the current limit, n·k_M·I_max: ",
                     13: "[FAILED] every joint switched off by every strategy: gradient: "}
             if task in said:
                 assert said[task] in text, f"{nb_path.name}: {said[task]!r} not said"
