@@ -330,3 +330,23 @@ def test_task_10_says_what_a_reduced_target_off_its_rule_means(case, tmp_path, m
         assert (f"recommended target: {answers.number(target)} N·m" in text
                 and f"more than 1 N·m below the criterion's {T_exact:.4g} N·m, it gives up "
                     "preload the rule keeps" in text)
+
+
+def test_task_15_holds_when_the_current_limit_leaves_no_ratio_a_tightening(tmp_path, monkeypatch):
+    """At a current limit so low that no ratio of task 15's grid holds the target within it
+    (n k_M I_max below it at n = 100), task 15 runs and says there is nothing to compare, and
+    its trend checks fail as having too few ratios, instead of raising on an empty list."""
+    P = load()
+    I_max = 3.0
+    assert 100 * P.motor.k_M * I_max < P.design.task10.T_target_reduced
+    path = tmp_path / "design.toml"
+    shutil.copy(DESIGN_FILE, path)
+    assert write_design_values({"motor.I_max": I_max}, path)
+    monkeypatch.setenv(DESIGN_ENV, str(path))
+    monkeypatch.setenv(STRICT_ENV, "0")
+    (outcome,) = execute_all([_notebook(15)])
+    assert outcome.ok, outcome.error
+    text = _text(outcome.notebook)
+    assert "no ratio of the grid reaches the target: no tightening time" in text
+    assert f"n = {answers.number(P.gear.n_total)}: no tightening (current limit)" in text
+    assert text.count("ratios that reach the target: too few for a trend") == 2
