@@ -414,8 +414,8 @@ READ_BY: dict[str, tuple[int, ...]] = {
     "task09.pi.k_i": (9, 10, 14, 16),
     "task10.yield_fraction": (10, 11, 12),
     "task10.T_target_reduced": (10, 11, 12, 13, 14, 15, 16),
-    "task10.k_p": (10, 11, 12, 13, 16),
-    "task10.k_i": (10, 11, 12, 13, 16),
+    "task10.k_p": (10, 11, 12, 13, 15, 16),   # task 15: whether its rule gains are these
+    "task10.k_i": (10, 11, 12, 13, 15, 16),
     **{k: (13,) for k in ("task13.T_snug", "task13.gradient_fraction", "task13.F_min",
                           "task13.samples", "task13.seed")},
     **{k: (16,) for k in ("task16.samples", "task16.seed", "task16.tool_angle_bound")},
