@@ -350,3 +350,20 @@ def test_task_15_holds_when_the_current_limit_leaves_no_ratio_a_tightening(tmp_p
     assert "no ratio of the grid reaches the target: no tightening time" in text
     assert f"n = {answers.number(P.gear.n_total)}: no tightening (current limit)" in text
     assert text.count("ratios that reach the target: too few for a trend") == 2
+
+
+def test_task_13_does_not_pass_a_comparison_of_two_empty_shares(tmp_path, monkeypatch):
+    """With F_min below every joint's preload under torque control, the shares below it are
+    both zero: task 13 says they do not tell the strategies apart, instead of passing the check
+    '0 < 1e-09'."""
+    path = tmp_path / "design.toml"
+    shutil.copy(DESIGN_FILE, path)
+    assert write_design_values({"task13.F_min": 10000.0, "task13.samples": 2000}, path)
+    monkeypatch.setenv(DESIGN_ENV, str(path))
+    monkeypatch.setenv(STRICT_ENV, "0")
+    (outcome,) = execute_all([_notebook(13)])
+    assert outcome.ok, outcome.error
+    text = _text(outcome.notebook)
+    assert ("no joint ends below F_min = 10 kN under torque control: the shares below it do not "
+            "tell the strategies apart here") in text
+    assert "share below F_min, torque-angle against torque" not in text
