@@ -297,6 +297,22 @@ def test_the_students_appendix_names_its_changes_and_keeps_its_bound(variant, tm
     assert part - 1 <= FRONT_AND_EXERCISE_PAGES, f"tasks 1-12 end on p. {part - 1}"
 
 
+def _one_notebook(tmp_path, monkeypatch, changes: dict, task: int) -> str:
+    """The text outputs of one task notebook run for the committed design with ``changes``.
+
+    In a fresh kernel pointed at a copy of the design written by the library's writer, the
+    checks not strict (as a student runs it); the notebook must run to its end.
+    """
+    path = tmp_path / "design.toml"
+    shutil.copy(DESIGN_FILE, path)
+    assert write_design_values(changes, path)
+    monkeypatch.setenv(DESIGN_ENV, str(path))
+    monkeypatch.setenv(STRICT_ENV, "0")
+    (outcome,) = execute_all([_notebook(task)])
+    assert outcome.ok, outcome.error
+    return _text(outcome.notebook)
+
+
 @pytest.mark.parametrize("case", ["above what the drive holds", "below the rule"])
 def test_task_10_says_what_a_reduced_target_off_its_rule_means(case, tmp_path, monkeypatch):
     """Task 10 with a target within the tool's range but above the torque the drive holds at
@@ -312,14 +328,7 @@ def test_task_10_says_what_a_reduced_target_off_its_rule_means(case, tmp_path, m
         float(int(T_exact) - 2)
     assert (T_held < target <= P.tool.T_max) if case == "above what the drive holds" else \
         (P.design.task13.T_snug < target < T_exact - 1)
-    path = tmp_path / "design.toml"
-    shutil.copy(DESIGN_FILE, path)
-    assert write_design_values({"task10.T_target_reduced": target}, path)
-    monkeypatch.setenv(DESIGN_ENV, str(path))
-    monkeypatch.setenv(STRICT_ENV, "0")
-    (outcome,) = execute_all([_notebook(10)])
-    assert outcome.ok, outcome.error
-    text = _text(outcome.notebook)
+    text = _one_notebook(tmp_path, monkeypatch, {"task10.T_target_reduced": target}, 10)
     if case == "above what the drive holds":
         assert (f"at U_max the drive holds only {answers.number(T_held)} N·m at "
                 f"{answers.number(v_min)} rad/s, below the target: no retuning helps") in text
@@ -339,14 +348,7 @@ def test_task_15_holds_when_the_current_limit_leaves_no_ratio_a_tightening(tmp_p
     P = load()
     I_max = 3.0
     assert 100 * P.motor.k_M * I_max < P.design.task10.T_target_reduced
-    path = tmp_path / "design.toml"
-    shutil.copy(DESIGN_FILE, path)
-    assert write_design_values({"motor.I_max": I_max}, path)
-    monkeypatch.setenv(DESIGN_ENV, str(path))
-    monkeypatch.setenv(STRICT_ENV, "0")
-    (outcome,) = execute_all([_notebook(15)])
-    assert outcome.ok, outcome.error
-    text = _text(outcome.notebook)
+    text = _one_notebook(tmp_path, monkeypatch, {"motor.I_max": I_max}, 15)
     assert "no ratio of the grid reaches the target: no tightening time" in text
     assert f"n = {answers.number(P.gear.n_total)}: no tightening (current limit)" in text
     assert text.count("ratios that reach the target: too few for a trend") == 2
@@ -356,14 +358,8 @@ def test_task_13_does_not_pass_a_comparison_of_two_empty_shares(tmp_path, monkey
     """With F_min below every joint's preload under torque control, the shares below it are
     both zero: task 13 says they do not tell the strategies apart, instead of passing the check
     '0 < 1e-09'."""
-    path = tmp_path / "design.toml"
-    shutil.copy(DESIGN_FILE, path)
-    assert write_design_values({"task13.F_min": 10000.0, "task13.samples": 2000}, path)
-    monkeypatch.setenv(DESIGN_ENV, str(path))
-    monkeypatch.setenv(STRICT_ENV, "0")
-    (outcome,) = execute_all([_notebook(13)])
-    assert outcome.ok, outcome.error
-    text = _text(outcome.notebook)
+    text = _one_notebook(tmp_path, monkeypatch,
+                         {"task13.F_min": 10000.0, "task13.samples": 2000}, 13)
     assert ("no joint ends below F_min = 10 kN under torque control: the shares below it do not "
             "tell the strategies apart here") in text
     assert "share below F_min, torque-angle against torque" not in text

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["Answer", "Answers", "MIME", "UNIT_SCALE", "number", "poles", "all_real",
-           "positional", "collect", "collect_files", "readable", "SUPERSCRIPT"]
+           "positional", "collect", "collect_files", "records", "readable", "SUPERSCRIPT"]
 
 #: The mimetype under which an Answers output carries its records (for tests and the report).
 MIME = "application/vnd.nutrunner.answers+json"
@@ -258,19 +258,28 @@ def collect(nb) -> dict:
     joined (or the list is empty, with ``task`` None).
     """
     out = {"task": None, "title": None, "answers": []}
+    for data in records(nb, MIME):
+        out["task"] = out["task"] if out["task"] is not None else data["task"]
+        out["title"] = out["title"] or data["title"]
+        out["answers"].extend(data["answers"])
+    return out
+
+
+def records(nb, mime: str) -> list[dict]:
+    """The records a notebook's code outputs carry under ``mime``, in order (decoded).
+
+    ``nb`` as read by ``nbformat`` or by ``json.load``; a record saved as a JSON string is
+    read as JSON. The answers (:data:`MIME`) and the checks' records are collected by it.
+    """
+    found = []
     for cell in nb["cells"]:
         if cell.get("cell_type") != "code":
             continue
         for output in cell.get("outputs", []):
-            data = output.get("data", {}).get(MIME)
-            if data is None:
-                continue
-            if isinstance(data, str):
-                data = json.loads(data)
-            out["task"] = out["task"] if out["task"] is not None else data["task"]
-            out["title"] = out["title"] or data["title"]
-            out["answers"].extend(data["answers"])
-    return out
+            data = output.get("data", {}).get(mime)
+            if data is not None:
+                found.append(json.loads(data) if isinstance(data, str) else data)
+    return found
 
 
 def collect_files(paths) -> list[dict]:

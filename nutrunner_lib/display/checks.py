@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .answers import records
+
 __all__ = ["Check", "Checks", "DesignCheckFailed", "strict", "STRICT_ENV", "MIME", "collect",
            "tally"]
 
@@ -214,18 +216,7 @@ def collect(nb) -> list[dict]:
     ``nb`` as read by ``nbformat`` or ``json.load``; each displayed :class:`Checks` adds its
     lines (its record under :data:`MIME`).
     """
-    found = []
-    for cell in nb["cells"]:
-        if cell.get("cell_type") != "code":
-            continue
-        for output in cell.get("outputs", []):
-            data = output.get("data", {}).get(MIME)
-            if data is None:
-                continue
-            if isinstance(data, str):
-                data = json.loads(data)
-            found += data.get("checks", [])
-    return found
+    return [c for data in records(nb, MIME) for c in data.get("checks", [])]
 
 
 def tally(by_task: dict) -> str:
