@@ -168,6 +168,10 @@ def test_every_notebook_that_reads_the_change_runs(variant, monkeypatch):
             assert ("task03.k_p: changed to 1.6 V·s/rad from 2 V·s/rad, the value its "
                     "reasoning in design.toml explains") in text, \
                 "task 3 passes off the old reasoning"
+        if name == "a student's design" and task == 3:
+            # the discussion's quickest pair is the rules': the design's gains set against it
+            assert ("this design (k_p = 1.6, k_d = 0.00014) against the rules' quickest "
+                    "overshoot-free pair") in text
         if name == "a student's design" and task == 4:
             assert "open loop, 12 V step" in text, "task 4 does not say which step it shows"
         if name == "a student's design":
