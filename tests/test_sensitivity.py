@@ -440,3 +440,15 @@ def test_a_saturating_draw_takes_the_scalar_route_with_the_exact_energy(P):
     assert ev.values["E_tightening"][0] == pytest.approx(solver["E_tightening"], rel=1e-7)
     assert ev.values["tool_angle_max"][0] == pytest.approx(solver["tool_angle_max"], rel=1e-6)
     assert abs(ev.values["n_tightenings"][0] - solver["n_tightenings"]) <= 1
+
+
+def test_the_spread_table_prints_the_count_of_tightenings_in_whole_ones(P, small):
+    """The study's nominal count is task 12's key result to the tightening (floored, as a
+    charge holds whole ones), not 4 significant digits (10370 for 10367)."""
+    from nutrunner_lib.display.tables import spread_table
+    from nutrunner_lib.studies import results
+    row = next(r for r in spread_table(small).rows if r[0] == "n_tightenings")
+    key = results.compute(P, studies=False)["results"]["task12.n_tightenings"]
+    assert row[2] == f"{key:.0f}" and float(row[2]) == np.floor(small.oat.nominal.values[
+        "n_tightenings"][0])
+    assert all(cell.isdigit() for cell in row[3:6])                 # mean, 5 %, 95 %: whole

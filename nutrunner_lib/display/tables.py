@@ -245,8 +245,10 @@ def spread_table(study, title=None) -> Table:
         sp = mc.spread(r.name)
         y0 = study.oat.nominal.values[r.name][0]
         cov = sp["cov"]
-        rows.append([r.name, r.unit, _num(y0), _num(sp["mean"]), _num(sp["p05"]),
-                     _num(sp["p95"]), "—" if np.isnan(cov) else "0" if cov < 1e-8
+        # a count (tightenings per charge) in whole ones, the nominal as task 12 counts it
+        num = _count if r.name.startswith("n_") else _num
+        rows.append([r.name, r.unit, num(y0, whole=True), num(sp["mean"]), num(sp["p05"]),
+                     num(sp["p95"]), "—" if np.isnan(cov) else "0" if cov < 1e-8
                      else fmt(100 * cov, 3), fmt(sp["reached_pct"], 4)])
     return Table(["result", "unit", "nominal", "mean", "5 %", "95 %", "CoV [%]", "reached [%]"],
                  rows, title or f"Spread over {mc.samples} Monte Carlo draws (seed {mc.seed})",
@@ -254,8 +256,13 @@ def spread_table(study, title=None) -> Table:
                   "draws. Statistics over the draws whose run reached its target."])
 
 
-def _num(x: float) -> str:
+def _num(x: float, whole: bool = False) -> str:
     return "not reached" if np.isnan(x) else fmt(x)
+
+
+def _count(x: float, whole: bool = False) -> str:
+    """A count to the unit: ``whole`` ones (floored, as a charge holds them), else rounded."""
+    return "not reached" if np.isnan(x) else f"{np.floor(x) if whole else np.round(x):.0f}"
 
 
 def conclusions_table(study, title=None) -> Table:
