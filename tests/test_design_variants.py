@@ -367,3 +367,13 @@ def test_task_13_does_not_pass_a_comparison_of_two_empty_shares(tmp_path, monkey
     assert ("no joint ends below F_min = 10 kN under torque control: the shares below it do not "
             "tell the strategies apart here") in text
     assert "share below F_min, torque-angle against torque" not in text
+
+
+def test_task_3_says_a_pd_pair_that_overshoots_is_not_free_of_overshoot(tmp_path, monkeypatch):
+    """With k_d below its critical value (complex poles), task 3's Q6, which asks whether the
+    step is free of overshoot, says it is not before giving the rise time."""
+    P = load()
+    from nutrunner_lib.controllers import pd as ctl
+    k_d = 0.8 * ctl.kd_critical(P.motor, P.pd_gains.k_p)
+    text = _one_notebook(tmp_path, monkeypatch, {"task03.k_d": float(f"{k_d:.2g}")}, 3)
+    assert "% — not free of overshoot (complex closed-loop poles); rise time" in text
