@@ -339,6 +339,9 @@ def test_task_10_says_what_a_reduced_target_off_its_rule_means(case, tmp_path, m
         assert ("switch-off over the friction range, too slow for any gains" in text
                 and "no retuning helps, lower the target" in text)
         assert "tightening speed: retune" not in text and "bound; retune" not in text
+        # the largest whole N·m below it that meets the criterion after the overrun: the rule's
+        assert (f"recommended target: {int(T_exact)} N·m — neither the as-asked target nor the "
+                f"design's {target:g} N·m meets the criterion after the overrun") in text
     else:
         assert (f"recommended target: {answers.number(target)} N·m" in text
                 and f"more than 1 N·m below the criterion's {T_exact:.4g} N·m, it gives up "
