@@ -169,3 +169,19 @@ def test_torque_at_speed_balances_the_motor_and_is_the_stall_torque_at_rest(P):
     assert dtm.steady_speeds(m, P.drivetrain, P.U_max)[1] > w       # the speed is reachable
     with pytest.raises(ParameterError, match="omega_nut = -1"):
         tg.torque_at_speed(P, -1.0)
+
+
+def test_the_fixed_tools_stress_after_the_overrun_is_the_worse_coast_down(P):
+    """Task 10's criterion for one target: the clamping run, then the shorted and the open
+    winding's coast-down (overruns), the larger von Mises stress; above the stall torque the
+    run does not switch off and there is none."""
+    mu = P.design.friction.low
+    T = P.design.task10.T_target_reduced
+    run = tg.clamp_run(P, P.clamp_final_gains, mu=mu, T_target=T)
+    over = tg.overruns(P, run, mu)
+    assert set(over) == {"short", "open"} and over["open"].overrun > over["short"].overrun
+    b = dataclasses.replace(P.bolt, mu=mu)
+    worst = max(boltm.equivalent_stress(b, o.F_final) for o in over.values())
+    assert tg.fixed_final_equivalent_stress(P, T, mu) == pytest.approx(worst, rel=1e-12)
+    assert worst > boltm.equivalent_stress(b, tg.clamp_report(P, run, mu=mu).F)  # it adds
+    assert tg.fixed_final_equivalent_stress(P, 1.1 * tg.steady_clamp_24V(P)[0], mu) is None

@@ -245,24 +245,26 @@ def spread_table(study, title=None) -> Table:
         sp = mc.spread(r.name)
         y0 = study.oat.nominal.values[r.name][0]
         cov = sp["cov"]
-        # a count (tightenings per charge) in whole ones, the nominal as task 12 counts it
-        num = _count if r.name.startswith("n_") else _num
-        rows.append([r.name, r.unit, num(y0, whole=True), num(sp["mean"]), num(sp["p05"]),
-                     num(sp["p95"]), "—" if np.isnan(cov) else "0" if cov < 1e-8
-                     else fmt(100 * cov, 3), fmt(sp["reached_pct"], 4)])
+        # a count (tightenings per charge) in whole ones, the nominal floored as task 12 does
+        count = r.name.startswith("n_")
+        rows.append([r.name, r.unit, _count(y0, np.floor) if count else _num(y0)]
+                    + [_count(sp[k], np.round) if count else _num(sp[k])
+                       for k in ("mean", "p05", "p95")]
+                    + ["—" if np.isnan(cov) else "0" if cov < 1e-8 else fmt(100 * cov, 3),
+                       fmt(sp["reached_pct"], 4)])
     return Table(["result", "unit", "nominal", "mean", "5 %", "95 %", "CoV [%]", "reached [%]"],
                  rows, title or f"Spread over {mc.samples} Monte Carlo draws (seed {mc.seed})",
                  ["CoV: standard deviation over |mean|; 0 below 1e-6 % (rounding), — without "
                   "draws. Statistics over the draws whose run reached its target."])
 
 
-def _num(x: float, whole: bool = False) -> str:
+def _num(x: float) -> str:
     return "not reached" if np.isnan(x) else fmt(x)
 
 
-def _count(x: float, whole: bool = False) -> str:
-    """A count to the unit: ``whole`` ones (floored, as a charge holds them), else rounded."""
-    return "not reached" if np.isnan(x) else f"{np.floor(x) if whole else np.round(x):.0f}"
+def _count(x: float, to_whole) -> str:
+    """A count in whole ones, by ``to_whole`` (``np.floor``: as a charge holds them)."""
+    return "not reached" if np.isnan(x) else f"{to_whole(x):.0f}"
 
 
 def conclusions_table(study, title=None) -> Table:

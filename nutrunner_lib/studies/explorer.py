@@ -147,7 +147,7 @@ def explore(P: Parameters, n_stages) -> list[RatioPoint]:
             theta = max(theta, float(np.max(np.abs(after["theta"]))))
         w_free_nut = float(gearbox.free_speed(Q.gear.n_total, omega_free))
         rd = rundown_energy(Q)
-        T_current = Q.gear.n_total * Q.motor.k_M * P.I_max
+        T_current = gearbox.torque_capacity(Q.gear.n_total, Q.motor.k_M * P.I_max)
         why = "stalls" if not run.stop.reached else \
             "current limit" if T_current < P.design.task10.T_target_reduced else ""
         out.append(RatioPoint(

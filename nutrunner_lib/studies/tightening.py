@@ -34,7 +34,7 @@ __all__ = ["rundown_step", "rundown_time_constant", "rundown_time_constant_nut",
            "RundownReport", "rundown_report", "clamp_stiffness", "clamp_run", "ClampReport",
            "clamp_report", "steady_clamp_24V", "nut_damping_torque", "torque_at_speed",
            "reduced_target", "Overrun",
-           "after_switch_off",
+           "after_switch_off", "overruns", "fixed_final_equivalent_stress",
            "held_clamp_run", "final_clamp_run", "rebound", "HeldReport", "held_report",
            "held_final_equivalent_stress", "held_target_for_criterion", "stop_violations",
            "LOCKED_NUT_STATES", "locked_nut_matrix", "locked_nut_state", "AsAsked",
@@ -346,6 +346,25 @@ def after_switch_off(P: Parameters, run: LoopRun, mu: float, mode: str = "short"
     F = boltm.force_from_angle(b, angle)
     return Overrun(mode, stop.t, angle, angle - at_stop[dtm.NUT_ANGLE_STATE], F,
                    boltm.stress(b, F), boltm.equivalent_stress(b, F), res)
+
+
+def overruns(P: Parameters, run: LoopRun, mu: float) -> dict[str, Overrun]:
+    """The coast-down after the switch-off with the winding shorted and open (task 10)."""
+    return {mode: after_switch_off(P, run, mu, mode) for mode in ("short", "open")}
+
+
+def fixed_final_equivalent_stress(P: Parameters, T_target: float, mu: float,
+                                  gains: PIGains | None = None) -> float | None:
+    """Von Mises stress [Pa] of the bolt after the overrun, the tool fixed (task 10).
+
+    The worse of the winding shorted and open, after a clamping run with ``gains`` (default:
+    the final task 10 design) to ``T_target`` at the friction ``mu``; None where the run does
+    not reach the target. :func:`held_final_equivalent_stress` is the held tool's.
+    """
+    run = clamp_run(P, gains or P.clamp_final_gains, mu=mu, T_target=T_target)
+    if not run.stop.reached:
+        return None
+    return max(o.equivalent_final for o in overruns(P, run, mu).values())
 
 
 # --- Task 11: the tool held by the operator; task 12: energy -------------------------------------
