@@ -178,3 +178,88 @@ def test_a_tuners_full_redraw_is_checked(P, figures, monkeypatch):
     monkeypatch.setenv(FIGURE_CHECK_ENV, "0")
     tuner.set(k_p=0.2)                              # a full redraw, not checked
     assert tuner.redraws > redraws and len(calls) == 1
+
+
+def _draws(fig, make):
+    """What ``make()`` returns, and how many times it drew ``fig``."""
+    count = []
+    cid = fig.canvas.mpl_connect("draw_event", lambda event: count.append(1))
+    try:
+        return make(), len(count)
+    finally:
+        fig.canvas.mpl_disconnect(cid)
+
+
+def _legend_beside(figsize=(6, 3)):
+    fig, ax = plt.subplots(figsize=figsize)
+    ax.plot([0, 1], [0, 1], label="a label that runs past the figure's right edge")
+    ax.set_xlabel("t [ms]")
+    ax.set_ylabel("torque T [N·m]")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    return fig
+
+
+def test_png_once_prints_the_tight_box_with_one_draw_instead_of_two(figures):
+    from PIL import Image
+
+    fig = _legend_beside()
+    tight, tight_draws = _draws(fig, lambda: _png(fig, bbox_inches="tight"))
+    once, once_draws = _draws(fig, lambda: plotting.png_once(fig))
+    assert (tight_draws, once_draws) == (2, 1)
+    a, b = (np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), int) for data in (tight, once))
+    # the legend beside the axes is in both (wider than the figure); the boxes differ by less
+    # than the pad (savefig.pad_inches: the artists' boxes against the ink)
+    pad = plt.rcParams["savefig.pad_inches"] * fig.dpi
+    assert b.shape[1] > 6 * fig.dpi
+    assert abs(a.shape[0] - b.shape[0]) < pad and abs(a.shape[1] - b.shape[1]) < pad
+    # and the same drawing: the extent of the dark pixels alike to a pixel
+    spans = []
+    for img in (a, b):
+        dark = img.sum(axis=2) < 200
+        rows, cols = np.flatnonzero(dark.any(axis=1)), np.flatnonzero(dark.any(axis=0))
+        spans.append((rows[-1] - rows[0], cols[-1] - cols[0]))
+    assert np.all(np.abs(np.subtract(*spans)) <= 1), spans
+
+
+def _png(fig, **kwargs):
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", **kwargs)
+    return buf.getvalue()
+
+
+def test_png_once_declines_what_its_canvas_would_move_or_cut(figures, monkeypatch):
+    fig = _legend_beside()
+    fig.legend(["a figure legend"], loc="lower center")      # placed in the canvas's box
+    assert plotting.png_once(fig) is None
+    far = _legend_beside()
+    far.text(1.0 + (plotting.INK_MARGIN + 1.0) / 6, 0.5, "far out", transform=far.transFigure)
+    assert plotting.png_once(far) is None                    # ink at the larger canvas's edge
+    # the inline formatter then prints it the usual way (two draws), and an empty figure not
+    from IPython.core import pylabtools
+
+    shown = []
+    monkeypatch.setattr(pylabtools, "print_figure",
+                        lambda fig_, fmt, base64: shown.append((fig_, fmt, base64)) or "png")
+    assert plotting._inline_png(far) == "png" and shown == [(far, "png", True)]
+    assert plotting._inline_png(plt.figure()) is None
+
+
+def test_a_notebook_shows_its_figures_drawn_once(tmp_path):
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook
+
+    from nutrunner_lib.workbook import notebooks
+
+    nb = new_notebook(cells=[new_code_cell(
+        "from nutrunner_lib.display import plotting\nimport matplotlib.pyplot as plt\n"
+        "plotting.apply_style()\nfig, ax = plt.subplots(); ax.plot([0, 1])\ndraws = []\n"
+        "fig.canvas.mpl_connect('draw_event', lambda e: draws.append(1))\nplt.show()"),
+        new_code_cell("print(len(draws))")])
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    path = tmp_path / "shown.ipynb"
+    nbformat.write(nb, path)
+    (out,) = notebooks.execute_all([path], 1)
+    assert out.ok, out.error
+    assert any("image/png" in o.get("data", {}) for o in out.notebook.cells[0].outputs)
+    assert out.notebook.cells[1].outputs[0]["text"] == "1\n"

@@ -1,19 +1,25 @@
 """Plot helpers: every figure of the workbook gets labelled axes with units and the same look."""
 from __future__ import annotations
 
+import io
 import os
+from binascii import b2a_base64
 from dataclasses import dataclass
 
+import matplotlib
+import matplotlib.image as mimage
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.backend_bases import FigureCanvasBase
+from matplotlib.figure import Figure
+from matplotlib.transforms import Bbox
 
 from ..checks import require
 
 __all__ = ["Trace", "apply_style", "plot_signals", "overlay", "tornado", "tornados",
            "TIME_UNITS",
            "FIGURE_CHECK_ENV", "FigureLayoutError", "overlapping_texts", "check_figure",
-           "figure_check"]
+           "figure_check", "png_once"]
 
 #: Set to anything but ``0`` (the test suite's ``conftest.py`` does) to check every figure a
 #: notebook shows or a tuner redraws: where texts overlap, :class:`FigureLayoutError`.
@@ -47,6 +53,105 @@ def apply_style() -> None:
     plt.rcParams.update(STYLE)
     if figure_check():
         _check_printed_figures()
+    _show_inline_once()
+
+
+#: How far [in] around the figure :func:`png_once` draws, for what lies outside it (a legend
+#: beside the axes, a label below them).
+INK_MARGIN = 3.0
+
+
+def png_once(fig, dpi: float | None = None) -> bytes | None:
+    """The PNG ``savefig(bbox_inches="tight")`` gives, drawn once instead of twice.
+
+    The tight box needs the figure laid out before it is drawn, so matplotlib draws a figure
+    twice for it (and lays it out a third time for the box); in this workbook that was about
+    half of a notebook's figure time. Here the figure is drawn once on a canvas
+    :data:`INK_MARGIN` larger on every side, and cropped to its ink plus
+    ``savefig.pad_inches``. ``None`` where that does not hold the figure (print it the usual
+    way): a figure legend (placed in the canvas's box, it would move), a text or legend
+    beyond the larger canvas, ink reaching its edge, or a canvas of another size than asked
+    for.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    dpi : float, optional
+        Pixels per inch (default: the figure's).
+    """
+    if fig.legends:                 # anchored to the figure's box, which the larger canvas moves
+        return None
+    dpi = float(dpi or fig.dpi)
+    width, height = fig.get_size_inches()
+    m = INK_MARGIN
+    box = Bbox.from_bounds(-m, -m, width + 2 * m, height + 2 * m)
+    raw, outside = io.BytesIO(), []
+    # the texts beyond the larger canvas, where there are any, as this draw laid them out
+    cid = fig.canvas.mpl_connect("draw_event", lambda event: outside.extend(
+        what for what, extent in _texts_out(fig, event.renderer) if not (
+            extent.x0 >= 0 and extent.y0 >= 0 and extent.x1 <= event.renderer.width
+            and extent.y1 <= event.renderer.height)))
+    try:
+        fig.canvas.print_figure(raw, format="rgba", dpi=dpi, bbox_inches=box,
+                                facecolor=fig.get_facecolor(), edgecolor=fig.get_edgecolor())
+    finally:
+        fig.canvas.mpl_disconnect(cid)
+    if outside:
+        return None
+    pixels = np.frombuffer(raw.getbuffer(), np.uint8)
+    w, h = int(box.width * dpi), int(box.height * dpi)
+    if pixels.size != w * h * 4:
+        return None
+    img = pixels.reshape(h, w, 4)
+    words = img.view(np.uint32)[:, :, 0]
+    ink = words != words[0, 0]                       # the corner is the background
+    rows, cols = np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
+    if not rows.size or rows[0] == 0 or cols[0] == 0 or rows[-1] == h - 1 or \
+            cols[-1] == w - 1:
+        return None
+    pad = int(round(matplotlib.rcParams["savefig.pad_inches"] * dpi))
+    crop = img[max(rows[0] - pad, 0):rows[-1] + pad + 1, max(cols[0] - pad, 0):cols[-1] + pad + 1]
+    out = io.BytesIO()
+    mimage.imsave(out, np.ascontiguousarray(crop), format="png", origin="upper", dpi=dpi)
+    return out.getvalue()
+
+
+def _texts_out(fig, renderer):
+    """``(what, window extent)`` of every visible text and legend of ``fig``, as laid out."""
+    for what, artist in [("figure text", t) for t in fig.texts] + \
+            [("figure title", t) for t in (fig._suptitle, fig._supxlabel, fig._supylabel)
+             if t is not None] + \
+            [(f"axes {k} text", t) for k, ax in enumerate(fig.axes)
+             for t in (*ax.texts, ax.title, ax._left_title, ax._right_title,
+                       ax.xaxis.label, ax.yaxis.label, ax.get_legend()) if t is not None]:
+        if artist.get_visible() and (not hasattr(artist, "get_text") or artist.get_text()):
+            yield what, artist.get_window_extent(renderer)
+
+
+def _inline_png(fig) -> str | None:
+    """A figure as the inline backend shows it (base64 PNG), by :func:`png_once`."""
+    if not fig.axes and not fig.lines:         # as IPython: an empty figure shows nothing
+        return None
+    data = png_once(fig)
+    if data is None:
+        from IPython.core.pylabtools import print_figure
+        return print_figure(fig, "png", base64=True)
+    return b2a_base64(data, newline=False).decode("ascii")
+
+
+def _show_inline_once() -> None:
+    """In a notebook, show figures by :func:`png_once` (with the inline backend's PNG only)."""
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return
+    shell = get_ipython()
+    if shell is None or "inline" not in matplotlib.get_backend(auto_select=False):
+        return
+    # the backend sets its formatters when first imported (once per kernel): before ours
+    import matplotlib_inline.backend_inline  # noqa: F401
+    shell.display_formatter.formatters["image/png"].for_type(Figure, _inline_png)
 
 
 class FigureLayoutError(AssertionError):
