@@ -88,6 +88,9 @@ def test_target_as_asked_against_the_friction_formula(P, data):
     assert asked.T_target == pytest.approx(T, rel=1e-6)
     assert data["task10.T_target_as_asked"] == pytest.approx(asked.T_target, rel=1e-9)
     assert data["task10.angle_as_asked"] == pytest.approx(asked.angle, rel=1e-9)
+    # found on the exact route; the solver route stops at that target at the same angle
+    solver = tg.clamp_run(P, P.clamp_final_gains, mu=b.mu, T_target=asked.T_target)
+    assert solver.stop.state[dtm.NUT_ANGLE_STATE] == pytest.approx(asked.angle, rel=1e-8)
 
 
 def test_one_meaning_per_quantity(P, data):

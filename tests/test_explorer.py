@@ -32,6 +32,29 @@ def test_each_ratio_gets_its_own_rule_gains_and_the_trends_hold(P):
     assert np.isfinite(design.t_total)
 
 
+def test_clamping_energy_is_the_ledgers(P):
+    """The explorer's clamping (exact route, ``∫ u i dt`` per mode) against the energy
+    ledger of the solver route (task 12's) for the same ratio and rule gains: the energy, the
+    stop and the largest voltage and current agree to 1e-8."""
+    from nutrunner_lib.controllers.limits import HORIZON_RAMPS
+    from nutrunner_lib.controllers.pi import pi_by_cancellation
+    from nutrunner_lib.models import drivetrain as dtm
+    from nutrunner_lib.studies import tightening
+
+    (point,) = explorer.explore(P, [7.5])
+    Q = explorer.gear_variant(P, 7.5)
+    gains = pi_by_cancellation(dtm.steady_speeds(Q.motor, Q.drivetrain, 1.0)[0],
+                               tightening.rundown_time_constant(Q), P.design.task07.tau_cl)
+    assert (point.k_p, point.k_i) == (gains.k_p, gains.k_i)
+    run = tightening.held_clamp_run(Q, gains, energy=True,
+                                    t_max=max(2.0, HORIZON_RAMPS * P.design.task07.t_acc))
+    assert run.stop.reached and point.reached
+    assert point.E_clamp == pytest.approx(run.ledger().E_el, rel=1e-8)
+    assert point.t_clamp == pytest.approx(run.stop.t, rel=1e-8)
+    assert point.u_max == pytest.approx(np.max(np.abs(run["u"])), rel=1e-8)
+    assert point.i_max == pytest.approx(np.max(np.abs(run["i"])), rel=1e-8)
+
+
 def test_rundown_energy_balances_the_dampers(P):
     """Steady run-down: the electrical power u i equals the copper loss plus every damper's."""
     from nutrunner_lib.models import drivetrain as dtm

@@ -9,8 +9,9 @@ judged with a controller designed for it, not with the gains of n = 81. Then:
 * torque capacity at the nut (the motor's stall torque at 24 V, ``M_H``, times n — lossless, as
   in task 5) and the no-load speed at the nut;
 * one clamping phase with the operator holding the tool (task 11's model, the reduced target,
-  the design friction): its time, its electrical energy (the ledger, task 12) and the largest
-  tool angle the operator feels (overrun and rebound included);
+  the design friction), on the exact route: its time, its electrical energy ``∫ u i dt``
+  (exact per mode; task 12's ledger on the solver route gives the same to ~1e-9, a test) and
+  the largest tool angle the operator feels (overrun and rebound included);
 * the run-down, in steady state: at 80 % of the highest nut speed the drive reaches at 24 V *with
   its dampers* (motor friction, transmission and nut damping — the nut damping alone takes
   ``d_j omega`` at the nut), over the mean number of free turns: its time and its electrical
@@ -139,9 +140,11 @@ def explore(P: Parameters, n_stages) -> list[RatioPoint]:
         K = dtm.steady_speeds(Q.motor, Q.drivetrain, 1.0)[0]
         gains = pi_by_cancellation(K, tightening.rundown_time_constant(Q),
                                    P.design.task07.tau_cl)
-        run = tightening.held_clamp_run(Q, gains, t_max=horizon, energy=True)
+        # the exact route: 20x quicker than the solver's ledger, the same energy to ~1e-9
+        run = tightening.held_clamp_run(Q, gains, t_max=horizon, method="exact",
+                                        electrical_energy=True)
         after = tightening.rebound(Q, run) if run.stop.reached else None
-        led = run.ledger()
+        E_el = float(run.result.info["E_el"])
         theta = np.max(np.abs(run["theta"]))
         if after is not None:
             theta = max(theta, float(np.max(np.abs(after["theta"]))))
@@ -153,9 +156,9 @@ def explore(P: Parameters, n_stages) -> list[RatioPoint]:
         out.append(RatioPoint(
             n_s, Q.gear.n_total, gains.k_p, gains.k_i,
             float(gearbox.torque_capacity(Q.gear.n_total, Q.ratings.M_H)), w_free_nut,
-            rd.omega_nut, run.stop.t, rd.t, led.E_el, rd.E,
-            float(energy.tightenings_per_charge(Q.battery, led.E_el + rd.E, 0.0)),
-            float(energy.tightenings_per_charge(Q.battery, led.E_el,
+            rd.omega_nut, run.stop.t, rd.t, E_el, rd.E,
+            float(energy.tightenings_per_charge(Q.battery, E_el + rd.E, 0.0)),
+            float(energy.tightenings_per_charge(Q.battery, E_el,
                                                 Q.design.task12.other_phases_share)),
             float(theta), float(np.max(np.abs(run["u"]))), float(np.max(np.abs(run["i"]))),
             not why, why))

@@ -606,7 +606,9 @@ def target_as_asked(P: Parameters, fraction: float | None = None, mu: float | No
     angle = boltm.angle_from_force(b, F)
 
     def angle_at(T):
-        run = clamp_run(P, gains, mu=mu, T_target=T)
+        # the exact route: its stop is exact to rounding, so the secant steps see no solver
+        # tolerance (the solver route's stop agrees to ~1e-10, a test), at a twentieth of the time
+        run = clamp_run(P, gains, mu=mu, T_target=T, method="exact")
         if not run.stop.reached:
             raise ValueError(f"target_as_asked: a target of {T:.4g} N·m is not reached "
                              f"({run.stop.reason})")
