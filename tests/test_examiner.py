@@ -226,3 +226,17 @@ def test_the_front_tables_write_subscripts_in_descriptions_and_questions(P):
     found = [{"task": 9, "title": "Task 9", "answers": [
         {"label": "Q4", "question": "PI gains: k_p", "shown": "0.1 V·s/rad"}]}]
     assert "PI gains: k<sub>p</sub>" in report._answers_html(found, {})
+
+
+@pytest.mark.parametrize("k_p, k_i", [(2.0, 1e4), (0.02, 5.0), (0.001, 1e4)],
+                         ids=["slider tops", "slow PI", "integral only, nearly"])
+def test_target_as_asked_on_the_exact_route_is_the_solvers_at_the_sliders_ends(P, k_p, k_i):
+    """The secant steps run on the exact route; at gains from the ends of task 11's sliders
+    the solver route's run to the target found stops at the same nut angle (1e-8)."""
+    from nutrunner_lib.controllers.pi import PIGains
+
+    gains = PIGains(k_p, k_i)
+    asked = tg.target_as_asked(P, gains=gains)
+    solver = tg.clamp_run(P, gains, mu=P.bolt.mu, T_target=asked.T_target)
+    assert solver.stop.reached
+    assert solver.stop.state[dtm.NUT_ANGLE_STATE] == pytest.approx(asked.angle, rel=1e-8)
