@@ -4,6 +4,7 @@ Under the suite every figure a notebook shows, and every tuner's full redraw, is
 (``NUTRUNNER_FIGURE_CHECK``, set by ``conftest.py`` and inherited by nbval's kernels); these
 tests check the check, and the layouts that needed it.
 """
+import base64
 import io
 import os
 import subprocess
@@ -221,6 +222,16 @@ def test_png_once_prints_the_tight_box_with_one_draw_instead_of_two(figures):
     assert np.all(np.abs(np.subtract(*spans)) <= 1), spans
 
 
+def _figure_legend_below(legend=True):
+    fig, axes = plt.subplots(1, 2, figsize=(6, 3), layout="constrained")
+    for ax in axes:
+        ax.barh([0, 1], [1, -2], label="low end")
+        ax.set_xlabel("change [%]")
+    if legend:
+        fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center")
+    return fig
+
+
 def _png(fig, **kwargs):
     buf = io.BytesIO()
     fig.savefig(buf, format="png", **kwargs)
@@ -234,13 +245,30 @@ def test_png_once_declines_what_its_canvas_would_move_or_cut(figures, monkeypatc
     far = _legend_beside()
     far.text(1.0 + (plotting.INK_MARGIN + 1.0) / 6, 0.5, "far out", transform=far.transFigure)
     assert plotting.png_once(far) is None                    # ink at the larger canvas's edge
+    from matplotlib.patches import Rectangle
+
+    framed = _legend_beside()
+    framed.patch.set(edgecolor="k", linewidth=2)             # a frame around the larger canvas
+    patched = _legend_beside()                               # an unclipped patch beyond it
+    patched.axes[0].add_patch(Rectangle((3.0, 0.2), 0.05, 0.5, clip_on=False,
+                                        transform=patched.axes[0].transAxes))
+    inches = _legend_beside()                                # placed from the canvas's corner
+    inches.text(0.1, 0.1, "note", transform=inches.dpi_scale_trans)
+    assert [plotting.png_once(f) for f in (framed, patched, inches)] == [None] * 3
+    # a text beside a constrained layout's figure is judged on the print's own canvas
+    caption = _figure_legend_below(legend=False)
+    caption.text(0.5, -0.08, "a caption below the figure", ha="center")
+    assert plotting.png_once(caption) is not None
     # the inline formatter then prints it the usual way (two draws), and an empty figure not
     from IPython.core import pylabtools
 
     shown = []
     monkeypatch.setattr(pylabtools, "print_figure",
-                        lambda fig_, fmt, base64: shown.append((fig_, fmt, base64)) or "png")
-    assert plotting._inline_png(far) == "png" and shown == [(far, "png", True)]
+                        lambda fig_, fmt, base64, **kw: shown.append((fig_, fmt, base64, kw))
+                        or "png")
+    # with the inline backend's own print arguments (the tight box by default)
+    assert plotting._inline_png(far) == "png"
+    assert shown == [(far, "png", True, {"bbox_inches": "tight"})]
     assert plotting._inline_png(plt.figure()) is None
 
 
@@ -254,7 +282,13 @@ def test_a_notebook_shows_its_figures_drawn_once(tmp_path):
         "from nutrunner_lib.display import plotting\nimport matplotlib.pyplot as plt\n"
         "plotting.apply_style()\nfig, ax = plt.subplots(); ax.plot([0, 1])\ndraws = []\n"
         "fig.canvas.mpl_connect('draw_event', lambda e: draws.append(1))\nplt.show()"),
-        new_code_cell("print(len(draws))")])
+        new_code_cell("print(len(draws))"),
+        # a notebook that asks for retina PNGs keeps them, apply_style run again or not
+        new_code_cell("%config InlineBackend.figure_formats = ['retina']\n"
+                      "plotting.apply_style()\nfrom matplotlib.figure import Figure\n"
+                      "print(get_ipython().display_formatter.formatters['image/png']"
+                      ".lookup_by_type(Figure) is plotting._inline_png)\n"
+                      "fig, ax = plt.subplots(figsize=(4, 2)); ax.plot([0, 1]); plt.show()")])
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
                                  "language": "python"}
     path = tmp_path / "shown.ipynb"
@@ -263,3 +297,9 @@ def test_a_notebook_shows_its_figures_drawn_once(tmp_path):
     assert out.ok, out.error
     assert any("image/png" in o.get("data", {}) for o in out.notebook.cells[0].outputs)
     assert out.notebook.cells[1].outputs[0]["text"] == "1\n"
+    last = out.notebook.cells[2].outputs
+    assert last[0]["text"] == "False\n"
+    from PIL import Image
+
+    png = next(o["data"]["image/png"] for o in last if "image/png" in o.get("data", {}))
+    assert Image.open(io.BytesIO(base64.b64decode(png))).size[0] > 4 * 90 * 1.5   # 2x pixels

@@ -68,10 +68,15 @@ def png_once(fig, dpi: float | None = None) -> bytes | None:
     twice for it (and lays it out a third time for the box); in this workbook that was about
     half of a notebook's figure time. Here the figure is drawn once on a canvas
     :data:`INK_MARGIN` larger on every side, and cropped to its ink plus
-    ``savefig.pad_inches``. ``None`` where that does not hold the figure (print it the usual
-    way): a figure legend (placed in the canvas's box, it would move), a text or legend
-    beyond the larger canvas, ink reaching its edge, or a canvas of another size than asked
-    for.
+    ``savefig.pad_inches`` (so a drawing without axes, a block diagram, loses the white of its
+    invisible axes' box). ``None`` where that may not give the figure (print it the usual
+    way):
+
+    * a figure legend, a visible edge of the figure, or a figure-level artist placed in
+      inches from the canvas's corner: the larger canvas would move or frame them;
+    * a text, legend or unclipped artist beyond the larger canvas (as this draw laid it out),
+      or ink at its edge: the crop would cut it;
+    * a canvas whose corner is not the figure's face colour, or of another size than asked.
 
     Parameters
     ----------
@@ -80,32 +85,38 @@ def png_once(fig, dpi: float | None = None) -> bytes | None:
     dpi : float, optional
         Pixels per inch (default: the figure's).
     """
-    if fig.legends:                 # anchored to the figure's box, which the larger canvas moves
+    edge = matplotlib.colors.to_rgba(fig.get_edgecolor())
+    placed = (fig.transFigure, fig.transSubfigure)
+    if fig.legends or (fig.patch.get_linewidth() > 0 and edge[3] > 0) or any(
+            a.get_transform() not in placed
+            for a in (*fig.texts, *fig.patches, *fig.lines, *fig.images, *fig.artists)):
         return None
     dpi = float(dpi or fig.dpi)
     width, height = fig.get_size_inches()
     m = INK_MARGIN
     box = Bbox.from_bounds(-m, -m, width + 2 * m, height + 2 * m)
-    raw, outside = io.BytesIO(), []
-    # the texts beyond the larger canvas, where there are any, as this draw laid them out
-    cid = fig.canvas.mpl_connect("draw_event", lambda event: outside.extend(
-        what for what, extent in _texts_out(fig, event.renderer) if not (
-            extent.x0 >= 0 and extent.y0 >= 0 and extent.x1 <= event.renderer.width
-            and extent.y1 <= event.renderer.height)))
+    raw, beyond = io.BytesIO(), []
+    # what lies beyond the larger canvas as each draw laid it out (a layout engine draws once
+    # more before, on the figure's own canvas): the last draw's is the print's
+    cid = fig.canvas.mpl_connect("draw_event", lambda event: beyond.append(
+        _beyond(fig, event.renderer)))
     try:
         fig.canvas.print_figure(raw, format="rgba", dpi=dpi, bbox_inches=box,
                                 facecolor=fig.get_facecolor(), edgecolor=fig.get_edgecolor())
     finally:
         fig.canvas.mpl_disconnect(cid)
-    if outside:
+    if not beyond or beyond[-1]:
         return None
     pixels = np.frombuffer(raw.getbuffer(), np.uint8)
     w, h = int(box.width * dpi), int(box.height * dpi)
     if pixels.size != w * h * 4:
         return None
     img = pixels.reshape(h, w, 4)
+    face = np.round(np.asarray(matplotlib.colors.to_rgba(fig.get_facecolor())) * 255)
+    if np.max(np.abs(img[0, 0].astype(float) - face)) > 1:
+        return None                                  # the corner is not the figure's face
     words = img.view(np.uint32)[:, :, 0]
-    ink = words != words[0, 0]                       # the corner is the background
+    ink = words != words[0, 0]
     rows, cols = np.flatnonzero(ink.any(axis=1)), np.flatnonzero(ink.any(axis=0))
     if not rows.size or rows[0] == 0 or cols[0] == 0 or rows[-1] == h - 1 or \
             cols[-1] == w - 1:
@@ -117,40 +128,80 @@ def png_once(fig, dpi: float | None = None) -> bytes | None:
     return out.getvalue()
 
 
-def _texts_out(fig, renderer):
-    """``(what, window extent)`` of every visible text and legend of ``fig``, as laid out."""
+def _beyond(fig, renderer) -> list[str]:
+    """What of ``fig`` lies outside ``renderer``'s canvas as it laid it out, described.
+
+    Every visible text and legend, and every artist drawn unclipped (``clip_on=False``).
+    """
+    def outside(extent):
+        return not (extent.x0 >= 0 and extent.y0 >= 0 and extent.x1 <= renderer.width
+                    and extent.y1 <= renderer.height)
+
+    found = []
     for what, artist in [("figure text", t) for t in fig.texts] + \
             [("figure title", t) for t in (fig._suptitle, fig._supxlabel, fig._supylabel)
              if t is not None] + \
             [(f"axes {k} text", t) for k, ax in enumerate(fig.axes)
              for t in (*ax.texts, ax.title, ax._left_title, ax._right_title,
-                       ax.xaxis.label, ax.yaxis.label, ax.get_legend()) if t is not None]:
-        if artist.get_visible() and (not hasattr(artist, "get_text") or artist.get_text()):
-            yield what, artist.get_window_extent(renderer)
+                       ax.xaxis.label, ax.yaxis.label, ax.get_legend()) if t is not None] + \
+            [(f"axes {k} unclipped artist", a) for k, ax in enumerate(fig.axes)
+             for a in (*ax.lines, *ax.patches, *ax.collections, *ax.images, *ax.artists)
+             if not a.get_clip_on()]:
+        if not artist.get_visible() or (hasattr(artist, "get_text") and not artist.get_text()):
+            continue
+        try:
+            extent = artist.get_window_extent(renderer)
+        except Exception:                    # noqa: BLE001 - no extent: cannot be sure of it
+            found.append(what)
+            continue
+        if np.all(np.isfinite(extent.get_points())) and outside(extent):
+            found.append(what)
+    return found
+
+
+def _inline_kwargs():
+    """The inline backend's ``print_figure_kwargs`` (its default without the backend)."""
+    try:
+        from matplotlib_inline.config import InlineBackend
+    except ImportError:
+        return {"bbox_inches": "tight"}
+    return dict(InlineBackend.instance().print_figure_kwargs)
 
 
 def _inline_png(fig) -> str | None:
     """A figure as the inline backend shows it (base64 PNG), by :func:`png_once`."""
     if not fig.axes and not fig.lines:         # as IPython: an empty figure shows nothing
         return None
-    data = png_once(fig)
+    kwargs = _inline_kwargs()
+    data = png_once(fig) if kwargs == {"bbox_inches": "tight"} else None
     if data is None:
         from IPython.core.pylabtools import print_figure
-        return print_figure(fig, "png", base64=True)
+        return print_figure(fig, "png", base64=True, **kwargs)
     return b2a_base64(data, newline=False).decode("ascii")
 
 
 def _show_inline_once() -> None:
-    """In a notebook, show figures by :func:`png_once` (with the inline backend's PNG only)."""
+    """In a notebook, show figures by :func:`png_once`.
+
+    Only where the inline backend shows figures as PNG alone, with its default print
+    arguments (the tight box): a notebook that asked for SVG, retina PNGs or other arguments
+    keeps what it asked for; asked for later, the backend's own formatters replace this one.
+    """
     try:
         from IPython import get_ipython
     except ImportError:
         return
     shell = get_ipython()
-    if shell is None or "inline" not in matplotlib.get_backend(auto_select=False):
+    if shell is None or "inline" not in (matplotlib.get_backend(auto_select=False) or ""):
         return
     # the backend sets its formatters when first imported (once per kernel): before ours
     import matplotlib_inline.backend_inline  # noqa: F401
+    from matplotlib_inline.config import InlineBackend
+
+    config = InlineBackend.instance()
+    if set(config.figure_formats) != {"png"} or \
+            dict(config.print_figure_kwargs) != {"bbox_inches": "tight"}:
+        return
     shell.display_formatter.formatters["image/png"].for_type(Figure, _inline_png)
 
 
