@@ -75,3 +75,19 @@ def data_copy(tmp_path):
         return path
 
     return facts, design, edit
+
+
+@pytest.fixture
+def code_notebook():
+    """``write(path, *sources)``: a notebook of these code cells (python3 kernel) at ``path``."""
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_notebook
+
+    def write(path, *sources):
+        nb = new_notebook(cells=[new_code_cell(src) for src in sources])
+        nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                     "language": "python"}
+        nbformat.write(nb, path)
+        return path
+
+    return write

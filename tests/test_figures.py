@@ -272,27 +272,21 @@ def test_png_once_declines_what_its_canvas_would_move_or_cut(figures, monkeypatc
     assert plotting._inline_png(plt.figure()) is None
 
 
-def test_a_notebook_shows_its_figures_drawn_once(tmp_path):
-    import nbformat
-    from nbformat.v4 import new_code_cell, new_notebook
-
+def test_a_notebook_shows_its_figures_drawn_once(tmp_path, code_notebook):
     from nutrunner_lib.workbook import notebooks
 
-    nb = new_notebook(cells=[new_code_cell(
+    path = code_notebook(
+        tmp_path / "shown.ipynb",
         "from nutrunner_lib.display import plotting\nimport matplotlib.pyplot as plt\n"
         "plotting.apply_style()\nfig, ax = plt.subplots(); ax.plot([0, 1])\ndraws = []\n"
-        "fig.canvas.mpl_connect('draw_event', lambda e: draws.append(1))\nplt.show()"),
-        new_code_cell("print(len(draws))"),
+        "fig.canvas.mpl_connect('draw_event', lambda e: draws.append(1))\nplt.show()",
+        "print(len(draws))",
         # a notebook that asks for retina PNGs keeps them, apply_style run again or not
-        new_code_cell("%config InlineBackend.figure_formats = ['retina']\n"
-                      "plotting.apply_style()\nfrom matplotlib.figure import Figure\n"
-                      "print(get_ipython().display_formatter.formatters['image/png']"
-                      ".lookup_by_type(Figure) is plotting._inline_png)\n"
-                      "fig, ax = plt.subplots(figsize=(4, 2)); ax.plot([0, 1]); plt.show()")])
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    path = tmp_path / "shown.ipynb"
-    nbformat.write(nb, path)
+        "%config InlineBackend.figure_formats = ['retina']\n"
+        "plotting.apply_style()\nfrom matplotlib.figure import Figure\n"
+        "print(get_ipython().display_formatter.formatters['image/png']"
+        ".lookup_by_type(Figure) is plotting._inline_png)\n"
+        "fig, ax = plt.subplots(figsize=(4, 2)); ax.plot([0, 1]); plt.show()")
     (out,) = notebooks.execute_all([path], 1)
     assert out.ok, out.error
     assert any("image/png" in o.get("data", {}) for o in out.notebook.cells[0].outputs)

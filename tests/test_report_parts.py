@@ -852,16 +852,12 @@ def test_the_estimate_of_the_rest_uses_the_previous_times_of_what_is_left():
     naive.close()
 
 
-def test_a_print_flushed_in_two_chunks_is_saved_as_one_output(tmp_path):
+def test_a_print_flushed_in_two_chunks_is_saved_as_one_output(tmp_path, code_notebook):
     """The same text gives the same file, however the kernel's flushes split it."""
-    nb = new_notebook(cells=[new_code_cell(
-        "import sys, time\n"
-        "print('switch-off at', end=''); sys.stdout.flush(); time.sleep(0.3)\n"
-        "print(' 0.358 s'); print('stderr', file=sys.stderr)")])
-    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
-                                 "language": "python"}
-    path = tmp_path / "chunks.ipynb"
-    nbformat.write(nb, path)
+    path = code_notebook(tmp_path / "chunks.ipynb",
+                         "import sys, time\n"
+                         "print('switch-off at', end=''); sys.stdout.flush(); time.sleep(0.3)\n"
+                         "print(' 0.358 s'); print('stderr', file=sys.stderr)")
     (outcome,) = notebooks.execute_all([path], 1)
     assert outcome.ok, outcome.error
     outputs = outcome.notebook.cells[0].outputs
