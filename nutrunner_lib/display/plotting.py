@@ -159,20 +159,13 @@ def _beyond(fig, renderer) -> list[str]:
     return found
 
 
-def _inline_kwargs():
-    """The inline backend's ``print_figure_kwargs`` (its default without the backend)."""
-    try:
-        from matplotlib_inline.config import InlineBackend
-    except ImportError:
-        return {"bbox_inches": "tight"}
-    return dict(InlineBackend.instance().print_figure_kwargs)
-
-
 def _inline_png(fig) -> str | None:
     """A figure as the inline backend shows it (base64 PNG), by :func:`png_once`."""
+    from matplotlib_inline.config import InlineBackend
+
     if not fig.axes and not fig.lines:         # as IPython: an empty figure shows nothing
         return None
-    kwargs = _inline_kwargs()
+    kwargs = dict(InlineBackend.instance().print_figure_kwargs)
     data = png_once(fig) if kwargs == {"bbox_inches": "tight"} else None
     if data is None:
         from IPython.core.pylabtools import print_figure

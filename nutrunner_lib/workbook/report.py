@@ -624,9 +624,8 @@ def _printed(nb, mode: str) -> str:
 
     Tuners in a row as one note (:func:`.pages.merge_widget_notes`), a task's own SI key
     results as a line pointing to the front matter (:func:`.pages.fold_key_tables`); its wide
-    tables in parts
-    the text width holds, their column heads breakable at an identifier's parts, each cell's
-    numbers kept with their units.
+    tables in parts the text width holds, their column heads breakable at an identifier's
+    parts, each cell's numbers kept with their units.
     """
     return pages.units_with_numbers(pages.breakable_heads(pages.split_wide_tables(
         pages.fold_key_tables(pages.merge_widget_notes(pages.render_notebook(nb, mode))))))
