@@ -222,6 +222,30 @@ def test_png_once_prints_the_tight_box_with_one_draw_instead_of_two(figures):
     assert np.all(np.abs(np.subtract(*spans)) <= 1), spans
 
 
+def test_png_once_takes_the_canvas_size_the_renderer_rounded_to(figures):
+    """A size whose larger canvas is a rounding short of whole pixels is still printed once.
+
+    (9 + 6) x (3.2 + 6) in at 90 dpi is 827.9999... pixels high, which the renderer rounds to
+    828: taken as 827, seven of the workbook's figures fell back to the two-pass print.
+    """
+    from matplotlib.transforms import Bbox
+    from PIL import Image
+
+    m = plotting.INK_MARGIN
+    for size in ((9, 3.2), (10, 4.2)):
+        fig = plt.figure(figsize=size, dpi=90)
+        fig.add_subplot().plot([0, 1], [0, 1])
+        height = Bbox.from_bounds(-m, -m, size[0] + 2 * m, size[1] + 2 * m).height * 90
+        assert int(height) != round(height), size            # the case this test is about
+        data, draws = _draws(fig, lambda f=fig: plotting.png_once(f))
+        assert data is not None and draws == 1, size
+        tight = np.asarray(Image.open(io.BytesIO(_png(fig, bbox_inches="tight"))))
+        once = np.asarray(Image.open(io.BytesIO(data)))
+        assert np.all(np.abs(np.subtract(tight.shape[:2], once.shape[:2]))
+                      < plt.rcParams["savefig.pad_inches"] * 90), size
+        plt.close(fig)
+
+
 def _figure_legend_below(legend=True):
     fig, axes = plt.subplots(1, 2, figsize=(6, 3), layout="constrained")
     for ax in axes:

@@ -97,18 +97,23 @@ def png_once(fig, dpi: float | None = None) -> bytes | None:
     box = Bbox.from_bounds(-m, -m, width + 2 * m, height + 2 * m)
     raw, beyond = io.BytesIO(), []
     # what lies beyond the larger canvas as each draw laid it out (a layout engine draws once
-    # more before, on the figure's own canvas): the last draw's is the print's
+    # more before, on the figure's own canvas), and the canvas's size in pixels: the last
+    # draw's are the print's
     cid = fig.canvas.mpl_connect("draw_event", lambda event: beyond.append(
-        _beyond(fig, event.renderer)))
+        (_beyond(fig, event.renderer), int(event.renderer.width),
+         int(event.renderer.height))))
     try:
         fig.canvas.print_figure(raw, format="rgba", dpi=dpi, bbox_inches=box,
                                 facecolor=fig.get_facecolor(), edgecolor=fig.get_edgecolor())
     finally:
         fig.canvas.mpl_disconnect(cid)
-    if not beyond or beyond[-1]:
+    if not beyond or beyond[-1][0]:
         return None
     pixels = np.frombuffer(raw.getbuffer(), np.uint8)
-    w, h = int(box.width * dpi), int(box.height * dpi)
+    # the renderer's own size: the box's inches times the dpi may fall a rounding short of an
+    # integer, which the renderer truncates (7 of the workbook's figures, which then drew
+    # three times, printed the usual way)
+    _, w, h = beyond[-1]
     if pixels.size != w * h * 4:
         return None
     img = pixels.reshape(h, w, 4)
