@@ -684,9 +684,14 @@ class _BatchRun:
         zero. Returns the rows with a crossing, and a bracket ``(lo, hi)`` of it [s].
         """
         h = S.h[r]
-        frac = np.arange(1, REFINE + 1) / REFINE
-        E = expm(S.A[r][:, None] * (h[:, None] * frac)[:, :, None, None])
-        Ys = np.concatenate([S.Y[r][:, None], np.einsum("nkij,nj->nki", E, S.Y[r])], axis=1)
+        # the sub-steps' states by one sub-step's matrix, applied REFINE times (not REFINE
+        # exponentials: the 16 took half of a Monte Carlo's event work); only a bracket for
+        # the Newton steps, which then start from the step's own state
+        E = expm(S.A[r] * (h / REFINE)[:, None, None])
+        Ys = np.empty((r.size, REFINE + 1, S.Y.shape[1]))
+        Ys[:, 0] = S.Y[r]
+        for k in range(REFINE):
+            Ys[:, k + 1] = np.einsum("nij,nj->ni", E, Ys[:, k])
         g = np.einsum("nj,nkj->nk", S.R[r, e], Ys)
         s = np.einsum("nj,nkj->nk", S.RA[r, e], Ys) * (h[:, None] / REFINE)
         lo = np.full(r.size, np.nan)
