@@ -747,8 +747,7 @@ def test_the_browser_starts_while_the_kernel_parent_imports_and_prints_after_the
     monkeypatch.setattr(report, "find_browser", lambda browser: Path("/fake/chromium"))
     monkeypatch.setattr(report, "Printer", Printer)
     monkeypatch.setattr(report, "execute_all", run)
-    monkeypatch.setattr(report, "_destinations", lambda pdf: {})
-    monkeypatch.setattr(report, "pdf_page_count", lambda pdf: 1)
+    monkeypatch.setattr(report, "_pdf_facts", lambda pdf: ({}, 1))
     res = build_report(tmp_path / "out", notebooks=[make_notebook(tmp_path / "task01_x.ipynb",
                                                                   "print(1)")])
     assert not res.failures and res.pdf_pages == 1
@@ -875,8 +874,7 @@ def test_the_contents_numbers_of_the_last_build_make_one_print_where_they_hold(t
     entries = [("front", "answers-title", "Answers"), ("task", "task01", "Task 1"),
                ("task", "task02", "Task 2")]
     pages_found = {"answers-title": 2, "task01": 5, "task02": 9}
-    monkeypatch.setattr(report, "_destinations", lambda pdf: dict(pages_found))
-    monkeypatch.setattr(report, "pdf_page_count", lambda pdf: 12)
+    monkeypatch.setattr(report, "_pdf_facts", lambda pdf: (dict(pages_found), 12))
 
     class Printer:
         def __init__(self):
