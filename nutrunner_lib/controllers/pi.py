@@ -262,10 +262,15 @@ def speed_loop_rhs(t, x, L: SpeedLoop):
     """``dx/dt`` of the closed loop: plant states, the integral state ``z``, energy states."""
     n = L.n_plant
     e, u_c, u = control_law(t, x, L)
-    dq = L.A @ x[:n] + L.B[:, 0] * u
     dz = e + (u - u_c) / L.gains.k_p if L.anti_windup else e
     if L.energy is None:
-        return np.append(dq, dz)
+        # the solver's many calls: the state's rate written in place (np.append copies twice)
+        out = np.empty(n + 1)
+        np.matmul(L.A, x[:n], out=out[:n])
+        out[:n] += L.B[:, 0] * u
+        out[n] = dz
+        return out
+    dq = L.A @ x[:n] + L.B[:, 0] * u
     return np.concatenate([dq, [dz], L.energy.powers(x[:n], u)])
 
 
