@@ -95,6 +95,45 @@ def test_failing_notebook_is_named_and_the_rest_written(tmp_path):
     assert "task02.T_stall" in keys and not any(k.startswith(("task13.", "task16.")) for k in keys)
 
 
+def test_a_finished_notebook_is_rendered_while_the_others_still_run(tmp_path, monkeypatch):
+    """Each notebook's page and printed body are made as it finishes, not after the last one;
+    a rendering that fails in the background is made again, raising, by the report itself."""
+    import threading
+
+    quick = make_notebook(tmp_path / "task01_quick.ipynb", "print('quick')")
+    slow = make_notebook(tmp_path / "task02_slow.ipynb", "import time; time.sleep(3)",
+                         "print('slow')")
+    rendered, done = {}, {}
+    real, real_done = report._rendered, report._Progress.__call__
+
+    def rendering(o, code, extras):
+        rendered[o.path.stem] = (time.perf_counter(), threading.current_thread().name)
+        return real(o, code, extras)
+
+    def finished(self, outcome):
+        done[outcome.path.stem] = time.perf_counter()
+        return real_done(self, outcome)
+
+    monkeypatch.setattr(report, "_rendered", rendering)
+    monkeypatch.setattr(report._Progress, "__call__", finished)
+    res = build_report(tmp_path / "out", pdf=False, notebooks=[quick, slow], jobs=2)
+    assert not res.failures and [p[0] for p in res.pages] == ["task01_quick", "task02_slow"]
+    assert rendered["task01_quick"][0] < done["task02_slow"], (rendered, done)
+    assert all(name.startswith("report-render") for _, name in rendered.values()), rendered
+    # the background's error is not lost: the report renders that notebook again and raises
+    calls = []
+
+    def broken(o, code, extras):
+        calls.append(threading.current_thread().name)
+        raise RuntimeError("rendering broke")
+
+    monkeypatch.setattr(report, "_rendered", broken)
+    with pytest.raises(RuntimeError, match="rendering broke"):
+        build_report(tmp_path / "out2", pdf=False, notebooks=[quick])
+    assert len(calls) == 2 and calls[0].startswith("report-render"), calls
+    assert not (tmp_path / "out2").exists()
+
+
 def _saved_answer(path, value_si, key="task03.k_p"):
     """A notebook as JupyterLab saves it: one run cell whose output is an answer quoting
     ``key`` (by default task03.k_p, the PD gain of the design)."""
