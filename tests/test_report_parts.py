@@ -100,9 +100,13 @@ def test_a_finished_notebook_is_rendered_while_the_others_still_run(tmp_path, mo
     a rendering that fails in the background is made again, raising, by the report itself."""
     import threading
 
-    quick = make_notebook(tmp_path / "task01_quick.ipynb", "print('quick')")
-    slow = make_notebook(tmp_path / "task02_slow.ipynb", "import time; time.sleep(3)",
-                         "print('slow')")
+    from nutrunner_lib.params import CACHE_ENV
+
+    # this test's own cache: its notebooks' times must not order another test's namesakes
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    quick = make_notebook(tmp_path / "task01_early.ipynb", "print('early')")
+    slow = make_notebook(tmp_path / "task02_late.ipynb", "import time; time.sleep(3)",
+                         "print('late')")
     rendered, done = {}, {}
     real, real_done = report._rendered, report._Progress.__call__
 
@@ -117,8 +121,8 @@ def test_a_finished_notebook_is_rendered_while_the_others_still_run(tmp_path, mo
     monkeypatch.setattr(report, "_rendered", rendering)
     monkeypatch.setattr(report._Progress, "__call__", finished)
     res = build_report(tmp_path / "out", pdf=False, notebooks=[quick, slow], jobs=2)
-    assert not res.failures and [p[0] for p in res.pages] == ["task01_quick", "task02_slow"]
-    assert rendered["task01_quick"][0] < done["task02_slow"], (rendered, done)
+    assert not res.failures and [p[0] for p in res.pages] == ["task01_early", "task02_late"]
+    assert rendered["task01_early"][0] < done["task02_late"], (rendered, done)
     assert all(name.startswith("report-render") for _, name in rendered.values()), rendered
     # the background's error is not lost: the report renders that notebook again and raises
     calls = []
@@ -286,7 +290,11 @@ def test_signal_stops_report_kills_kernels_and_keeps_the_old_report(tmp_path, si
     build_report(out, pdf=False, notebooks=[fast])
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     marker = f"NUTRUNNER_TEST_{uuid.uuid4().hex}"
-    env = dict(os.environ, **{marker: "1"})
+    from nutrunner_lib.params import CACHE_ENV
+
+    # a cache of its own: the run must take the fast notebook first (longest first, by times
+    # kept from earlier builds, which know this slow one's namesake from no other test)
+    env = dict(os.environ, **{marker: "1", CACHE_ENV: str(tmp_path / "cache")})
     proc = subprocess.Popen([sys.executable, "-m", "nutrunner_lib", "report", "--out",
                              str(out), "--no-pdf", "--jobs", "1", str(fast), str(slow)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -264,8 +264,9 @@ def speed_loop_rhs(t, x, L: SpeedLoop):
     e, u_c, u = control_law(t, x, L)
     dz = e + (u - u_c) / L.gains.k_p if L.anti_windup else e
     if L.energy is None:
-        # the solver's many calls: the state's rate written in place (np.append copies twice)
-        out = np.empty(n + 1)
+        # the solver's many calls: the state's rate written into one new array (np.append
+        # ravels and concatenates); of the state's type (a complex step differentiates too)
+        out = np.empty(n + 1, np.result_type(L.A, x))
         np.matmul(L.A, x[:n], out=out[:n])
         out[:n] += L.B[:, 0] * u
         out[n] = dz

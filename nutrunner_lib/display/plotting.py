@@ -76,7 +76,8 @@ def png_once(fig, dpi: float | None = None) -> bytes | None:
       inches from the canvas's corner: the larger canvas would move or frame them;
     * a text, legend or unclipped artist beyond the larger canvas (as this draw laid it out),
       or ink at its edge: the crop would cut it;
-    * a canvas whose corner is not the figure's face colour, or of another size than asked.
+    * a canvas whose corner is not the figure's face colour, or a buffer of another size
+      than the last draw's canvas (a last draw that was not the print's).
 
     Parameters
     ----------
@@ -110,9 +111,10 @@ def png_once(fig, dpi: float | None = None) -> bytes | None:
     if not beyond or beyond[-1][0]:
         return None
     pixels = np.frombuffer(raw.getbuffer(), np.uint8)
-    # the renderer's own size: the box's inches times the dpi may fall a rounding short of an
-    # integer, which the renderer truncates (7 of the workbook's figures, which then drew
-    # three times, printed the usual way)
+    # the last draw's canvas size: the box's inches times the dpi may fall a rounding short
+    # of an integer (827.9999...), which matplotlib sizes as int(size + 1e-8) = 828 and int()
+    # alone truncated to 827 (7 of the workbook's figures then drew three times: declined
+    # here after their draw, printed the usual way)
     _, w, h = beyond[-1]
     if pixels.size != w * h * 4:
         return None

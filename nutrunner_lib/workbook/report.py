@@ -955,6 +955,7 @@ def _build_with(new, out, paths, result, *, in_place, pdf, printer, no_browser, 
         _keep_timings(new, outcomes)
         for log in new.glob("*.kernel.log"):
             log.unlink()
+    # with the pages' rendering, which runs while the notebooks do
     result.seconds["notebooks"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
