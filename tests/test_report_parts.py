@@ -125,13 +125,22 @@ def test_a_finished_notebook_is_rendered_while_the_others_still_run(tmp_path, mo
     assert rendered["task01_early"][0] < done["task02_late"], (rendered, done)
     assert all(name.startswith("report-render") for _, name in rendered.values()), rendered
     # the background's error is not lost: the report renders that notebook again and raises
+    # (the notebook as saved stands for its run: no kernel is needed for this)
     calls = []
 
     def broken(o, code, extras):
         calls.append(threading.current_thread().name)
         raise RuntimeError("rendering broke")
 
+    def run(paths, jobs, on_done, **_):
+        outcomes = [notebooks.Outcome(p, nbformat.read(p, as_version=4), None, 0.0)
+                    for p in paths]
+        for o in outcomes:
+            on_done(o)
+        return outcomes
+
     monkeypatch.setattr(report, "_rendered", broken)
+    monkeypatch.setattr(report, "execute_all", run)
     with pytest.raises(RuntimeError, match="rendering broke"):
         build_report(tmp_path / "out2", pdf=False, notebooks=[quick])
     assert len(calls) == 2 and calls[0].startswith("report-render"), calls
